@@ -1,0 +1,2 @@
+find_package(benchmark REQUIRED CONFIG)
+# One line per benchmark binary.

@@ -1,0 +1,90 @@
+// A validated spec plus everything derived from it once per job: the A_t schedule, the DARE
+// solution and J*, the comparator's gains, the checkpoint grid and the algorithm slots.
+// Immutable and shared by every trial and thread.
+#ifndef ALICEBENCH_WORKER_EXPERIMENT_H_
+#define ALICEBENCH_WORKER_EXPERIMENT_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "alicebench/v1/spec.pb.h"
+#include "worker/linalg.h"
+
+namespace alicebench {
+
+enum class Convention { kDean, kAlice };
+
+struct AlgorithmSlot {
+  std::string label;
+  v1::AlgorithmSpec spec;
+  v1::InformationContract contract;
+  uint64_t stream_id = 0;  // the algorithm's own random stream, derived from its label
+};
+
+class Experiment {
+ public:
+  // Validates (ValidateSpec) and derives. InvalidArgument names the field, e.g.
+  // "system: (A, B) is not stabilisable" when an LQR quantity is needed.
+  static absl::StatusOr<std::shared_ptr<const Experiment>> Create(const v1::ExperimentSpec& spec);
+
+  const v1::ExperimentSpec& spec() const { return spec_; }
+  int n() const { return n_; }
+  int m() const { return m_; }
+  int64_t horizon() const { return horizon_; }
+  int64_t trials() const { return trials_; }
+  uint64_t seed() const { return spec_.seed(); }
+  Convention convention() const { return convention_; }
+  const Mat& B() const { return B_; }
+  const Mat& Q() const { return Q_; }
+  const Mat& R() const { return R_; }
+  const Vec& sigma() const { return sigma_; }
+  double divergence_cap() const { return divergence_cap_; }
+
+  // A_t for 0 <= t < T.
+  const Mat& A(int64_t t) const;
+  bool time_varying() const { return time_varying_; }
+
+  // The comparator's gain at step t: K* of the DARE with (A_t, B, Q, R), u = K x. Constant when
+  // A is; the tracking oracle (re-solved whenever A_t changes) otherwise.
+  const Mat& ComparatorGain(int64_t t) const;
+  // P and K* of the (first) A; J* = tr(P W) (DEAN) or tr(P W)/2 (ALICE). J* is NaN when A_t
+  // varies: R_avg is then not defined (SPEC section 2).
+  const Mat& P_star() const { return P_star_; }
+  const Mat& K_star() const { return K_star_; }
+  double J_star() const { return J_star_; }
+
+  // Checkpoint steps k, ascending, 1 <= k <= T, always ending at T.
+  const std::vector<int64_t>& checkpoints() const { return checkpoints_; }
+
+  const std::vector<AlgorithmSlot>& algorithms() const { return algorithms_; }
+  int FindAlgorithm(const std::string& label) const;  // -1 when absent
+
+  // EXPLICIT disturbance: row t-1 is w_t. Empty otherwise.
+  const Mat& explicit_w() const { return explicit_w_; }
+
+ private:
+  Experiment() = default;
+
+  v1::ExperimentSpec spec_;
+  int n_ = 0, m_ = 0;
+  int64_t horizon_ = 0, trials_ = 0;
+  Convention convention_ = Convention::kDean;
+  Mat B_, Q_, R_;
+  Vec sigma_;
+  double divergence_cap_ = 1e12;
+  bool time_varying_ = false;
+  std::vector<Mat> A_by_step_;       // size 1 when constant, else T
+  std::vector<Mat> gain_by_step_;    // same indexing as A_by_step_
+  Mat P_star_, K_star_;
+  double J_star_ = 0.0;
+  std::vector<int64_t> checkpoints_;
+  std::vector<AlgorithmSlot> algorithms_;
+  Mat explicit_w_;
+};
+
+}  // namespace alicebench
+
+#endif  // ALICEBENCH_WORKER_EXPERIMENT_H_

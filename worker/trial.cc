@@ -1,0 +1,54 @@
+#include "worker/trial.h"
+
+#include <bit>
+#include <cstring>
+
+namespace alicebench {
+
+const char* OutcomeName(Outcome o) {
+  switch (o) {
+    case Outcome::kOk: return "OK";
+    case Outcome::kDiverged: return "DIVERGED";
+    case Outcome::kAlgorithmFailed: return "ALGORITHM_FAILED";
+  }
+  return "UNKNOWN";
+}
+
+namespace {
+
+constexpr uint64_t kFnvOffset = 0xcbf29ce484222325ULL;
+constexpr uint64_t kFnvPrime = 0x100000001b3ULL;
+
+void Mix(uint64_t* h, uint64_t v) {
+  for (int i = 0; i < 8; ++i) {
+    *h ^= (v >> (8 * i)) & 0xffU;
+    *h *= kFnvPrime;
+  }
+}
+
+void MixSeries(uint64_t* h, const std::vector<double>& s) {
+  Mix(h, s.size());
+  for (double d : s) Mix(h, std::bit_cast<uint64_t>(d));
+}
+
+}  // namespace
+
+uint64_t ComputeDigest(const TrialResult& r) {
+  uint64_t h = kFnvOffset;
+  Mix(&h, static_cast<uint64_t>(r.outcome));
+  Mix(&h, static_cast<uint64_t>(r.failure_step));
+  MixSeries(&h, r.cum_cost);
+  MixSeries(&h, r.cum_comparator_cost);
+  MixSeries(&h, r.x_norm2);
+  MixSeries(&h, r.x_norminf);
+  MixSeries(&h, r.u_norm2);
+  Mix(&h, r.counters.size());
+  for (const Counters& c : r.counters) {
+    for (int64_t v : {c.solver_calls, c.infeasible_steps, c.max_iter_steps, c.deadband_steps,
+                      c.fallbacks, c.epochs})
+      Mix(&h, static_cast<uint64_t>(v));
+  }
+  return h;
+}
+
+}  // namespace alicebench
