@@ -17,11 +17,36 @@ namespace alicebench {
 
 enum class Convention { kDean, kAlice };
 
+// One A_t schedule and its comparator (the LQR gain, or the tracking oracle when A_t varies).
+class Dynamics {
+ public:
+  // A_t for 0 <= t < T.
+  const Mat& A(int64_t t) const { return A_by_step_[time_varying_ ? t : 0]; }
+  // The comparator's gain at step t: K* of the DARE with (A_t, B, Q, R), u = K x. Constant when
+  // A is; the tracking oracle (re-solved whenever A_t changes) otherwise.
+  const Mat& ComparatorGain(int64_t t) const { return gain_by_step_[time_varying_ ? t : 0]; }
+  bool time_varying() const { return time_varying_; }
+  // P and K* of A_0; J* = tr(P W) (DEAN) or tr(P W)/2 (ALICE), W = diag(sigma^2). J* is NaN
+  // when A_t varies: R_avg is then not defined (SPEC section 2).
+  const Mat& P_star() const { return P_star_; }
+  const Mat& K_star() const { return K_star_; }
+  double J_star() const { return J_star_; }
+
+ private:
+  friend class Experiment;
+  bool time_varying_ = false;
+  std::vector<Mat> A_by_step_;     // size 1 when constant, else T
+  std::vector<Mat> gain_by_step_;  // same indexing as A_by_step_
+  Mat P_star_, K_star_;
+  double J_star_ = 0.0;
+};
+
 struct AlgorithmSlot {
   std::string label;
   v1::AlgorithmSpec spec;
   v1::InformationContract contract;
   uint64_t stream_id = 0;  // the algorithm's own random stream, derived from its label
+  int dynamics = 0;        // index into Experiment::dynamics(): its own schedule, or 0
 };
 
 class Experiment {
@@ -43,18 +68,12 @@ class Experiment {
   const Vec& sigma() const { return sigma_; }
   double divergence_cap() const { return divergence_cap_; }
 
-  // A_t for 0 <= t < T.
-  const Mat& A(int64_t t) const;
-  bool time_varying() const { return time_varying_; }
-
-  // The comparator's gain at step t: K* of the DARE with (A_t, B, Q, R), u = K x. Constant when
-  // A is; the tracking oracle (re-solved whenever A_t changes) otherwise.
-  const Mat& ComparatorGain(int64_t t) const;
-  // P and K* of the (first) A; J* = tr(P W) (DEAN) or tr(P W)/2 (ALICE). J* is NaN when A_t
-  // varies: R_avg is then not defined (SPEC section 2).
-  const Mat& P_star() const { return P_star_; }
-  const Mat& K_star() const { return K_star_; }
-  double J_star() const { return J_star_; }
+  // The experiment's schedule is dynamics(0); algorithms with their own `system` add more.
+  const Dynamics& dynamics(int index) const { return dynamics_[index]; }
+  const Dynamics& dynamics_of(int algorithm) const {
+    return dynamics_[algorithms_[algorithm].dynamics];
+  }
+  int dynamics_count() const { return static_cast<int>(dynamics_.size()); }
 
   // Checkpoint steps k, ascending, 1 <= k <= T, always ending at T.
   const std::vector<int64_t>& checkpoints() const { return checkpoints_; }
@@ -75,11 +94,7 @@ class Experiment {
   Mat B_, Q_, R_;
   Vec sigma_;
   double divergence_cap_ = 1e12;
-  bool time_varying_ = false;
-  std::vector<Mat> A_by_step_;       // size 1 when constant, else T
-  std::vector<Mat> gain_by_step_;    // same indexing as A_by_step_
-  Mat P_star_, K_star_;
-  double J_star_ = 0.0;
+  std::vector<Dynamics> dynamics_;
   std::vector<int64_t> checkpoints_;
   std::vector<AlgorithmSlot> algorithms_;
   Mat explicit_w_;
