@@ -1,2 +1,18 @@
 find_package(benchmark REQUIRED CONFIG)
 # One line per benchmark binary.
+add_executable(store_bench store_bench.cc)
+target_link_libraries(store_bench PRIVATE alicebench_service)
+target_compile_options(store_bench PRIVATE ${ALICEBENCH_WARNINGS})
+add_executable(alice_solver_bench alice_solver_bench.cc)
+target_link_libraries(alice_solver_bench PRIVATE alicebench_engine benchmark::benchmark)
+target_compile_options(alice_solver_bench PRIVATE ${ALICEBENCH_WARNINGS})
+add_executable(dean_bench dean_bench.cc)
+target_link_libraries(dean_bench PRIVATE alicebench_engine)
+target_compile_options(dean_bench PRIVATE ${ALICEBENCH_WARNINGS})
+target_compile_definitions(dean_bench PRIVATE ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(engine_bench engine_bench.cc)
+target_link_libraries(engine_bench PRIVATE alicebench_engine)
+target_compile_options(engine_bench PRIVATE ${ALICEBENCH_WARNINGS})
+target_compile_definitions(engine_bench PRIVATE ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  ALICEBENCH_CLI="$<TARGET_FILE:alicebench>")
+add_dependencies(engine_bench alicebench)

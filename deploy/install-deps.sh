@@ -25,11 +25,6 @@ packages=(
   python3-grpc-tools
 )
 
-if [ "$(id -u)" -ne 0 ]; then
-  echo "install-deps.sh: run as root (it calls apt-get)" >&2
-  exit 1
-fi
-
 export DEBIAN_FRONTEND=noninteractive
 missing=()
 for p in "${packages[@]}"; do
@@ -38,6 +33,10 @@ done
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps.sh: all ${#packages[@]} packages present" >&2
   exit 0
+fi
+if [ "$(id -u)" -ne 0 ]; then
+  echo "install-deps.sh: missing ${missing[*]}; run as root (it calls apt-get)" >&2
+  exit 1
 fi
 echo "install-deps.sh: installing ${#missing[@]} packages: ${missing[*]}" >&2
 apt-get update -qq

@@ -1,5 +1,9 @@
 # alicebench_proto: the messages (protobuf only; the engine links this and nothing of gRPC).
-set(_proto_files ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/spec.proto)
+set(_proto_files
+  ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/spec.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/rpc_status.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/service.proto
+)
 set(_gen_dir ${CMAKE_CURRENT_BINARY_DIR})
 set(_srcs)
 foreach(_p ${_proto_files})
@@ -9,10 +13,26 @@ foreach(_p ${_proto_files})
   add_custom_command(
     OUTPUT ${_gen_dir}/${_base}.pb.cc ${_gen_dir}/${_base}.pb.h
     COMMAND protobuf::protoc --cpp_out=${_gen_dir} -I ${CMAKE_CURRENT_SOURCE_DIR} ${_p}
-    DEPENDS ${_p} protobuf::protoc
+    DEPENDS ${_proto_files} protobuf::protoc
     COMMENT "protoc ${_rel}")
 endforeach()
 add_library(alicebench_proto STATIC ${_srcs})
 target_include_directories(alicebench_proto PUBLIC ${_gen_dir})
 target_link_libraries(alicebench_proto PUBLIC protobuf::libprotobuf)
 set_target_properties(alicebench_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# alicebench_proto_grpc: the gRPC stubs of service.proto (server and client only; the engine
+# never links gRPC). Debian's gRPC ships a CMake config (libgrpc-dev, libgrpc++-dev and
+# protobuf-compiler-grpc must all be installed for find_package to succeed).
+find_package(gRPC CONFIG REQUIRED)
+set(_grpc_proto ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/service.proto)
+set(_grpc_srcs ${_gen_dir}/alicebench/v1/service.grpc.pb.cc ${_gen_dir}/alicebench/v1/service.grpc.pb.h)
+add_custom_command(
+  OUTPUT ${_grpc_srcs}
+  COMMAND protobuf::protoc --grpc_out=${_gen_dir} -I ${CMAKE_CURRENT_SOURCE_DIR}
+          --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin> ${_grpc_proto}
+  DEPENDS ${_proto_files} protobuf::protoc gRPC::grpc_cpp_plugin
+  COMMENT "grpc_cpp_plugin service.proto")
+add_library(alicebench_proto_grpc STATIC ${_grpc_srcs})
+target_link_libraries(alicebench_proto_grpc PUBLIC alicebench_proto gRPC::grpc++)
+set_target_properties(alicebench_proto_grpc PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -1,6 +1,26 @@
 # alicebench_engine: the trial engine. No gRPC and no SQLite in here (protobuf messages only).
 add_library(alicebench_engine STATIC
+  alice.cc
+  alice_solver.cc
+  controller.cc
+  curves.cc
+  dean_protocol.cc
+  estimation.cc
+  experiment.cc
+  nominal.cc
+  ofu.cc
+  riccati.cc
+  rng.cc
+  runner.cc
+  sdp.cc
+  sdp_csdp.cc
+  sdp_sdpa.cc
+  sls.cc
+  spec_io.cc
+  stats.cc
   trial.cc
+  ts.cc
+  validate.cc
 )
 target_include_directories(alicebench_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_engine
@@ -8,3 +28,17 @@ target_link_libraries(alicebench_engine
   PRIVATE nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
 target_compile_options(alicebench_engine PRIVATE ${ALICEBENCH_WARNINGS})
 set_target_properties(alicebench_engine PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# The SDP libraries of the robust Dean baselines (worker/sdp.h, docs/sdp-solvers.md): CSDP from
+# libsdp-dev; SDPA from libsdpa-dev, which ships only a static libsdpa.a built against the
+# sequential MUMPS (libmumps-seq-dev) and a BLAS/LAPACK.
+find_library(ALICEBENCH_CSDP_LIBRARY NAMES sdp REQUIRED)
+find_library(ALICEBENCH_SDPA_LIBRARY NAMES libsdpa.a sdpa PATHS /usr/lib REQUIRED)
+find_library(ALICEBENCH_DMUMPS_SEQ_LIBRARY NAMES dmumps_seq REQUIRED)
+find_library(ALICEBENCH_MUMPS_COMMON_SEQ_LIBRARY NAMES mumps_common_seq REQUIRED)
+find_library(ALICEBENCH_MPISEQ_SEQ_LIBRARY NAMES mpiseq_seq REQUIRED)
+find_package(LAPACK REQUIRED)
+find_package(Threads REQUIRED)
+target_link_libraries(alicebench_engine PRIVATE
+  ${ALICEBENCH_SDPA_LIBRARY} ${ALICEBENCH_DMUMPS_SEQ_LIBRARY} ${ALICEBENCH_MUMPS_COMMON_SEQ_LIBRARY}
+  ${ALICEBENCH_MPISEQ_SEQ_LIBRARY} ${ALICEBENCH_CSDP_LIBRARY} LAPACK::LAPACK Threads::Threads)

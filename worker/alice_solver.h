@@ -47,6 +47,8 @@ enum class StepStatus {
   kOptimal,     // met the optimality conditions to kStepTolerance
   kInfeasible,  // closest-to-feasible point returned (counted by the caller)
   kMaxIter,     // iteration cap hit; the best iterate is returned (counted by the caller)
+  kInvalidInput,  // a REQUIRES violation (shape, non-finite entry, eta/beta <= 0, lambda < 0):
+                  // K = K_prev when that is usable, else 0; objective = +inf. Never NaN.
 };
 
 struct AliceStepSolution {
@@ -56,6 +58,15 @@ struct AliceStepSolution {
   double objective = 0.0;       // J(K) + lambda ||B K - B K_t||
   double constraint_value = 0.0;  // ||x_hat_t(K)||_2
   int iterations = 0;
+  // The optimality certificate (tests check it; the controller may ignore it). With Y = B K,
+  // Delta = Y - B K_t and x = x_{t-1}, the solution satisfies
+  //   B' (eta Z + (eta + beta) Y S + lambda Lambda + p x') = 0,
+  //   Lambda in the subdifferential of ||.|| at Delta (Lambda = 0 when lambda = 0),
+  // with p = nu x_hat_t(K), nu >= 0, nu (||x_hat|| - radius) = 0 on a feasible step (p = 0
+  // when unconstrained), and p in range(B) on an infeasible one (the multiplier of
+  // U'x_hat = 0, U a basis of range(B)).
+  Mat norm_subgradient;       // Lambda, n x n
+  Vec constraint_multiplier;  // p, n
 };
 
 // Set up once per (B, n): factorises B; Solve() then allocates nothing on the hot path.
@@ -63,8 +74,10 @@ class AliceStepSolver {
  public:
   explicit AliceStepSolver(const Mat& B);
 
-  // REQUIRES: p's shapes match B (S, Z: n x n; K_prev: m x n; z_t, x_prev: n).
-  // `out` is reused across calls, so a trial's loop does not allocate.
+  // REQUIRES: p's shapes match B (S, Z: n x n; K_prev: m x n; z_t, x_prev: n), entries finite,
+  // eta, beta > 0, lambda >= 0 (else status kInvalidInput, never a crash).
+  // `out` is reused across calls, so a trial's loop does not allocate on the FROBENIUS path
+  // (SPECTRAL with lambda > 0 runs an interior-point method that allocates; it is not hot).
   void Solve(const AliceStepProblem& p, AliceStepSolution* out);
 
  private:

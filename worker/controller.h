@@ -14,6 +14,8 @@
 
 namespace alicebench {
 
+struct PriorData;  // worker/dean_protocol.h
+
 class Controller {
  public:
   virtual ~Controller() = default;
@@ -21,6 +23,9 @@ class Controller {
   // Starts a new trial: forget all data. `own` is the algorithm's own random stream for it.
   // A controller object is reused across the trials of a task (set up once, solve many).
   virtual void Reset(const RandomStream& own) = 0;
+  // The Dean protocol's prime rollout (SPEC section 4), after Reset and before t = 0: its data
+  // are the algorithm's to keep. Most algorithms ignore it.
+  virtual void Prime(const PriorData& /*prior*/) {}
   // The action u_t (size m) for the observed state x_t.
   virtual void Act(int64_t t, const Vec& x_t, Vec* u_t) = 0;
   // The state x_{t+1} that followed u_t.

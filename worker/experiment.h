@@ -12,19 +12,22 @@
 #include "absl/status/statusor.h"
 #include "alicebench/v1/spec.pb.h"
 #include "worker/linalg.h"
+#include "worker/rng.h"
 
 namespace alicebench {
 
 enum class Convention { kDean, kAlice };
 
+class PrimePlan;  // worker/dean_protocol.h
+
 // One A_t schedule and its comparator (the LQR gain, or the tracking oracle when A_t varies).
 class Dynamics {
  public:
   // A_t for 0 <= t < T.
-  const Mat& A(int64_t t) const { return A_by_step_[time_varying_ ? t : 0]; }
+  const Mat& A(int64_t t) const { return A_[time_varying_ ? index_[t] : 0]; }
   // The comparator's gain at step t: K* of the DARE with (A_t, B, Q, R), u = K x. Constant when
   // A is; the tracking oracle (re-solved whenever A_t changes) otherwise.
-  const Mat& ComparatorGain(int64_t t) const { return gain_by_step_[time_varying_ ? t : 0]; }
+  const Mat& ComparatorGain(int64_t t) const { return gain_[time_varying_ ? index_[t] : 0]; }
   bool time_varying() const { return time_varying_; }
   // P and K* of A_0; J* = tr(P W) (DEAN) or tr(P W)/2 (ALICE), W = diag(sigma^2). J* is NaN
   // when A_t varies: R_avg is then not defined (SPEC section 2).
@@ -35,8 +38,9 @@ class Dynamics {
  private:
   friend class Experiment;
   bool time_varying_ = false;
-  std::vector<Mat> A_by_step_;     // size 1 when constant, else T
-  std::vector<Mat> gain_by_step_;  // same indexing as A_by_step_
+  std::vector<Mat> A_;            // the distinct A_t, in order of first use
+  std::vector<Mat> gain_;         // K*(A_) for each
+  std::vector<int32_t> index_;    // step t -> index into A_ (empty when constant)
   Mat P_star_, K_star_;
   double J_star_ = 0.0;
 };
@@ -81,8 +85,16 @@ class Experiment {
   const std::vector<AlgorithmSlot>& algorithms() const { return algorithms_; }
   int FindAlgorithm(const std::string& label) const;  // -1 when absent
 
+  // The environment's draws for a trial, from its stream (kEnvironmentStream), SPEC section 1:
+  // x_0 at step 0, w_t at step t (1 <= t <= T). `x` and `w` must have size n.
+  void DrawInitialState(const RandomStream& env, Vec* x) const;
+  void DrawDisturbance(const RandomStream& env, int64_t t, Vec* w) const;
+
   // EXPLICIT disturbance: row t-1 is w_t. Empty otherwise.
   const Mat& explicit_w() const { return explicit_w_; }
+
+  // The Dean protocol's prime rollout (spec.protocol, SPEC section 4), or nullptr when none.
+  const PrimePlan* prime() const { return prime_.get(); }
 
  private:
   Experiment() = default;
@@ -98,6 +110,13 @@ class Experiment {
   std::vector<int64_t> checkpoints_;
   std::vector<AlgorithmSlot> algorithms_;
   Mat explicit_w_;
+  std::shared_ptr<const PrimePlan> prime_;
+  v1::Disturbance::Kind noise_kind_ = v1::Disturbance::GAUSSIAN;
+  double dof_ = 0.0;
+  double student_scale_ = 1.0;  // sqrt((dof-2)/dof): unit variance per coordinate
+  bool x0_random_ = false;
+  Vec x0_mean_;
+  Mat x0_factor_;  // L with L L' = P0
 };
 
 }  // namespace alicebench

@@ -26,6 +26,15 @@ inline constexpr int64_t kMaxTrialSteps = 2'000'000'000;  // trials * horizon * 
 inline constexpr int kMaxDimension = 64;                   // n and m
 inline constexpr int kMaxAlgorithms = 64;
 
+// AliceParams defaults: the paper's Section 5 settings (SPEC section 3), used where a field is
+// absent. ValidateSpec checks the effective values (e.g. alpha in (1/gamma, 1)).
+inline constexpr double kAliceDefaultAlpha = 0.9;
+inline constexpr double kAliceDefaultLambda = 0.001;
+inline constexpr double kAliceDefaultGamma = 1.2;
+inline constexpr int64_t kAliceDefaultTw = 1;
+inline constexpr int64_t kAliceDefaultTc = 1;
+inline constexpr double kAliceDefaultExploreScale = 1.0;
+
 // Parses `text`. Relative paths inside the spec (disturbance.csv_path) resolve against
 // `base_dir`; an explicit CSV sequence is loaded into disturbance.sequence and csv_path cleared,
 // so the returned spec is self-contained. Returns InvalidArgument naming the field on any error.

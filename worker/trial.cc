@@ -19,11 +19,11 @@ namespace {
 constexpr uint64_t kFnvOffset = 0xcbf29ce484222325ULL;
 constexpr uint64_t kFnvPrime = 0x100000001b3ULL;
 
+// FNV-1a over 64-bit words (one multiply per word rather than per byte: the digest covers
+// every checkpoint of every series, ~10^4 words a trial).
 void Mix(uint64_t* h, uint64_t v) {
-  for (int i = 0; i < 8; ++i) {
-    *h ^= (v >> (8 * i)) & 0xffU;
-    *h *= kFnvPrime;
-  }
+  *h ^= v;
+  *h *= kFnvPrime;
 }
 
 void MixSeries(uint64_t* h, const std::vector<double>& s) {
@@ -48,6 +48,12 @@ uint64_t ComputeDigest(const TrialResult& r) {
                       c.fallbacks, c.epochs})
       Mix(&h, static_cast<uint64_t>(v));
   }
+  // Final avalanche (the splitmix64 finaliser) so that nearby inputs give unrelated digests.
+  h ^= h >> 30;
+  h *= 0xbf58476d1ce4e5b9ULL;
+  h ^= h >> 27;
+  h *= 0x94d049bb133111ebULL;
+  h ^= h >> 31;
   return h;
 }
 

@@ -43,7 +43,7 @@ struct TrialResult {
   std::vector<double> x_norminf;            // ||x_k||_inf
   std::vector<double> u_norm2;              // ||u_{k-1}||_2
   std::vector<Counters> counters;           // cumulative, at each checkpoint
-  uint64_t digest = 0;                      // FNV-1a 64 over all of the above, bit-exact
+  uint64_t digest = 0;                      // ComputeDigest: over all of the above, bit-exact
 };
 
 // The full per-step record of one trial (alicebench run --dump-trial).
@@ -56,7 +56,8 @@ struct StepRecord {
   double comparator_cost = 0.0;  // the same for the comparator
 };
 
-// Digest over the series (bit patterns of every double, counters, outcome).
+// Digest over the series (bit patterns of every double, counters, outcome): FNV-1a over
+// 64-bit words with a splitmix64 finaliser.
 uint64_t ComputeDigest(const TrialResult& r);
 
 }  // namespace alicebench

@@ -1,0 +1,20 @@
+// alicebench: the command-line client (docs/cli.md).
+#include <CLI/CLI.hpp>
+
+#include "client/run_command.h"
+#include "client/service_commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"alicebench: Monte-Carlo benchmarks for online control of unknown linear systems"};
+  app.require_subcommand(1);
+  int exit_code = alicebench::kExitOk;
+  alicebench::RegisterRunCommand(app, &exit_code);
+  alicebench::RegisterServiceCommands(app, &exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int rc = app.exit(e);
+    return rc == 0 ? 0 : alicebench::kExitInput;
+  }
+  return exit_code;
+}

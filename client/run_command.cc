@@ -1,0 +1,135 @@
+#include "client/run_command.h"
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "client/progress.h"
+#include "client/report.h"
+#include "worker/experiment.h"
+#include "worker/runner.h"
+#include "worker/spec_io.h"
+
+namespace alicebench {
+namespace {
+
+struct RunFlags {
+  std::string spec;
+  int64_t trials = 0;   // 0: the spec's
+  int64_t horizon = 0;  // 0: the spec's
+  int threads = 0;      // 0: every core
+  std::string out;      // empty: no files
+  int64_t dump_trial = -1;
+  bool log_x = false;
+  bool quiet = false;
+};
+
+int Fail(const std::string& what) {
+  std::cerr << "alicebench run: " << what << "\n";
+  return kExitInput;
+}
+
+int Run(const RunFlags& f) {
+  const auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<v1::ExperimentSpec> spec = ParseSpecFile(f.spec);
+  if (!spec.ok()) return Fail(std::string(spec.status().message()));  // names the file
+  if (f.trials > 0) spec->set_trials(f.trials);
+  if (f.horizon > 0) spec->set_horizon(f.horizon);
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(*spec);
+  if (!exp.ok()) return Fail(f.spec + ": " + std::string(exp.status().message()));
+  const Experiment& e = **exp;
+
+  ProgressPrinter printer("trials");
+  std::mutex mu;
+  RunOptions opts;
+  opts.threads = f.threads;
+  if (!f.quiet) {
+    opts.progress = [&](const Progress& p) {
+      std::lock_guard<std::mutex> lock(mu);
+      printer.Update(p.done, p.total);
+    };
+  }
+  const std::vector<TrialResult> results = RunExperiment(e, opts);
+  if (!f.quiet) printer.Finish(static_cast<int64_t>(results.size()), static_cast<int64_t>(results.size()));
+
+  const std::vector<Metric> metrics = ReportMetrics(e);
+  absl::StatusOr<std::vector<MetricCurves>> table =
+      ComputeReportCurves(e, results, metrics, SummarySteps(e));
+  if (!table.ok()) return Fail(std::string(table.status().message()));
+  PrintSummaryTable(std::cout, e, *table);
+  std::cout.flush();
+
+  if (!f.out.empty() || f.dump_trial >= 0) {
+    const std::filesystem::path dir = f.out.empty() ? "." : f.out;
+    std::error_code ec;
+    std::filesystem::create_directories(dir, ec);
+    if (ec) return Fail("--out " + dir.string() + ": " + ec.message());
+    if (!f.out.empty()) {
+      absl::StatusOr<std::vector<MetricCurves>> curves = ComputeReportCurves(e, results, metrics);
+      if (!curves.ok()) return Fail(std::string(curves.status().message()));
+      std::ofstream csv(dir / "curves.csv");
+      if (absl::Status st = WriteCurvesCsv(csv, e, *curves); !st.ok() || !csv)
+        return Fail((dir / "curves.csv").string() + ": could not write");
+      std::ofstream json(dir / "curves.json");
+      if (absl::Status st = WriteCurvesJson(json, e, *curves); !st.ok() || !json)
+        return Fail((dir / "curves.json").string() + ": could not write");
+      FigureOptions fig;
+      fig.output = (dir / "figure.png").string();
+      fig.log_x = f.log_x;
+      if (absl::Status st = RenderFigure(e, *curves, fig); !st.ok())
+        return Fail("figure: " + std::string(st.message()));
+      std::cerr << "wrote " << (dir / "curves.csv").string() << ", "
+                << (dir / "curves.json").string() << ", " << fig.output << "\n";
+    }
+    if (f.dump_trial >= 0) {
+      if (f.dump_trial >= e.trials())
+        return Fail("--dump-trial: trial " + std::to_string(f.dump_trial) + " out of range [0, " +
+                    std::to_string(e.trials()) + ")");
+      for (int a = 0; a < static_cast<int>(e.algorithms().size()); ++a) {
+        std::vector<StepRecord> steps;
+        RunTrial(e, a, f.dump_trial, &steps);
+        const std::filesystem::path p =
+            dir / ("trial_" + std::to_string(f.dump_trial) + "_" + e.algorithms()[a].label + ".csv");
+        std::ofstream os(p);
+        WriteTrialCsv(os, steps);
+        if (!os) return Fail(p.string() + ": could not write");
+        std::cerr << "wrote " << p.string() << "\n";
+      }
+    }
+  }
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!f.quiet)
+    std::fprintf(stderr, "%zu trials x %lld steps in %.3f s\n", results.size(),
+                 static_cast<long long>(e.horizon()), secs);
+  return kExitOk;
+}
+
+}  // namespace
+
+void RegisterRunCommand(CLI::App& app, int* exit_code) {
+  auto flags = std::make_shared<RunFlags>();
+  CLI::App* run = app.add_subcommand("run", "Run an experiment on this machine and report it");
+  run->add_option("spec", flags->spec, "Experiment spec (.toml or .json)")->required();
+  run->add_option("--trials", flags->trials, "Override the number of trials")
+      ->check(CLI::PositiveNumber);
+  run->add_option("--horizon", flags->horizon, "Override the horizon T")
+      ->check(CLI::PositiveNumber);
+  run->add_option("--threads", flags->threads, "Worker threads (default: every core)")
+      ->check(CLI::NonNegativeNumber);
+  run->add_option("--out", flags->out,
+                  "Write curves.csv, curves.json and figure.png (median, quartile band) here");
+  run->add_option("--dump-trial", flags->dump_trial,
+                  "Write trial I's per-step record (t, x, u, w, cost, comparator cost) as CSV")
+      ->check(CLI::NonNegativeNumber);
+  run->add_flag("--logx", flags->log_x, "Logarithmic time axis in the figure");
+  run->add_flag("-q,--quiet", flags->quiet, "No progress on stderr");
+  run->callback([flags, exit_code] { *exit_code = Run(*flags); });
+}
+
+}  // namespace alicebench

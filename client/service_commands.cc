@@ -1,0 +1,891 @@
+#include "client/service_commands.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/time.h"
+#include "client/progress.h"
+#include "client/run_command.h"
+#include "google/protobuf/util/json_util.h"
+#include "google/protobuf/util/time_util.h"
+#include "worker/spec_io.h"
+
+namespace alicebench {
+namespace {
+
+// Every call has a deadline (docs/cli.md): long enough for GetCurves of a large job on a busy
+// server, short enough that a dead server is reported promptly.
+constexpr double kDefaultDeadlineSeconds = 30.0;
+// CreateJob is retried on UNAVAILABLE with the same request_id (AIP-155 makes that safe).
+constexpr int kCreateAttempts = 3;
+constexpr auto kCreateBackoff = std::chrono::milliseconds(500);
+
+struct Common {
+  std::string server;
+  double deadline = kDefaultDeadlineSeconds;
+};
+
+void AddCommon(CLI::App* cmd, Common* c) {
+  cmd->add_option("--server", c->server, "Server address HOST:PORT")
+      ->envname("ALICEBENCH_SERVER");
+  cmd->add_option("--deadline", c->deadline, "Deadline of each call, seconds")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+}
+
+int InputError(const std::string& cmd, const std::string& what) {
+  std::cerr << "alicebench " << cmd << ": " << what << "\n";
+  return kExitInput;
+}
+
+int RpcError(const std::string& cmd, const absl::Status& s) {
+  std::cerr << "alicebench " << cmd << ": " << DescribeRpcError(s) << "\n";
+  const std::string field = ErrorField(s);
+  if (!field.empty()) std::cerr << "  field: " << field << "\n";
+  return kExitRpc;
+}
+
+absl::StatusOr<std::unique_ptr<ServiceClient>> Connect(const Common& c) {
+  if (c.server.empty()) {
+    return absl::InvalidArgumentError("--server HOST:PORT (or ALICEBENCH_SERVER) is required");
+  }
+  return ServiceClient::Connect(c.server, absl::Seconds(c.deadline));
+}
+
+std::string Json(const google::protobuf::Message& m) {
+  std::string out;
+  google::protobuf::util::JsonPrintOptions opts;
+  opts.add_whitespace = true;
+  opts.preserve_proto_field_names = true;
+  (void)google::protobuf::util::MessageToJsonString(m, &out, opts);
+  return out;
+}
+
+bool IsTerminal(v1::Job::State s) {
+  return s == v1::Job::SUCCEEDED || s == v1::Job::FAILED || s == v1::Job::CANCELLED;
+}
+
+std::string Num(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  return absl::StrFormat("%.6g", v);
+}
+std::string Full(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  return absl::StrFormat("%.17g", v);
+}
+
+std::string Time(const google::protobuf::Timestamp& t) {
+  return google::protobuf::util::TimeUtil::ToString(t);
+}
+
+std::string Labels(const v1::Job& j) {
+  std::vector<std::string> kv;
+  for (const auto& [k, v] : j.labels()) kv.push_back(absl::StrCat(k, "=", v));
+  std::sort(kv.begin(), kv.end());
+  return absl::StrJoin(kv, ",");
+}
+
+bool ParseDoubles(const std::string& text, std::vector<double>* out) {
+  out->clear();
+  for (absl::string_view part : absl::StrSplit(text, ',', absl::SkipWhitespace())) {
+    double v;
+    if (!absl::SimpleAtod(part, &v)) return false;
+    out->push_back(v);
+  }
+  return true;
+}
+
+bool ParseSteps(const std::string& text, std::vector<int64_t>* out) {
+  out->clear();
+  for (absl::string_view part : absl::StrSplit(text, ',', absl::SkipWhitespace())) {
+    int64_t v;
+    if (!absl::SimpleAtoi(part, &v)) return false;
+    out->push_back(v);
+  }
+  return true;
+}
+
+std::string NewRequestId() {
+  std::random_device rd;
+  return absl::StrFormat("cli-%08x%08x", rd(), rd());
+}
+
+Metric MetricFromProtoLocal(v1::Metric m) {
+  switch (m) {
+    case v1::REGRET_AVG: return Metric::kRegretAvg;
+    case v1::CUM_COST: return Metric::kCumCost;
+    case v1::STATE_NORM2: return Metric::kStateNorm2;
+    case v1::STATE_NORM_INF: return Metric::kStateNormInf;
+    case v1::INPUT_NORM2: return Metric::kInputNorm2;
+    default: return Metric::kRegretPath;
+  }
+}
+
+const char* StateName(v1::Job::State s) { return v1::Job::State_Name(s).c_str(); }
+
+// ---- submit --------------------------------------------------------------------------------
+
+struct SubmitFlags {
+  Common common;
+  std::string spec;
+  bool watch = false;
+  bool quiet = false;
+  bool validate_only = false;
+  std::string request_id;
+  std::vector<std::string> labels;
+};
+
+int Submit(const SubmitFlags& f) {
+  absl::StatusOr<v1::ExperimentSpec> spec = ParseSpecFile(f.spec);
+  if (!spec.ok()) return InputError("submit", absl::StrCat(f.spec, ": ", spec.status().message()));
+  v1::CreateJobRequest req;
+  *req.mutable_spec() = std::move(*spec);
+  req.set_request_id(f.request_id.empty() ? NewRequestId() : f.request_id);
+  req.set_validate_only(f.validate_only);
+  for (const std::string& l : f.labels) {
+    const size_t eq = l.find('=');
+    if (eq == std::string::npos || eq == 0) {
+      return InputError("submit", absl::StrCat("--label \"", l, "\": expected KEY=VALUE"));
+    }
+    (*req.mutable_labels())[l.substr(0, eq)] = l.substr(eq + 1);
+  }
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("submit", std::string(client.status().message()));
+  absl::StatusOr<v1::Job> job;
+  for (int attempt = 1;; ++attempt) {
+    job = (*client)->CreateJob(req);
+    if (job.ok() || job.status().code() != absl::StatusCode::kUnavailable ||
+        attempt == kCreateAttempts) {
+      break;
+    }
+    std::this_thread::sleep_for(kCreateBackoff * attempt);
+  }
+  if (!job.ok()) return RpcError("submit", job.status());
+  if (f.validate_only) {
+    std::cerr << "valid: " << job->progress().trials_total() << " trials, spec hash "
+              << job->spec_hash() << "\n";
+    return kExitOk;
+  }
+  std::cout << job->name() << "\n";
+  std::cout.flush();
+  if (!f.watch) return kExitOk;
+  absl::StatusOr<v1::JobProgress> last = WatchWithProgress(**client, job->name(), f.quiet);
+  if (!last.ok()) return RpcError("submit", last.status());
+  std::cerr << job->name() << ": " << StateName(last->state()) << "\n";
+  return last->state() == v1::Job::SUCCEEDED ? kExitOk : kExitJobUnsuccessful;
+}
+
+// ---- jobs ----------------------------------------------------------------------------------
+
+struct JobsFlags {
+  Common common;
+  std::string job;
+  std::string state, label, page_token, output = "table";
+  int page_size = 0;
+  bool all = false;
+  bool spec = false;
+  bool quiet = false;
+  double timeout = 60;
+};
+
+void PrintJobTable(const v1::Job& j) {
+  std::cout << "name:          " << j.name() << "\n"
+            << "display_name:  " << j.display_name() << "\n"
+            << "state:         " << StateName(j.state())
+            << (j.cancel_requested() && !IsTerminal(j.state()) ? " (cancel requested)" : "")
+            << "\n"
+            << "progress:      " << j.progress().trials_done() << "/"
+            << j.progress().trials_total() << " trials";
+  if (!IsTerminal(j.state()) && j.progress().trials_per_second() > 0) {
+    std::cout << absl::StrFormat(", %.1f/s, ETA %.0f s", j.progress().trials_per_second(),
+                                 j.progress().eta_seconds());
+  }
+  std::cout << "\n";
+  for (const auto& a : j.progress().algorithms()) {
+    std::cout << "  " << a.label() << ": " << a.trials_done() << "/" << a.trials_total() << "\n";
+  }
+  std::cout << "labels:        " << Labels(j) << "\n"
+            << "spec_hash:     " << j.spec_hash() << "\n"
+            << "code_version:  " << j.code_version() << "\n"
+            << "request_id:    " << j.request_id() << "\n"
+            << "created:       " << Time(j.create_time()) << "\n"
+            << "updated:       " << Time(j.update_time()) << "\n";
+  if (j.nondeterministic()) std::cout << "nondeterministic: true (a result's digest changed)\n";
+  if (j.has_error()) std::cout << "error:         " << j.error().message() << "\n";
+}
+
+int JobsList(const JobsFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("jobs list", std::string(client.status().message()));
+  v1::ListJobsRequest req;
+  std::vector<std::string> terms;
+  if (!f.state.empty()) terms.push_back(absl::StrCat("state = ", f.state));
+  if (!f.label.empty()) {
+    const size_t eq = f.label.find('=');
+    if (eq == std::string::npos || eq == 0) {
+      return InputError("jobs list", absl::StrCat("--label \"", f.label, "\": expected KEY=VALUE"));
+    }
+    std::string value = f.label.substr(eq + 1);
+    std::string quoted;
+    for (char c : value) {
+      if (c == '"' || c == '\\') quoted.push_back('\\');
+      quoted.push_back(c);
+    }
+    terms.push_back(absl::StrCat("labels.", f.label.substr(0, eq), " = \"", quoted, "\""));
+  }
+  req.set_filter(absl::StrJoin(terms, " AND "));
+  req.set_page_size(f.page_size);
+  req.set_page_token(f.page_token);
+  v1::ListJobsResponse all;
+  for (;;) {
+    absl::StatusOr<v1::ListJobsResponse> page = (*client)->ListJobs(req);
+    if (!page.ok()) return RpcError("jobs list", page.status());
+    for (const v1::Job& j : page->jobs()) *all.add_jobs() = j;
+    all.set_next_page_token(page->next_page_token());
+    if (!f.all || page->next_page_token().empty()) break;
+    req.set_page_token(page->next_page_token());
+  }
+  if (f.output == "json") {
+    std::cout << Json(all) << "\n";
+  } else {
+    std::cout << absl::StrFormat("%-26s %-10s %15s  %-24s %s\n", "NAME", "STATE", "TRIALS",
+                                 "CREATED", "DISPLAY_NAME  LABELS");
+    for (const v1::Job& j : all.jobs()) {
+      std::cout << absl::StrFormat("%-26s %-10s %15s  %-24s %s  %s\n", j.name(),
+                                   StateName(j.state()),
+                                   absl::StrCat(j.progress().trials_done(), "/",
+                                                j.progress().trials_total()),
+                                   Time(j.create_time()), j.display_name(), Labels(j));
+    }
+  }
+  if (!all.next_page_token().empty()) {
+    std::cerr << "more jobs: --page-token " << all.next_page_token() << "\n";
+  }
+  return kExitOk;
+}
+
+int JobsGet(const JobsFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("jobs get", std::string(client.status().message()));
+  absl::StatusOr<v1::Job> job = (*client)->GetJob(f.job, f.spec ? v1::FULL : v1::BASIC);
+  if (!job.ok()) return RpcError("jobs get", job.status());
+  if (f.output == "json") {
+    std::cout << Json(*job) << "\n";
+  } else {
+    PrintJobTable(*job);
+  }
+  return kExitOk;
+}
+
+int JobsCancel(const JobsFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("jobs cancel", std::string(client.status().message()));
+  absl::StatusOr<v1::Job> job = (*client)->CancelJob(f.job);
+  if (!job.ok()) return RpcError("jobs cancel", job.status());
+  std::cout << job->name() << " " << StateName(job->state())
+            << (job->cancel_requested() && !IsTerminal(job->state()) ? " (cancel requested)" : "")
+            << " " << job->progress().trials_done() << "/" << job->progress().trials_total()
+            << "\n";
+  return kExitOk;
+}
+
+int JobsWait(const JobsFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("jobs wait", std::string(client.status().message()));
+  absl::StatusOr<v1::Job> job = (*client)->WaitJob(f.job, absl::Seconds(f.timeout));
+  if (!job.ok()) return RpcError("jobs wait", job.status());
+  std::cout << job->name() << " " << StateName(job->state()) << " "
+            << job->progress().trials_done() << "/" << job->progress().trials_total() << "\n";
+  if (!IsTerminal(job->state())) return kExitOk;
+  return job->state() == v1::Job::SUCCEEDED ? kExitOk : kExitJobUnsuccessful;
+}
+
+int JobsWatch(const JobsFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("jobs watch", std::string(client.status().message()));
+  absl::StatusOr<v1::JobProgress> last = WatchWithProgress(**client, f.job, f.quiet);
+  if (!last.ok()) return RpcError("jobs watch", last.status());
+  std::cout << last->job() << " " << StateName(last->state()) << " " << last->trials_done()
+            << "/" << last->trials_total() << "\n";
+  return last->state() == v1::Job::SUCCEEDED ? kExitOk : kExitJobUnsuccessful;
+}
+
+// ---- curves --------------------------------------------------------------------------------
+
+struct CurvesFlags {
+  Common common;
+  std::string job;
+  std::string metric = "regret_path";
+  std::string quantiles = "0.25,0.5,0.75";
+  std::string at;
+  std::string algorithms;
+  std::string output = "table";
+  double ci_level = 0.95;
+};
+
+void PrintCurvesTable(std::ostream& os, const Experiment& e, const MetricCurves& mc) {
+  os << "metric " << MetricName(mc.request.metric) << ", " << ConventionName(e.convention())
+     << " cost (" << ConventionFormula(e.convention()) << "), median CI "
+     << Num(100 * mc.request.ci_level) << "%\n";
+  for (const AlgorithmCurve& c : mc.curves) {
+    os << "\n" << c.label << ": " << c.trials << " trials (ok " << c.outcomes.ok << ", diverged "
+       << c.outcomes.diverged << ", failed " << c.outcomes.algorithm_failed << "); given "
+       << ContractSummary(c.contract) << "\n";
+    os << absl::StrFormat("%10s", "step");
+    for (double q : mc.request.quantiles) {
+      os << absl::StrFormat(" %14s", q == 0.5 ? std::string("median") : absl::StrCat("q", Num(q)));
+    }
+    os << absl::StrFormat(" %14s %14s\n", "median_lo", "median_hi");
+    for (size_t s = 0; s < c.steps.size(); ++s) {
+      os << absl::StrFormat("%10d", c.steps[s]);
+      for (size_t q = 0; q < c.quantiles.size(); ++q) {
+        os << absl::StrFormat(" %14s", Num(c.quantiles[q][s]));
+      }
+      os << absl::StrFormat(" %14s %14s\n", Num(c.median_lo[s]), Num(c.median_hi[s]));
+    }
+  }
+}
+
+int Curves(const CurvesFlags& f) {
+  Metric metric;
+  if (!ParseMetric(f.metric, &metric)) {
+    return InputError("curves", absl::StrCat("--metric \"", f.metric,
+                                             "\": one of regret_path, regret_avg, cum_cost, "
+                                             "state_norm2, state_norminf, input_norm2"));
+  }
+  std::vector<double> quantiles;
+  if (!ParseDoubles(f.quantiles, &quantiles) || quantiles.empty()) {
+    return InputError("curves", "--quantiles: a comma-separated list of numbers in [0, 1]");
+  }
+  std::vector<int64_t> at;
+  if (!ParseSteps(f.at, &at)) return InputError("curves", "--at: a comma-separated list of steps");
+  if (f.output != "table" && f.output != "csv" && f.output != "json") {
+    return InputError("curves", "-o: table, csv or json");
+  }
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("curves", std::string(client.status().message()));
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = FetchExperiment(**client, f.job, "");
+  if (!e.ok()) return RpcError("curves", e.status());
+  // A table of every checkpoint would be thousands of rows: a few summary steps by default.
+  if (at.empty() && f.output == "table") at = SummarySteps(**e);
+  v1::GetCurvesRequest req;
+  req.set_job(f.job);
+  req.set_metric(MetricProto(metric));
+  for (double q : quantiles) req.add_quantiles(q);
+  for (int64_t k : at) req.add_at(k);
+  req.set_ci_level(f.ci_level);
+  for (absl::string_view a : absl::StrSplit(f.algorithms, ',', absl::SkipWhitespace())) {
+    req.add_algorithms(std::string(a));
+  }
+  absl::StatusOr<v1::GetCurvesResponse> resp = (*client)->GetCurves(req);
+  if (!resp.ok()) return RpcError("curves", resp.status());
+  MetricCurves mc;
+  mc.request.metric = metric;
+  mc.request.quantiles = quantiles;
+  mc.request.at = at;
+  mc.request.ci_level = resp->ci_level();
+  for (const v1::AlgorithmCurve& c : resp->curves()) {
+    AlgorithmCurve out;
+    out.label = c.label();
+    out.contract = c.contract();
+    out.trials = c.trials();
+    out.outcomes.ok = c.outcomes().ok();
+    out.outcomes.diverged = c.outcomes().diverged();
+    out.outcomes.algorithm_failed = c.outcomes().algorithm_failed();
+    out.steps.assign(c.steps().begin(), c.steps().end());
+    for (const v1::QuantileSeries& q : c.quantiles()) {
+      out.quantiles.emplace_back(q.values().begin(), q.values().end());
+    }
+    out.median_lo.assign(c.median_lo().begin(), c.median_lo().end());
+    out.median_hi.assign(c.median_hi().begin(), c.median_hi().end());
+    mc.curves.push_back(std::move(out));
+  }
+  if (resp->job_state() != v1::Job::SUCCEEDED) {
+    std::cerr << "note: " << resp->job() << " is " << StateName(resp->job_state())
+              << ": the curves cover the trials stored so far\n";
+  }
+  if (f.output == "csv") {
+    if (absl::Status s = WriteCurvesCsv(std::cout, **e, {mc}); !s.ok()) {
+      return InputError("curves", std::string(s.message()));
+    }
+  } else if (f.output == "json") {
+    if (absl::Status s = WriteCurvesJson(std::cout, **e, {mc}); !s.ok()) {
+      return InputError("curves", std::string(s.message()));
+    }
+  } else {
+    PrintCurvesTable(std::cout, **e, mc);
+  }
+  return kExitOk;
+}
+
+// ---- compare -------------------------------------------------------------------------------
+
+struct CompareFlags {
+  Common common;
+  std::string job, a, b;
+  std::string metric = "regret_path";
+  int64_t at = 0;
+  double ci_level = 0.95;
+  int resamples = 2000;
+  uint64_t seed = 1;
+  std::string output = "table";
+};
+
+int CompareCmd(const CompareFlags& f) {
+  Metric metric;
+  if (!ParseMetric(f.metric, &metric)) {
+    return InputError("compare", absl::StrCat("--metric \"", f.metric, "\": unknown metric"));
+  }
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("compare", std::string(client.status().message()));
+  v1::CompareRequest req;
+  req.set_job(f.job);
+  req.set_algorithm_a(f.a);
+  req.set_algorithm_b(f.b);
+  req.set_metric(MetricProto(metric));
+  req.set_at(f.at);
+  req.set_ci_level(f.ci_level);
+  req.set_resamples(f.resamples);
+  req.set_bootstrap_seed(f.seed);
+  absl::StatusOr<v1::CompareResponse> r = (*client)->Compare(req);
+  if (!r.ok()) return RpcError("compare", r.status());
+  if (f.output == "json") {
+    std::cout << Json(*r) << "\n";
+    return kExitOk;
+  }
+  std::cout << r->job() << ": " << r->algorithm_a() << " vs " << r->algorithm_b() << ", "
+            << MetricName(metric) << " at k = " << r->at() << ", paired over " << r->pairs()
+            << " common trials\n"
+            << absl::StrFormat("  median %-20s %s\n", r->algorithm_a(), Num(r->median_a()))
+            << absl::StrFormat("  median %-20s %s\n", r->algorithm_b(), Num(r->median_b()))
+            << absl::StrFormat(
+                   "  median difference (a - b)   %s  [%s%% bootstrap CI %s, %s; %d resamples, "
+                   "seed %d]\n",
+                   Num(r->median_difference()), Num(100 * r->ci_level()), Num(r->ci_lo()),
+                   Num(r->ci_hi()), r->resamples(), r->bootstrap_seed())
+            << absl::StrFormat("  Wilcoxon signed-rank        W = %s, p = %s (%d non-zero pairs)\n",
+                               Num(r->wilcoxon_statistic()), Num(r->p_value()),
+                               r->nonzero_pairs())
+            << absl::StrFormat("  %s lower in %d pairs, %s lower in %d\n", r->algorithm_a(),
+                               r->a_lower(), r->algorithm_b(), r->b_lower());
+  return kExitOk;
+}
+
+// ---- trials --------------------------------------------------------------------------------
+
+struct TrialsFlags {
+  Common common;
+  std::string job, algorithm, output = "table";
+  int page_size = 0;
+  int64_t limit = 0;
+};
+
+int Trials(const TrialsFlags& f) {
+  if (f.output != "table" && f.output != "csv" && f.output != "json") {
+    return InputError("trials", "-o: table, csv or json");
+  }
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("trials", std::string(client.status().message()));
+  v1::ListTrialsRequest req;
+  req.set_job(f.job);
+  req.set_algorithm(f.algorithm);
+  req.set_page_size(f.page_size);
+  v1::ListTrialsResponse all;
+  for (;;) {
+    absl::StatusOr<v1::ListTrialsResponse> page = (*client)->ListTrials(req);
+    if (!page.ok()) return RpcError("trials", page.status());
+    for (const v1::TrialSummary& t : page->trials()) {
+      if (f.limit > 0 && all.trials_size() >= f.limit) break;
+      *all.add_trials() = t;
+    }
+    if (page->next_page_token().empty() || (f.limit > 0 && all.trials_size() >= f.limit)) break;
+    req.set_page_token(page->next_page_token());
+  }
+  if (f.output == "json") {
+    std::cout << Json(all) << "\n";
+    return kExitOk;
+  }
+  const bool csv = f.output == "csv";
+  if (csv) {
+    std::cout << "algorithm,trial,job_seed,outcome,failure_step,final_cum_cost,"
+                 "final_regret_path,final_regret_avg,final_x_norm2,digest\n";
+  } else {
+    std::cout << absl::StrFormat("%-16s %7s %-16s %8s %14s %14s %14s %12s %s\n", "ALGORITHM",
+                                 "TRIAL", "OUTCOME", "FAIL_AT", "CUM_COST", "REGRET_PATH",
+                                 "REGRET_AVG", "X_NORM2", "DIGEST");
+  }
+  for (const v1::TrialSummary& t : all.trials()) {
+    const std::string outcome = v1::Outcome_Name(t.outcome());
+    if (csv) {
+      std::cout << t.algorithm() << "," << t.trial() << "," << t.job_seed() << "," << outcome
+                << "," << t.failure_step() << "," << Full(t.final_cum_cost()) << ","
+                << Full(t.final_regret_path()) << "," << Full(t.final_regret_avg()) << ","
+                << Full(t.final_x_norm2()) << "," << t.digest() << "\n";
+    } else {
+      std::cout << absl::StrFormat(
+          "%-16s %7d %-16s %8s %14s %14s %14s %12s %s\n", t.algorithm(), t.trial(), outcome,
+          t.failure_step() < 0 ? std::string("-") : absl::StrCat(t.failure_step()),
+          Num(t.final_cum_cost()), Num(t.final_regret_path()), Num(t.final_regret_avg()),
+          Num(t.final_x_norm2()), t.digest());
+    }
+  }
+  return kExitOk;
+}
+
+// ---- plot ----------------------------------------------------------------------------------
+
+struct PlotFlags {
+  Common common;
+  std::string job, output;
+  std::string metric = "regret_path";
+  std::string band = "0.25,0.75";
+  bool log_x = false, log_y = false;
+  std::string gnuplot = "gnuplot";
+};
+
+std::string ShellQuote(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) {
+    if (c == '\'') {
+      out += "'\\''";
+    } else {
+      out.push_back(c);
+    }
+  }
+  return out + "'";
+}
+
+int Plot(const PlotFlags& f) {
+  Metric metric;
+  if (!ParseMetric(f.metric, &metric)) {
+    return InputError("plot", absl::StrCat("--metric \"", f.metric, "\": unknown metric"));
+  }
+  std::vector<double> band;
+  if (!ParseDoubles(f.band, &band) || band.size() != 2 || !(band[0] >= 0 && band[0] < 0.5) ||
+      !(band[1] > 0.5 && band[1] <= 1)) {
+    return InputError("plot", "--band LO,HI: two quantiles, LO < 0.5 < HI");
+  }
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("plot", std::string(client.status().message()));
+  const std::string job_name = absl::StartsWith(f.job, "jobs/") ? f.job : "jobs/" + f.job;
+  absl::StatusOr<std::shared_ptr<const Experiment>> e =
+      FetchExperiment(**client, f.job, absl::StrCat(" (", job_name, ")"));
+  if (!e.ok()) return RpcError("plot", e.status());
+  std::vector<Metric> metrics = {metric};
+  if (metric != Metric::kStateNorm2) metrics.push_back(Metric::kStateNorm2);
+  absl::StatusOr<std::vector<MetricCurves>> curves =
+      FetchCurves(**client, f.job, metrics, {band[0], 0.5, band[1]}, {}, 0.95);
+  if (!curves.ok()) return RpcError("plot", curves.status());
+  FigureOptions opts;
+  opts.output = f.output;
+  opts.regret = metric;
+  opts.log_x = f.log_x;
+  opts.gnuplot = f.gnuplot;
+  if (absl::Status s = RenderFigure(**e, *curves, opts); !s.ok()) {
+    return InputError("plot", std::string(s.message()));
+  }
+  if (f.log_y) {
+    // report.h's FigureOptions has no log-y switch: add it to the script RenderFigure wrote
+    // (next to the figure) and run gnuplot once more.
+    std::filesystem::path stem(f.output);
+    stem.replace_extension();
+    const std::string script = stem.string() + ".gp";
+    std::ifstream in(script);
+    std::stringstream text;
+    text << in.rdbuf();
+    std::string gp = text.str();
+    const std::string anchor = "set xlabel 'step k'\n";
+    const size_t pos = gp.find(anchor);
+    if (pos == std::string::npos) return InputError("plot", "--logy: unexpected figure script");
+    gp.insert(pos + anchor.size(), "set logscale y\n");
+    std::ofstream(script) << gp;
+    const std::string cmd = absl::StrCat(ShellQuote(f.gnuplot), " ", ShellQuote(script),
+                                         " 2>", ShellQuote(stem.string() + ".gnuplot.log"));
+    if (std::system(cmd.c_str()) != 0) {
+      return InputError("plot", absl::StrCat("gnuplot failed on ", script, " (see ",
+                                             stem.string(), ".gnuplot.log)"));
+    }
+  }
+  std::cerr << "wrote " << f.output << "\n";
+  return kExitOk;
+}
+
+// ---- admin ---------------------------------------------------------------------------------
+
+struct AdminFlags {
+  Common common;
+  std::string destination;
+};
+
+int AdminBackup(const AdminFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("admin backup", std::string(client.status().message()));
+  // The path is on the server's host; relative paths mean the client's directory, which is the
+  // same host in the usual loopback setup.
+  const std::string dest = std::filesystem::absolute(f.destination).string();
+  absl::StatusOr<v1::BackupResponse> r = (*client)->Backup(dest);
+  if (!r.ok()) return RpcError("admin backup", r.status());
+  std::cout << r->destination() << " " << r->bytes() << " bytes\n";
+  return kExitOk;
+}
+
+int AdminCheck(const AdminFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("admin check", std::string(client.status().message()));
+  absl::StatusOr<v1::CheckResponse> r = (*client)->Check();
+  if (!r.ok()) return RpcError("admin check", r.status());
+  if (r->ok()) {
+    std::cout << "ok (" << r->database_bytes() << " bytes)\n";
+    return kExitOk;
+  }
+  for (const std::string& p : r->problems()) std::cout << p << "\n";
+  return kExitJobUnsuccessful;
+}
+
+}  // namespace
+
+v1::Metric MetricProto(Metric m) {
+  switch (m) {
+    case Metric::kRegretPath: return v1::REGRET_PATH;
+    case Metric::kRegretAvg: return v1::REGRET_AVG;
+    case Metric::kCumCost: return v1::CUM_COST;
+    case Metric::kStateNorm2: return v1::STATE_NORM2;
+    case Metric::kStateNormInf: return v1::STATE_NORM_INF;
+    case Metric::kInputNorm2: return v1::INPUT_NORM2;
+  }
+  return v1::REGRET_PATH;
+}
+
+absl::StatusOr<std::shared_ptr<const Experiment>> FetchExperiment(ServiceClient& client,
+                                                                  const std::string& job,
+                                                                  const std::string& title_suffix) {
+  absl::StatusOr<v1::Job> j = client.GetJob(job, v1::FULL);
+  if (!j.ok()) return j.status();
+  v1::ExperimentSpec spec = j->spec();
+  spec.set_name(absl::StrCat(spec.name(), title_suffix));
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(spec);
+  if (!e.ok()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        j->name(), ": this client cannot rebuild the job's experiment (", e.status().message(),
+        "); is it older than the server (", j->code_version(), ")?"));
+  }
+  return e;
+}
+
+absl::StatusOr<std::vector<MetricCurves>> FetchCurves(ServiceClient& client,
+                                                      const std::string& job,
+                                                      const std::vector<Metric>& metrics,
+                                                      const std::vector<double>& quantiles,
+                                                      const std::vector<int64_t>& at,
+                                                      double ci_level) {
+  std::vector<MetricCurves> out;
+  for (Metric metric : metrics) {
+    v1::GetCurvesRequest req;
+    req.set_job(job);
+    req.set_metric(MetricProto(metric));
+    for (double q : quantiles) req.add_quantiles(q);
+    for (int64_t k : at) req.add_at(k);
+    req.set_ci_level(ci_level);
+    absl::StatusOr<v1::GetCurvesResponse> resp = client.GetCurves(req);
+    if (!resp.ok()) return resp.status();
+    MetricCurves mc;
+    mc.request.metric = MetricFromProtoLocal(resp->metric());
+    mc.request.quantiles = quantiles;
+    mc.request.at = at;
+    mc.request.ci_level = resp->ci_level();
+    for (const v1::AlgorithmCurve& c : resp->curves()) {
+      AlgorithmCurve a;
+      a.label = c.label();
+      a.contract = c.contract();
+      a.trials = c.trials();
+      a.outcomes.ok = c.outcomes().ok();
+      a.outcomes.diverged = c.outcomes().diverged();
+      a.outcomes.algorithm_failed = c.outcomes().algorithm_failed();
+      a.steps.assign(c.steps().begin(), c.steps().end());
+      for (const v1::QuantileSeries& q : c.quantiles()) {
+        a.quantiles.emplace_back(q.values().begin(), q.values().end());
+      }
+      a.median_lo.assign(c.median_lo().begin(), c.median_lo().end());
+      a.median_hi.assign(c.median_hi().begin(), c.median_hi().end());
+      mc.curves.push_back(std::move(a));
+    }
+    out.push_back(std::move(mc));
+  }
+  return out;
+}
+
+absl::StatusOr<v1::JobProgress> WatchWithProgress(ServiceClient& client, const std::string& job,
+                                                  bool quiet) {
+  ProgressPrinter printer("trials");
+  absl::StatusOr<v1::JobProgress> last =
+      client.WatchJob(job, [&](const v1::JobProgress& p) {
+        if (!quiet) printer.Update(p.trials_done(), p.trials_total());
+      });
+  if (last.ok() && !quiet) printer.Finish(last->trials_done(), last->trials_total());
+  return last;
+}
+
+void RegisterServiceCommands(CLI::App& app, int* exit_code) {
+  {
+    auto f = std::make_shared<SubmitFlags>();
+    CLI::App* cmd = app.add_subcommand("submit", "Submit an experiment to a server");
+    cmd->add_option("spec", f->spec, "Experiment spec (.toml or .json)")->required();
+    cmd->add_flag("--watch", f->watch, "Watch the job to its end (progress on stderr)");
+    cmd->add_flag("-q,--quiet", f->quiet, "No progress on stderr");
+    cmd->add_option("--request-id", f->request_id,
+                    "Idempotency key: a retry with the same id returns the same job "
+                    "(default: a fresh one per invocation)");
+    cmd->add_option("--label", f->labels, "KEY=VALUE (repeatable)");
+    cmd->add_flag("--validate-only", f->validate_only, "Validate on the server, store nothing");
+    AddCommon(cmd, &f->common);
+    cmd->callback([f, exit_code] { *exit_code = Submit(*f); });
+  }
+  {
+    CLI::App* jobs = app.add_subcommand("jobs", "List, inspect, wait for, watch or cancel jobs");
+    jobs->require_subcommand(1);
+    {
+      auto f = std::make_shared<JobsFlags>();
+      CLI::App* cmd = jobs->add_subcommand("list", "Jobs, newest first");
+      cmd->add_option("--state", f->state, "QUEUED, RUNNING, SUCCEEDED, FAILED or CANCELLED");
+      cmd->add_option("--label", f->label, "KEY=VALUE");
+      cmd->add_option("--page-size", f->page_size, "Jobs per page")->check(CLI::NonNegativeNumber);
+      cmd->add_option("--page-token", f->page_token, "From a previous page");
+      cmd->add_flag("--all", f->all, "Follow every page");
+      cmd->add_option("-o,--output", f->output, "table or json")->check(CLI::IsMember({"table", "json"}));
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = JobsList(*f); });
+    }
+    {
+      auto f = std::make_shared<JobsFlags>();
+      CLI::App* cmd = jobs->add_subcommand("get", "One job");
+      cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+      cmd->add_flag("--spec", f->spec, "Include the stored spec (with -o json)");
+      cmd->add_option("-o,--output", f->output, "table or json")->check(CLI::IsMember({"table", "json"}));
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = JobsGet(*f); });
+    }
+    {
+      auto f = std::make_shared<JobsFlags>();
+      CLI::App* cmd = jobs->add_subcommand("cancel", "Cancel a job (best effort, idempotent)");
+      cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = JobsCancel(*f); });
+    }
+    {
+      auto f = std::make_shared<JobsFlags>();
+      CLI::App* cmd = jobs->add_subcommand("wait", "Wait for a job to end (bounded)");
+      cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+      cmd->add_option("--timeout", f->timeout, "Seconds (the server caps it)")
+          ->check(CLI::PositiveNumber)
+          ->capture_default_str();
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = JobsWait(*f); });
+    }
+    {
+      auto f = std::make_shared<JobsFlags>();
+      CLI::App* cmd = jobs->add_subcommand("watch", "Follow a job's progress to its end");
+      cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+      cmd->add_flag("-q,--quiet", f->quiet, "No progress on stderr");
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = JobsWatch(*f); });
+    }
+  }
+  {
+    auto f = std::make_shared<CurvesFlags>();
+    CLI::App* cmd = app.add_subcommand("curves", "Quantile curves of a job's metric");
+    cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+    cmd->add_option("--metric", f->metric,
+                    "regret_path, regret_avg, cum_cost, state_norm2, state_norminf, input_norm2")
+        ->capture_default_str();
+    cmd->add_option("--quantiles", f->quantiles, "Comma-separated, in [0, 1]")->capture_default_str();
+    cmd->add_option("--at", f->at, "Comma-separated checkpoint steps (default: a few for a "
+                                   "table, every checkpoint for csv/json)");
+    cmd->add_option("--algorithms", f->algorithms, "Comma-separated labels (default: all)");
+    cmd->add_option("--ci-level", f->ci_level, "Of the median's CI")->capture_default_str();
+    cmd->add_option("-o,--output", f->output, "table, csv or json")
+        ->check(CLI::IsMember({"table", "csv", "json"}))
+        ->capture_default_str();
+    AddCommon(cmd, &f->common);
+    cmd->callback([f, exit_code] { *exit_code = Curves(*f); });
+  }
+  {
+    auto f = std::make_shared<CompareFlags>();
+    CLI::App* cmd = app.add_subcommand(
+        "compare", "Paired comparison of two algorithms of a job (Wilcoxon, bootstrap CI)");
+    cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+    cmd->add_option("alg_a", f->a, "Algorithm label")->required();
+    cmd->add_option("alg_b", f->b, "Algorithm label")->required();
+    cmd->add_option("--metric", f->metric, "As for curves")->capture_default_str();
+    cmd->add_option("--at", f->at, "Checkpoint step (default: the horizon)");
+    cmd->add_option("--ci-level", f->ci_level, "Bootstrap CI level")->capture_default_str();
+    cmd->add_option("--resamples", f->resamples, "Bootstrap resamples")->capture_default_str();
+    cmd->add_option("--seed", f->seed, "Bootstrap seed")->capture_default_str();
+    cmd->add_option("-o,--output", f->output, "table or json")->check(CLI::IsMember({"table", "json"}));
+    AddCommon(cmd, &f->common);
+    cmd->callback([f, exit_code] { *exit_code = CompareCmd(*f); });
+  }
+  {
+    auto f = std::make_shared<TrialsFlags>();
+    CLI::App* cmd = app.add_subcommand("trials", "Per-trial outcomes, final values and digests");
+    cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+    cmd->add_option("--algorithm", f->algorithm, "One algorithm's trials only");
+    cmd->add_option("--page-size", f->page_size, "Trials per call")->check(CLI::NonNegativeNumber);
+    cmd->add_option("--limit", f->limit, "At most this many rows")->check(CLI::NonNegativeNumber);
+    cmd->add_option("-o,--output", f->output, "table, csv or json")
+        ->check(CLI::IsMember({"table", "csv", "json"}));
+    AddCommon(cmd, &f->common);
+    cmd->callback([f, exit_code] { *exit_code = Trials(*f); });
+  }
+  {
+    auto f = std::make_shared<PlotFlags>();
+    CLI::App* cmd = app.add_subcommand(
+        "plot", "Median curves with quantile bands (gnuplot), one colour per algorithm");
+    cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+    cmd->add_option("-o,--output", f->output, "FIG.svg or FIG.png")->required();
+    cmd->add_option("--metric", f->metric, "Left panel (the right one is state_norm2)")
+        ->capture_default_str();
+    cmd->add_option("--band", f->band, "LO,HI quantiles of the band")->capture_default_str();
+    cmd->add_flag("--logx", f->log_x, "Logarithmic step axis");
+    cmd->add_flag("--logy", f->log_y, "Logarithmic value axis");
+    cmd->add_option("--gnuplot", f->gnuplot, "The gnuplot program")->capture_default_str();
+    AddCommon(cmd, &f->common);
+    cmd->callback([f, exit_code] { *exit_code = Plot(*f); });
+  }
+  {
+    CLI::App* admin = app.add_subcommand("admin", "Database maintenance on the server");
+    admin->require_subcommand(1);
+    {
+      auto f = std::make_shared<AdminFlags>();
+      CLI::App* cmd = admin->add_subcommand("backup", "Online backup of the database");
+      cmd->add_option("destination", f->destination, "New file on the server's host")->required();
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = AdminBackup(*f); });
+    }
+    {
+      auto f = std::make_shared<AdminFlags>();
+      CLI::App* cmd = admin->add_subcommand("check", "PRAGMA integrity_check");
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = AdminCheck(*f); });
+    }
+  }
+}
+
+}  // namespace alicebench

@@ -1,0 +1,52 @@
+// The service commands of the `alicebench` CLI (docs/cli.md): submit, jobs list|get|wait|
+// cancel|watch, curves, compare, trials, plot, admin backup|check. Each talks to a server
+// (--server HOST:PORT, or $ALICEBENCH_SERVER) with a deadline on every call (--deadline).
+// Data goes to stdout, progress and logs to stderr. Exit codes: kExitOk, kExitInput (bad
+// flags or a local file), kExitRpc (an RPC failed: its code and reason are printed), and
+// kExitJobUnsuccessful (a watched job ended FAILED or CANCELLED; `admin check` found damage).
+#ifndef ALICEBENCH_CLIENT_SERVICE_COMMANDS_H_
+#define ALICEBENCH_CLIENT_SERVICE_COMMANDS_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "absl/status/statusor.h"
+#include "alicebench/v1/service.pb.h"
+#include "client/report.h"
+#include "client/service_client.h"
+#include "worker/experiment.h"
+
+namespace alicebench {
+
+inline constexpr int kExitJobUnsuccessful = 3;
+
+// Adds every service subcommand to `app`; each callback stores its exit code in *exit_code.
+void RegisterServiceCommands(CLI::App& app, int* exit_code);
+
+// Shared with `alicebench run` (which goes through the same API).
+
+// The job's experiment, rebuilt on the client from the stored spec (GetJob FULL), so the
+// report writers (client/report.h) label the server's curves exactly as the local runner does.
+// `title_suffix` is appended to the spec's name (figure titles name the job).
+absl::StatusOr<std::shared_ptr<const Experiment>> FetchExperiment(ServiceClient& client,
+                                                                  const std::string& job,
+                                                                  const std::string& title_suffix);
+// GetCurves for each metric, as report.h's MetricCurves.
+absl::StatusOr<std::vector<MetricCurves>> FetchCurves(ServiceClient& client,
+                                                      const std::string& job,
+                                                      const std::vector<Metric>& metrics,
+                                                      const std::vector<double>& quantiles,
+                                                      const std::vector<int64_t>& at,
+                                                      double ci_level);
+// Watches to the end with a progress bar (a terminal) or plain lines (otherwise) on stderr.
+absl::StatusOr<v1::JobProgress> WatchWithProgress(ServiceClient& client, const std::string& job,
+                                                  bool quiet);
+
+v1::Metric MetricProto(Metric m);
+
+}  // namespace alicebench
+
+#endif  // ALICEBENCH_CLIENT_SERVICE_COMMANDS_H_

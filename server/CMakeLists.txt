@@ -1,0 +1,42 @@
+# alicebench_service: the service library (store, job manager, gRPC service); the
+# alicebench-server binary links it. One source per line (several people edit this list).
+find_package(SQLite3 REQUIRED)
+find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
+
+add_library(alicebench_service STATIC
+  store.cc
+  trial_codec.cc
+  config.cc
+  errors.cc
+  job_filter.cc
+  job_manager.cc
+  results.cc
+  server.cc
+  task_queue.cc
+)
+target_include_directories(alicebench_service PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(alicebench_service
+  PUBLIC alicebench_engine absl::status absl::statusor absl::strings
+  PRIVATE SQLite::SQLite3)
+# The service half (job manager, gRPC, config): gRPC, reflection, TOML.
+target_link_libraries(alicebench_service
+  PUBLIC alicebench_proto_grpc gRPC::grpc++ absl::time TBB::tbb
+  PRIVATE gRPC::grpc++_reflection tomlplusplus::tomlplusplus absl::str_format)
+# The code version stored with every job: the project version and, when built from a git
+# checkout, the commit (read at configure time; re-run cmake to refresh it).
+execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD
+                OUTPUT_VARIABLE _ab_git_rev OUTPUT_STRIP_TRAILING_WHITESPACE
+                ERROR_QUIET RESULT_VARIABLE _ab_git_rc)
+if(_ab_git_rc EQUAL 0 AND _ab_git_rev)
+  set(ALICEBENCH_CODE_VERSION "${PROJECT_VERSION}+g${_ab_git_rev}")
+else()
+  set(ALICEBENCH_CODE_VERSION "${PROJECT_VERSION}")
+endif()
+set_source_files_properties(job_manager.cc PROPERTIES
+  COMPILE_DEFINITIONS ALICEBENCH_CODE_VERSION="${ALICEBENCH_CODE_VERSION}")
+
+add_executable(alicebench-server main.cc)
+target_link_libraries(alicebench-server PRIVATE alicebench_service CLI11::CLI11)
+target_compile_options(alicebench-server PRIVATE ${ALICEBENCH_WARNINGS})
+target_compile_options(alicebench_service PRIVATE ${ALICEBENCH_WARNINGS})
+set_target_properties(alicebench_service PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -1,0 +1,161 @@
+#include "server/config.h"
+
+#include <algorithm>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "toml++/toml.h"
+
+namespace alicebench {
+namespace {
+
+// Upper bounds that keep a typo in a config file from asking for something absurd.
+constexpr int kMaxThreads = 1024;
+constexpr int64_t kMaxBlockSize = 1'000'000;
+constexpr int kMaxReadConnections = 64;
+
+using Setter = std::function<absl::Status(const toml::node&, const std::string&, ServerConfig*)>;
+
+Setter IntSetter(int64_t ServerConfig::*field) {
+  return [field](const toml::node& n, const std::string& key, ServerConfig* c) {
+    const auto* v = n.as_integer();
+    if (v == nullptr) return absl::InvalidArgumentError(absl::StrCat(key, ": expected an integer"));
+    c->*field = v->get();
+    return absl::OkStatus();
+  };
+}
+Setter IntSetter(int ServerConfig::*field) {
+  return [field](const toml::node& n, const std::string& key, ServerConfig* c) {
+    const auto* v = n.as_integer();
+    if (v == nullptr) return absl::InvalidArgumentError(absl::StrCat(key, ": expected an integer"));
+    if (v->get() < -kMaxThreads * 1024 || v->get() > kMaxThreads * 1024) {
+      return absl::InvalidArgumentError(absl::StrCat(key, ": out of range"));
+    }
+    c->*field = static_cast<int>(v->get());
+    return absl::OkStatus();
+  };
+}
+Setter StringSetter(std::string ServerConfig::*field) {
+  return [field](const toml::node& n, const std::string& key, ServerConfig* c) {
+    const auto* v = n.as_string();
+    if (v == nullptr) return absl::InvalidArgumentError(absl::StrCat(key, ": expected a string"));
+    c->*field = v->get();
+    return absl::OkStatus();
+  };
+}
+Setter BoolSetter(bool ServerConfig::*field) {
+  return [field](const toml::node& n, const std::string& key, ServerConfig* c) {
+    const auto* v = n.as_boolean();
+    if (v == nullptr) return absl::InvalidArgumentError(absl::StrCat(key, ": expected true or false"));
+    c->*field = v->get();
+    return absl::OkStatus();
+  };
+}
+
+const std::map<std::string, std::map<std::string, Setter>>& Keys() {
+  static const auto* keys = new std::map<std::string, std::map<std::string, Setter>>{
+      {"server",
+       {{"listen", StringSetter(&ServerConfig::listen)},
+        {"db", StringSetter(&ServerConfig::db)},
+        {"threads", IntSetter(&ServerConfig::threads)},
+        {"block_size", IntSetter(&ServerConfig::block_size)},
+        {"shutdown_grace_ms", IntSetter(&ServerConfig::shutdown_grace_ms)}}},
+      {"limits",
+       {{"max_trial_steps_per_job", IntSetter(&ServerConfig::max_trial_steps_per_job)},
+        {"max_queued_jobs", IntSetter(&ServerConfig::max_queued_jobs)},
+        {"max_wait_ms", IntSetter(&ServerConfig::max_wait_ms)},
+        {"watch_interval_ms", IntSetter(&ServerConfig::watch_interval_ms)}}},
+      {"store",
+       {{"read_connections", IntSetter(&ServerConfig::read_connections)},
+        {"sync_results", BoolSetter(&ServerConfig::sync_results)}}},
+  };
+  return *keys;
+}
+
+}  // namespace
+
+int ServerConfig::EffectiveThreads() const {
+  if (threads > 0) return threads;
+  const int hw = static_cast<int>(std::thread::hardware_concurrency());
+  return std::max(1, hw - 1);
+}
+
+absl::Status ValidateServerConfig(const ServerConfig& c) {
+  if (c.listen.empty()) return absl::InvalidArgumentError("server.listen: empty");
+  if (c.db.empty()) return absl::InvalidArgumentError("server.db: empty");
+  if (c.threads < 0 || c.threads > kMaxThreads) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("server.threads: ", c.threads, " is outside [0, ", kMaxThreads, "]"));
+  }
+  if (c.block_size < 1 || c.block_size > kMaxBlockSize) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("server.block_size: ", c.block_size, " is outside [1, ", kMaxBlockSize, "]"));
+  }
+  if (c.shutdown_grace_ms < 0) {
+    return absl::InvalidArgumentError("server.shutdown_grace_ms: negative");
+  }
+  if (c.max_trial_steps_per_job < 1) {
+    return absl::InvalidArgumentError("limits.max_trial_steps_per_job: must be >= 1");
+  }
+  if (c.max_queued_jobs < 1) return absl::InvalidArgumentError("limits.max_queued_jobs: must be >= 1");
+  if (c.max_wait_ms < 0) return absl::InvalidArgumentError("limits.max_wait_ms: negative");
+  if (c.watch_interval_ms < 0) return absl::InvalidArgumentError("limits.watch_interval_ms: negative");
+  if (c.read_connections < 1 || c.read_connections > kMaxReadConnections) {
+    return absl::InvalidArgumentError(absl::StrCat("store.read_connections: ", c.read_connections,
+                                                   " is outside [1, ", kMaxReadConnections, "]"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ServerConfig> ParseServerConfig(const std::string& text, const std::string& origin,
+                                               ServerConfig base) {
+  toml::table doc;
+  try {
+    doc = toml::parse(text, origin);
+  } catch (const toml::parse_error& e) {
+    std::ostringstream msg;
+    msg << origin << ":" << e.source().begin.line << ":" << e.source().begin.column << ": "
+        << e.description();
+    return absl::InvalidArgumentError(msg.str());
+  }
+  ServerConfig c = std::move(base);
+  for (const auto& [section_key, section_node] : doc) {
+    const std::string section(section_key.str());
+    auto sit = Keys().find(section);
+    if (sit == Keys().end()) {
+      return absl::InvalidArgumentError(absl::StrCat(origin, ": ", section, ": unknown section"));
+    }
+    const toml::table* table = section_node.as_table();
+    if (table == nullptr) {
+      return absl::InvalidArgumentError(absl::StrCat(origin, ": ", section, ": expected a table"));
+    }
+    for (const auto& [key_key, node] : *table) {
+      const std::string key = absl::StrCat(section, ".", std::string(key_key.str()));
+      auto kit = sit->second.find(std::string(key_key.str()));
+      if (kit == sit->second.end()) {
+        return absl::InvalidArgumentError(absl::StrCat(origin, ": ", key, ": unknown key"));
+      }
+      absl::Status s = kit->second(node, key, &c);
+      if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat(origin, ": ", s.message()));
+    }
+  }
+  absl::Status s = ValidateServerConfig(c);
+  if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat(origin, ": ", s.message()));
+  return c;
+}
+
+absl::StatusOr<ServerConfig> LoadServerConfig(const std::string& path, ServerConfig base) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open the config file"));
+  std::ostringstream text;
+  text << in.rdbuf();
+  return ParseServerConfig(text.str(), path, std::move(base));
+}
+
+}  // namespace alicebench

@@ -1,0 +1,56 @@
+// The server's settings: defaults, a TOML config file (deploy/server.example.toml documents
+// every key), then command-line flags, in that order of precedence.
+#ifndef ALICEBENCH_SERVER_CONFIG_H_
+#define ALICEBENCH_SERVER_CONFIG_H_
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "worker/spec_io.h"
+
+namespace alicebench {
+
+struct ServerConfig {
+  // host:port to bind; port 0 picks a free one (printed at start-up). Loopback by default: the
+  // service has no authentication, so exposing it is an explicit decision.
+  std::string listen = "127.0.0.1:0";
+  std::string db = "alicebench.db";
+  // Trials run on a TBB arena of this many threads; 0 = every core but one (at least one), so
+  // the gRPC threads stay responsive while the pool is busy.
+  int threads = 0;
+  int64_t block_size = 16;  // trials per task (algorithm, block of trial indices)
+
+  // Limits (RESOURCE_EXHAUSTED with the limit in the message).
+  // trials x horizon x algorithms of one job: bounds one job's CPU and storage.
+  int64_t max_trial_steps_per_job = kMaxTrialSteps;
+  // Unfinished (queued or running) jobs; CreateJob beyond it is refused.
+  int64_t max_queued_jobs = 64;
+
+  // WaitJob never blocks longer than this (a client asking for more gets this).
+  int64_t max_wait_ms = 60'000;
+  // WatchJob sends at most one message per interval (progress changes far more often).
+  int64_t watch_interval_ms = 200;
+  // SIGTERM: health NOT_SERVING at once, then in-flight calls get this long to finish.
+  int64_t shutdown_grace_ms = 5'000;
+
+  // Store.
+  int read_connections = 4;
+  bool sync_results = false;  // synchronous=FULL for result commits too (see docs/storage.md)
+
+  // The effective thread count (resolves 0).
+  int EffectiveThreads() const;
+};
+
+// Reads a TOML file over `base` (keys absent from the file keep base's values). Unknown keys,
+// wrong types and out-of-range values are InvalidArgument naming the key ("server.threads: ...").
+absl::StatusOr<ServerConfig> LoadServerConfig(const std::string& path, ServerConfig base = {});
+// The same from text (for tests); `origin` names the source in messages.
+absl::StatusOr<ServerConfig> ParseServerConfig(const std::string& text, const std::string& origin,
+                                               ServerConfig base = {});
+// Range checks shared by the file and the flags.
+absl::Status ValidateServerConfig(const ServerConfig& c);
+
+}  // namespace alicebench
+
+#endif  // ALICEBENCH_SERVER_CONFIG_H_

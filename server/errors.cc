@@ -1,0 +1,145 @@
+#include "server/errors.h"
+
+#include <cctype>
+#include "absl/types/optional.h"
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/cord.h"
+#include "absl/strings/str_cat.h"
+#include "grpcpp/support/status.h"
+
+namespace alicebench {
+namespace {
+
+std::string DefaultReason(absl::StatusCode code) {
+  switch (code) {
+    case absl::StatusCode::kInvalidArgument:
+      return kReasonInvalidRequest;
+    case absl::StatusCode::kNotFound:
+      return kReasonNotFound;
+    case absl::StatusCode::kResourceExhausted:
+      return kReasonLimitExceeded;
+    case absl::StatusCode::kFailedPrecondition:
+      return kReasonFailedPrecondition;
+    case absl::StatusCode::kInternal:
+      return kReasonInternal;
+    default: {
+      // The canonical code name in UPPER_SNAKE_CASE ("DEADLINE_EXCEEDED", "UNAVAILABLE", ...).
+      std::string name = absl::StatusCodeToString(code);
+      for (char& c : name) {
+        c = c == ' ' ? '_' : static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+      }
+      return name;
+    }
+  }
+}
+
+template <typename M>
+absl::optional<M> GetPayloadMessage(const absl::Status& s, const char* type_url) {
+  absl::optional<absl::Cord> cord = s.GetPayload(type_url);
+  if (!cord) return absl::nullopt;
+  M m;
+  if (!m.ParseFromString(std::string(*cord))) return absl::nullopt;
+  return m;
+}
+
+bool IsPathChar(char c) {
+  return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == '[' ||
+         c == ']' || c == '-';
+}
+
+}  // namespace
+
+absl::Status WithReason(absl::Status s, absl::string_view reason,
+                        const std::map<std::string, std::string>& metadata) {
+  if (s.ok()) return s;
+  v1::ErrorInfo info;
+  info.set_reason(std::string(reason));
+  info.set_domain(kErrorDomain);
+  for (const auto& [k, v] : metadata) (*info.mutable_metadata())[k] = v;
+  s.SetPayload(kErrorInfoTypeUrl, absl::Cord(info.SerializeAsString()));
+  return s;
+}
+
+absl::Status WithField(absl::Status s, absl::string_view field) {
+  if (s.ok()) return s;
+  v1::BadRequest bad;
+  auto* v = bad.add_field_violations();
+  v->set_field(std::string(field));
+  absl::string_view msg = s.message();
+  const std::string prefix = absl::StrCat(field, ": ");
+  if (msg.substr(0, prefix.size()) == prefix) msg.remove_prefix(prefix.size());
+  v->set_description(std::string(msg));
+  s.SetPayload(kBadRequestTypeUrl, absl::Cord(bad.SerializeAsString()));
+  return s;
+}
+
+std::string FieldFromMessage(absl::string_view message) {
+  const size_t colon = message.find(": ");
+  if (colon == absl::string_view::npos || colon == 0) return "";
+  for (size_t i = 0; i < colon; ++i) {
+    if (!IsPathChar(message[i])) return "";
+  }
+  return std::string(message.substr(0, colon));
+}
+
+absl::Status InRequestField(absl::Status s, absl::string_view prefix, absl::string_view reason) {
+  if (s.ok()) return s;
+  absl::string_view root = prefix;  // "spec." -> "spec"
+  if (!root.empty() && root.back() == '.') root.remove_suffix(1);
+  std::string field = FieldFromMessage(s.message());
+  absl::string_view rest = s.message();
+  if (!field.empty()) rest.remove_prefix(field.size() + 2);
+  // The parser's "spec: ..." names the whole document, which is the prefix itself.
+  const std::string full_field =
+      field.empty() || field == "spec" ? std::string(root) : absl::StrCat(prefix, field);
+  absl::Status out(s.code(), absl::StrCat(full_field, ": ", rest));
+  s.ForEachPayload([&](absl::string_view url, const absl::Cord& payload) {
+    if (url != kBadRequestTypeUrl) out.SetPayload(url, payload);
+  });
+  out = WithField(out, full_field);
+  if (!out.GetPayload(kErrorInfoTypeUrl)) out = WithReason(out, reason);
+  return out;
+}
+
+v1::RpcStatus ToRpcStatus(const absl::Status& s) {
+  v1::RpcStatus st;
+  st.set_code(static_cast<int>(s.code()));
+  st.set_message(std::string(s.message()));
+  if (s.ok()) return st;
+  absl::optional<v1::ErrorInfo> info = GetPayloadMessage<v1::ErrorInfo>(s, kErrorInfoTypeUrl);
+  if (!info) {
+    info.emplace();
+    info->set_reason(DefaultReason(s.code()));
+    info->set_domain(kErrorDomain);
+  }
+  auto* any = st.add_details();
+  any->set_type_url(kErrorInfoTypeUrl);
+  any->set_value(info->SerializeAsString());
+  absl::optional<v1::BadRequest> bad = GetPayloadMessage<v1::BadRequest>(s, kBadRequestTypeUrl);
+  if (!bad && s.code() == absl::StatusCode::kInvalidArgument) {
+    const std::string field = FieldFromMessage(s.message());
+    if (!field.empty()) {
+      bad.emplace();
+      auto* v = bad->add_field_violations();
+      v->set_field(field);
+      v->set_description(std::string(s.message().substr(field.size() + 2)));
+    }
+  }
+  if (bad) {
+    auto* b = st.add_details();
+    b->set_type_url(kBadRequestTypeUrl);
+    b->set_value(bad->SerializeAsString());
+  }
+  return st;
+}
+
+grpc::Status ToGrpcStatus(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  // absl and gRPC share the canonical code numbering (0..16).
+  const auto code = static_cast<grpc::StatusCode>(static_cast<int>(s.code()));
+  return grpc::Status(code, std::string(s.message()), ToRpcStatus(s).SerializeAsString());
+}
+
+}  // namespace alicebench

@@ -1,0 +1,63 @@
+// Errors of the service: absl::Status inside, grpc::Status with AIP-193 details on the wire.
+//
+// A status may carry its machine-readable reason and the offending request field as payloads
+// (keyed by the googleapis type URLs, holding the serialised ErrorInfo / BadRequest of
+// proto/alicebench/v1/rpc_status.proto). ToGrpcStatus() is the one place that maps an
+// absl::Status to a grpc::Status: the canonical code, the message, and a serialised
+// google.rpc.Status (wire-compatible) in the binary details, always with an ErrorInfo (a reason
+// derived from the code when none was attached) and, for INVALID_ARGUMENT, a BadRequest field
+// violation (from the payload, or from the "field.path: what is wrong" message prefix every
+// validator of the engine uses).
+#ifndef ALICEBENCH_SERVER_ERRORS_H_
+#define ALICEBENCH_SERVER_ERRORS_H_
+
+#include <map>
+#include <string>
+#include "absl/strings/string_view.h"
+
+#include "absl/status/status.h"
+#include "alicebench/v1/rpc_status.pb.h"
+
+namespace grpc {
+class Status;
+}
+
+namespace alicebench {
+
+inline constexpr char kErrorDomain[] = "alicebench";
+inline constexpr char kErrorInfoTypeUrl[] = "type.googleapis.com/google.rpc.ErrorInfo";
+inline constexpr char kBadRequestTypeUrl[] = "type.googleapis.com/google.rpc.BadRequest";
+
+// Reasons (ErrorInfo.reason), stable across releases.
+inline constexpr char kReasonInvalidSpec[] = "INVALID_SPEC";
+inline constexpr char kReasonInvalidRequest[] = "INVALID_REQUEST";
+inline constexpr char kReasonRequestIdReused[] = "REQUEST_ID_REUSED";
+inline constexpr char kReasonLimitExceeded[] = "LIMIT_EXCEEDED";
+inline constexpr char kReasonJobNotFound[] = "JOB_NOT_FOUND";
+inline constexpr char kReasonNotFound[] = "NOT_FOUND";
+inline constexpr char kReasonShuttingDown[] = "SHUTTING_DOWN";
+inline constexpr char kReasonFailedPrecondition[] = "FAILED_PRECONDITION";
+inline constexpr char kReasonInternal[] = "INTERNAL";
+
+// Attaches a reason (and metadata) to `s` (a no-op for OK).
+absl::Status WithReason(absl::Status s, absl::string_view reason,
+                        const std::map<std::string, std::string>& metadata = {});
+// Attaches a BadRequest violation naming `field` (a path into the request).
+absl::Status WithField(absl::Status s, absl::string_view field);
+// Prefixes the field path of an engine error ("system.A: ...") with `prefix` ("spec."), both in
+// the message and in the BadRequest payload; adds the reason when none is attached.
+absl::Status InRequestField(absl::Status s, absl::string_view prefix, absl::string_view reason);
+
+// The field path at the start of a validator's message ("system.A: expected 3x3" ->
+// "system.A"), or "" when the message does not start with a path.
+std::string FieldFromMessage(absl::string_view message);
+
+// The google.rpc.Status equivalent of `s` (details as described above).
+v1::RpcStatus ToRpcStatus(const absl::Status& s);
+
+// The one mapping absl::Status -> grpc::Status.
+grpc::Status ToGrpcStatus(const absl::Status& s);
+
+}  // namespace alicebench
+
+#endif  // ALICEBENCH_SERVER_ERRORS_H_

@@ -1,0 +1,905 @@
+#include "server/job_manager.h"
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <cinttypes>
+#include <cstdio>
+#include <random>
+#include <utility>
+
+#include "absl/status/status.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "google/protobuf/util/time_util.h"
+#include "server/errors.h"
+#include "server/job_filter.h"
+#include "worker/runner.h"
+#include "worker/spec_io.h"
+
+#ifndef ALICEBENCH_CODE_VERSION
+#define ALICEBENCH_CODE_VERSION "unknown"
+#endif
+
+namespace alicebench {
+namespace {
+
+// Finished jobs whose Experiment stays cached for result queries. Deriving one costs a DARE
+// solve per distinct A_t (a drifting A has one per step), so the jobs being looked at should
+// not pay it on every query; a handful covers a researcher's working set.
+constexpr size_t kExperimentCacheSize = 8;
+// How often a blocked WaitJob/WatchJob looks whether its caller went away.
+constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
+// AIP-155 request ids and labels: bounded and plain, so they can be logged and stored safely.
+constexpr size_t kMaxRequestIdLength = 64;
+constexpr int kMaxLabels = 32;
+constexpr size_t kMaxLabelKeyLength = 63;
+
+int64_t NowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+google::protobuf::Timestamp TimestampMs(int64_t ms) {
+  return google::protobuf::util::TimeUtil::MillisecondsToTimestamp(ms);
+}
+
+std::string NewJobId() {
+  static std::mutex mu;
+  static std::mt19937_64 gen([] {
+    std::random_device rd;
+    return (static_cast<uint64_t>(rd()) << 32) ^ rd() ^
+           static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  }());
+  std::lock_guard<std::mutex> lock(mu);
+  return absl::StrFormat("job-%016x", gen());
+}
+
+v1::Job::State ApiState(const std::string& s) {
+  if (s == kJobQueued) return v1::Job::QUEUED;
+  if (s == kJobRunning) return v1::Job::RUNNING;
+  if (s == kJobSucceeded) return v1::Job::SUCCEEDED;
+  if (s == kJobFailed) return v1::Job::FAILED;
+  if (s == kJobCancelled) return v1::Job::CANCELLED;
+  return v1::Job::STATE_UNSPECIFIED;
+}
+
+bool IsTerminal(v1::Job::State s) {
+  return s == v1::Job::SUCCEEDED || s == v1::Job::FAILED || s == v1::Job::CANCELLED;
+}
+
+absl::Status ValidateRequestId(const std::string& id) {
+  if (id.size() > kMaxRequestIdLength) {
+    return WithReason(absl::InvalidArgumentError(absl::StrCat(
+                          "request_id: ", id.size(), " characters; at most ", kMaxRequestIdLength)),
+                      kReasonInvalidRequest);
+  }
+  for (char c : id) {
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '_' && c != '-') {
+      return WithReason(absl::InvalidArgumentError(
+                            "request_id: only letters, digits and . _ - are allowed"),
+                        kReasonInvalidRequest);
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Labels are stored as "key=value" strings (the store keeps a list of plain labels).
+absl::StatusOr<std::vector<std::string>> EncodeLabels(
+    const google::protobuf::Map<std::string, std::string>& labels) {
+  if (labels.size() > static_cast<size_t>(kMaxLabels)) {
+    return WithReason(absl::InvalidArgumentError(absl::StrCat(
+                          "labels: ", labels.size(), " labels; at most ", kMaxLabels)),
+                      kReasonInvalidRequest);
+  }
+  std::vector<std::string> out;
+  for (const auto& [k, v] : labels) {
+    const std::string field = absl::StrCat("labels[\"", k, "\"]");
+    bool ok = !k.empty() && k.size() <= kMaxLabelKeyLength && std::islower(static_cast<unsigned char>(k[0]));
+    for (char c : k) {
+      ok = ok && (std::islower(static_cast<unsigned char>(c)) ||
+                  std::isdigit(static_cast<unsigned char>(c)) || c == '_' || c == '-');
+    }
+    if (!ok) {
+      return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
+                                      field, ": a key is [a-z][a-z0-9_-]*, at most ",
+                                      kMaxLabelKeyLength, " characters")),
+                                  kReasonInvalidRequest),
+                       field);
+    }
+    for (char c : v) {
+      if (c == ',' || !std::isprint(static_cast<unsigned char>(c))) {
+        return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
+                                        field, ": a value is printable ASCII without ','")),
+                                    kReasonInvalidRequest),
+                         field);
+      }
+    }
+    std::string label = absl::StrCat(k, "=", v);
+    if (label.size() > static_cast<size_t>(kMaxLabelLength)) {
+      return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
+                                      field, ": key=value is longer than ", kMaxLabelLength)),
+                                  kReasonInvalidRequest),
+                       field);
+    }
+    out.push_back(std::move(label));
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+// The missing trial indices of one algorithm as blocks of consecutive indices.
+void AppendBlocks(const std::string& job_id, int algorithm, int64_t trials,
+                  const std::vector<int64_t>& done, int64_t block_size, std::vector<Task>* out) {
+  size_t d = 0;
+  int64_t t = 0;
+  while (t < trials) {
+    while (d < done.size() && done[d] < t) ++d;
+    if (d < done.size() && done[d] == t) {
+      ++t;
+      continue;
+    }
+    // [t, end) is missing: up to the next stored trial.
+    const int64_t end = d < done.size() ? std::min(done[d], trials) : trials;
+    for (int64_t first = t; first < end; first += block_size) {
+      out->push_back(Task{job_id, algorithm, first, std::min(block_size, end - first)});
+    }
+    t = end;
+  }
+}
+
+}  // namespace
+
+const char* CodeVersion() { return ALICEBENCH_CODE_VERSION; }
+
+std::string JobName(const std::string& id) { return absl::StrCat("jobs/", id); }
+
+absl::StatusOr<std::string> JobIdFromName(const std::string& name, const std::string& field) {
+  std::string id = name;
+  if (absl::StartsWith(id, "jobs/")) id = id.substr(5);
+  bool ok = !id.empty() && id.size() <= 128;
+  for (char c : id) {
+    ok = ok && (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_');
+  }
+  if (!ok) {
+    return WithField(
+        WithReason(absl::InvalidArgumentError(absl::StrCat(
+                       field, ": \"", name.substr(0, 140), "\" is not a job name (jobs/<id>)")),
+                   kReasonInvalidRequest),
+        field);
+  }
+  return id;
+}
+
+struct JobManager::Active {
+  std::string id;
+  std::shared_ptr<const Experiment> exp;
+  std::atomic<bool> stop{false};  // RunBlock's cancel flag: a cancel, a failure or shutdown
+  // Guarded by JobManager::mu_.
+  std::string state = kJobQueued;  // QUEUED or RUNNING while active
+  bool cancel_requested = false;
+  absl::Status failure;
+  std::vector<int64_t> done;   // durable trials per algorithm
+  int64_t trials = 0;          // per algorithm
+  int64_t outstanding = 0;     // tasks pushed whose results are not yet durable (or dropped)
+  bool started = false;        // a task of this process started
+  std::chrono::steady_clock::time_point start_time;
+  int64_t done_at_start = 0;
+  bool finishing = false;  // queued for the finisher
+};
+
+JobManager::JobManager(Store* store, const ServerConfig& config)
+    : store_(store), config_(config), queue_(std::make_unique<InMemoryTaskQueue>()) {}
+
+absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
+                                                               const ServerConfig& config) {
+  if (absl::Status s = ValidateServerConfig(config); !s.ok()) return s;
+  std::unique_ptr<JobManager> m(new JobManager(store, config));
+  JobManager* raw = m.get();
+  m->executor_ = std::make_unique<LocalExecutor>(
+      m->queue_.get(), config.EffectiveThreads(), [raw](const Task& t) { raw->RunTask(t); });
+  m->finisher_ = std::thread([raw] { raw->FinisherLoop(); });
+  if (absl::Status s = m->Resume(); !s.ok()) return s;
+  return m;
+}
+
+JobManager::~JobManager() { Shutdown(); }
+
+absl::Status JobManager::Resume() {
+  absl::StatusOr<std::vector<JobRecord>> jobs = store_->ListUnfinishedJobs();
+  if (!jobs.ok()) return jobs.status();
+  for (const JobRecord& rec : *jobs) {
+    v1::ExperimentSpec spec;
+    absl::StatusOr<std::shared_ptr<const Experiment>> exp =
+        spec.ParseFromString(rec.spec_bytes)
+            ? Experiment::Create(spec)
+            : absl::DataLossError("the stored spec does not parse");
+    if (!exp.ok()) {
+      // The spec was valid when the job was created; a newer build may be stricter. The job
+      // cannot resume: say why, keep its trials.
+      if (absl::Status s = store_->SetJobState(
+              rec.id, kJobFailed, absl::StrCat("resume: ", exp.status().message()));
+          !s.ok()) {
+        return s;
+      }
+      continue;
+    }
+    std::vector<std::vector<int64_t>> done((*exp)->algorithms().size());
+    for (size_t a = 0; a < done.size(); ++a) {
+      absl::StatusOr<std::vector<int64_t>> d = store_->DoneTrials(rec.id, static_cast<int>(a));
+      if (!d.ok()) return d.status();
+      done[a] = std::move(*d);
+    }
+    if (absl::Status s = Activate(rec, *exp, done, /*resumed=*/true); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Experiment> exp,
+                                  const std::vector<std::vector<int64_t>>& done, bool resumed) {
+  auto a = std::make_shared<Active>();
+  a->id = rec.id;
+  a->exp = exp;
+  a->state = resumed ? rec.state : kJobQueued;
+  a->trials = exp->trials();
+  const int algorithms = static_cast<int>(exp->algorithms().size());
+  a->done.assign(algorithms, 0);
+  // Block b of every algorithm, then block b + 1: algorithms progress together, so a partial
+  // (running or cancelled) job has comparable trial sets.
+  std::vector<std::vector<Task>> per_algorithm(algorithms);
+  for (int alg = 0; alg < algorithms; ++alg) {
+    static const std::vector<int64_t> kNone;
+    const std::vector<int64_t>& d = alg < static_cast<int>(done.size()) ? done[alg] : kNone;
+    a->done[alg] = static_cast<int64_t>(d.size());
+    AppendBlocks(rec.id, alg, exp->trials(), d, config_.block_size, &per_algorithm[alg]);
+  }
+  std::vector<Task> tasks;
+  for (size_t b = 0;; ++b) {
+    bool any = false;
+    for (int alg = 0; alg < algorithms; ++alg) {
+      if (b < per_algorithm[alg].size()) {
+        tasks.push_back(per_algorithm[alg][b]);
+        any = true;
+      }
+    }
+    if (!any) break;
+  }
+  const int64_t n = static_cast<int64_t>(tasks.size());
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    a->outstanding = n;
+    active_[rec.id] = a;
+    if (n == 0) {
+      a->finishing = true;
+      to_finish_.push_back(rec.id);
+    }
+    Touch();
+  }
+  queue_->Push(std::move(tasks));
+  executor_->Notify(n);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shutting_down_) {
+      return WithReason(absl::UnavailableError("the server is shutting down"),
+                        kReasonShuttingDown);
+    }
+  }
+  if (absl::Status s = ValidateRequestId(req.request_id()); !s.ok()) return s;
+  absl::StatusOr<std::vector<std::string>> labels = EncodeLabels(req.labels());
+  if (!labels.ok()) return labels.status();
+
+  // The spec, parsed (spec_text) or as sent.
+  v1::ExperimentSpec spec;
+  std::string prefix = "spec.";
+  if (req.has_spec_text()) {
+    prefix = "spec_text.";
+    const std::string& text = req.spec_text().text();
+    if (absl::StrContains(text, "csv_path")) {
+      return WithField(
+          WithReason(absl::InvalidArgumentError(
+                         "spec_text.disturbance.csv_path: the server does not read files; "
+                         "parse the spec on the client and send `spec`"),
+                     kReasonInvalidSpec),
+          "spec_text.disturbance.csv_path");
+    }
+    const SpecFormat format =
+        req.spec_text().format() == v1::SpecText::JSON ? SpecFormat::kJson : SpecFormat::kToml;
+    // A base directory that does not exist: nothing in a request resolves against the
+    // server's working directory.
+    absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpec(text, format, "/nonexistent");
+    if (!parsed.ok()) {
+      return InRequestField(parsed.status(), prefix,
+                            parsed.status().code() == absl::StatusCode::kResourceExhausted
+                                ? kReasonLimitExceeded
+                                : kReasonInvalidSpec);
+    }
+    spec = std::move(*parsed);
+  } else if (req.has_spec()) {
+    spec = req.spec();
+  } else {
+    return WithField(WithReason(absl::InvalidArgumentError("spec: required"), kReasonInvalidSpec),
+                     "spec");
+  }
+
+  // The one validation, at the edge.
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  if (!exp.ok()) {
+    return InRequestField(exp.status(), prefix,
+                          exp.status().code() == absl::StatusCode::kResourceExhausted
+                              ? kReasonLimitExceeded
+                              : kReasonInvalidSpec);
+  }
+  const int64_t algorithms = static_cast<int64_t>((*exp)->algorithms().size());
+  const int64_t trials = (*exp)->trials();
+  const int64_t horizon = (*exp)->horizon();
+  // trials, horizon and algorithms are each capped by ValidateSpec, so the product fits.
+  const int64_t trial_steps = trials * horizon * algorithms;
+  if (trial_steps > config_.max_trial_steps_per_job) {
+    return WithReason(
+        absl::ResourceExhaustedError(absl::StrCat(
+            "spec: ", trials, " trials x ", horizon, " steps x ", algorithms, " algorithms = ",
+            trial_steps, " trial-steps; the limit is ", config_.max_trial_steps_per_job,
+            " (limits.max_trial_steps_per_job)")),
+        kReasonLimitExceeded,
+        {{"limit", "max_trial_steps_per_job"},
+         {"value", absl::StrCat(config_.max_trial_steps_per_job)},
+         {"requested", absl::StrCat(trial_steps)}});
+  }
+
+  JobRecord rec;
+  rec.id = NewJobId();
+  rec.request_id = req.request_id();
+  rec.name = spec.name();
+  rec.labels = std::move(*labels);
+  rec.spec_bytes = CanonicalBytes(spec);
+  rec.spec_hash = SpecHash(spec);
+  rec.code_version = CodeVersion();
+  rec.state = kJobQueued;
+  rec.trials_total = trials * algorithms;
+
+  if (req.validate_only()) {
+    rec.id.clear();
+    rec.create_time_ms = rec.update_time_ms = NowMs();
+    v1::Job job;
+    job.set_state(v1::Job::STATE_UNSPECIFIED);
+    job.set_spec_hash(absl::StrFormat("%016x", rec.spec_hash));
+    job.set_code_version(rec.code_version);
+    job.set_display_name(rec.name);
+    job.set_request_id(rec.request_id);
+    *job.mutable_labels() = req.labels();
+    auto* p = job.mutable_progress();
+    p->set_trials_total(rec.trials_total);
+    for (const AlgorithmSlot& slot : (*exp)->algorithms()) {
+      auto* ap = p->add_algorithms();
+      ap->set_label(slot.label);
+      ap->set_trials_total(trials);
+    }
+    return job;
+  }
+
+  std::lock_guard<std::mutex> create_lock(create_mu_);
+  std::vector<std::string> unfinished;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shutting_down_) {
+      return WithReason(absl::UnavailableError("the server is shutting down"),
+                        kReasonShuttingDown);
+    }
+    for (const auto& [id, a] : active_) {
+      if (!a->finishing) unfinished.push_back(id);
+    }
+  }
+  const int64_t count = static_cast<int64_t>(unfinished.size());
+  if (count >= config_.max_queued_jobs) {
+    // A retry of a job that is still unfinished is not a new job: let the store answer it.
+    bool retry = false;
+    for (const std::string& id : unfinished) {
+      if (rec.request_id.empty()) break;
+      absl::StatusOr<JobRecord> r = store_->GetJob(id);
+      if (r.ok() && r->request_id == rec.request_id) retry = true;
+    }
+    if (!retry) {
+      return WithReason(
+          absl::ResourceExhaustedError(absl::StrCat(
+              count, " jobs are queued or running; the limit is ", config_.max_queued_jobs,
+              " (limits.max_queued_jobs)")),
+          kReasonLimitExceeded,
+          {{"limit", "max_queued_jobs"}, {"value", absl::StrCat(config_.max_queued_jobs)}});
+    }
+  }
+  absl::StatusOr<JobRecord> stored = store_->CreateJob(rec);
+  if (!stored.ok()) {
+    absl::Status s = stored.status();
+    if (s.code() == absl::StatusCode::kInvalidArgument &&
+        absl::StartsWith(s.message(), "request_id")) {
+      return WithField(WithReason(s, kReasonRequestIdReused), "request_id");
+    }
+    return s;
+  }
+  if (stored->id == rec.id) {
+    // A new job: nothing stored yet.
+    if (absl::Status s = Activate(*stored, *exp, {}, /*resumed=*/false); !s.ok()) return s;
+  }
+  return JobFromRecord(*stored, v1::BASIC);
+}
+
+absl::StatusOr<v1::Job> JobManager::JobFromRecord(const JobRecord& rec, v1::JobView view) {
+  v1::Job job;
+  job.set_name(JobName(rec.id));
+  for (const std::string& l : rec.labels) {
+    const size_t eq = l.find('=');
+    if (eq == std::string::npos) {
+      (*job.mutable_labels())[l] = "";
+    } else {
+      (*job.mutable_labels())[l.substr(0, eq)] = l.substr(eq + 1);
+    }
+  }
+  job.set_spec_hash(absl::StrFormat("%016x", rec.spec_hash));
+  job.set_code_version(rec.code_version);
+  job.set_request_id(rec.request_id);
+  job.set_display_name(rec.name);
+  *job.mutable_create_time() = TimestampMs(rec.create_time_ms);
+  *job.mutable_update_time() = TimestampMs(rec.update_time_ms);
+  job.set_nondeterministic(rec.nondeterministic);
+  v1::ExperimentSpec spec;
+  if (!spec.ParseFromString(rec.spec_bytes)) {
+    return absl::DataLossError(absl::StrCat("job ", rec.id, ": the stored spec does not parse"));
+  }
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = active_.find(rec.id);
+    if (it != active_.end()) {
+      const Active& a = *it->second;
+      job.set_state(ApiState(a.state));
+      job.set_cancel_requested(a.cancel_requested);
+      *job.mutable_progress() = ProgressLocked(a);
+      if (view == v1::FULL) *job.mutable_spec() = std::move(spec);
+      return job;
+    }
+  }
+  job.set_state(ApiState(rec.state));
+  if (rec.state == kJobFailed) {
+    job.mutable_error()->set_code(static_cast<int>(absl::StatusCode::kInternal));
+    job.mutable_error()->set_message(rec.error);
+  }
+  v1::JobProgress* p = job.mutable_progress();
+  p->set_job(job.name());
+  p->set_state(job.state());
+  p->set_trials_total(rec.trials_total);
+  p->set_eta_seconds(IsTerminal(job.state()) ? 0.0 : -1.0);
+  *p->mutable_update_time() = TimestampMs(rec.update_time_ms);
+  absl::StatusOr<std::map<int, int64_t>> counts = store_->CountResults(rec.id);
+  if (!counts.ok()) return counts.status();
+  int64_t done = 0;
+  for (int alg = 0; alg < spec.algorithms_size(); ++alg) {
+    auto* ap = p->add_algorithms();
+    ap->set_label(spec.algorithms(alg).label());
+    ap->set_trials_total(spec.trials());
+    auto c = counts->find(alg);
+    ap->set_trials_done(c == counts->end() ? 0 : c->second);
+    done += ap->trials_done();
+  }
+  p->set_trials_done(done);
+  if (view == v1::FULL) *job.mutable_spec() = std::move(spec);
+  return job;
+}
+
+v1::JobProgress JobManager::ProgressLocked(const Active& a) const {
+  v1::JobProgress p;
+  p.set_job(JobName(a.id));
+  p.set_state(ApiState(a.state));
+  p.set_cancel_requested(a.cancel_requested);
+  int64_t done = 0;
+  for (size_t alg = 0; alg < a.done.size(); ++alg) {
+    auto* ap = p.add_algorithms();
+    ap->set_label(a.exp->algorithms()[alg].label);
+    ap->set_trials_done(a.done[alg]);
+    ap->set_trials_total(a.trials);
+    done += a.done[alg];
+  }
+  const int64_t total = a.trials * static_cast<int64_t>(a.done.size());
+  p.set_trials_done(done);
+  p.set_trials_total(total);
+  double rate = 0.0;
+  if (a.started) {
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - a.start_time).count();
+    if (elapsed > 0.0) rate = static_cast<double>(done - a.done_at_start) / elapsed;
+  }
+  p.set_trials_per_second(rate);
+  p.set_eta_seconds(rate > 0.0 ? static_cast<double>(total - done) / rate : -1.0);
+  *p.mutable_update_time() = TimestampMs(NowMs());
+  return p;
+}
+
+absl::StatusOr<v1::Job> JobManager::GetJob(const std::string& name, v1::JobView view) {
+  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
+  if (!id.ok()) return id.status();
+  absl::StatusOr<JobRecord> rec = store_->GetJob(*id);
+  if (!rec.ok()) {
+    if (rec.status().code() == absl::StatusCode::kNotFound) {
+      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(*id)}});
+    }
+    return rec.status();
+  }
+  return JobFromRecord(*rec, view);
+}
+
+absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequest& req) {
+  absl::StatusOr<JobFilter> filter = ParseJobFilter(req.filter());
+  if (!filter.ok()) return filter.status();
+  if (req.page_size() < 0) {
+    return WithField(WithReason(absl::InvalidArgumentError("page_size: negative"),
+                                kReasonInvalidRequest),
+                     "page_size");
+  }
+  absl::StatusOr<JobPage> page =
+      store_->ListJobs(filter->state, filter->label, req.page_size(), req.page_token());
+  if (!page.ok()) {
+    absl::Status s = page.status();
+    if (s.code() == absl::StatusCode::kInvalidArgument) {
+      const std::string field = FieldFromMessage(s.message());
+      if (!field.empty()) s = WithField(s, field);
+    }
+    return s;
+  }
+  v1::ListJobsResponse resp;
+  for (const JobRecord& rec : page->jobs) {
+    absl::StatusOr<v1::Job> job = JobFromRecord(rec, req.view());
+    if (!job.ok()) return job.status();
+    *resp.add_jobs() = std::move(*job);
+  }
+  resp.set_next_page_token(page->next_page_token);
+  return resp;
+}
+
+absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
+  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
+  if (!id.ok()) return id.status();
+  absl::StatusOr<JobRecord> rec = store_->GetJob(*id);
+  if (!rec.ok()) {
+    if (rec.status().code() == absl::StatusCode::kNotFound) {
+      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(*id)}});
+    }
+    return rec.status();
+  }
+  // create_mu_ orders this against a finisher deciding the same job's end state (the finisher
+  // takes it too), so the stored state and the in-memory one agree.
+  std::lock_guard<std::mutex> create_lock(create_mu_);
+  std::shared_ptr<Active> a;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = active_.find(*id);
+    if (it != active_.end()) a = it->second;
+    if (a && (a->cancel_requested || a->finishing)) a.reset();  // nothing (more) to do
+  }
+  if (a) {
+    // Durable first: a crash after this point must not resume the job.
+    if (absl::Status s = store_->SetJobState(*id, kJobCancelled); !s.ok()) return s;
+    std::lock_guard<std::mutex> lock(mu_);
+    a->cancel_requested = true;
+    a->stop.store(true);
+    TaskFinished(a, queue_->DropJob(*id));
+    Touch();
+  } else if (!IsTerminalJobState(rec->state)) {
+    bool tracked;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      tracked = active_.count(*id) > 0;
+    }
+    // Not tracked (a resume failed to start it): cancel in the store alone.
+    if (!tracked) {
+      if (absl::Status s = store_->SetJobState(*id, kJobCancelled); !s.ok()) return s;
+    }
+  }
+  absl::StatusOr<JobRecord> now = store_->GetJob(*id);
+  if (!now.ok()) return now.status();
+  return JobFromRecord(*now, v1::BASIC);
+}
+
+void JobManager::RunTask(const Task& task) {
+  std::shared_ptr<Active> a;
+  bool mark_running = false;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = active_.find(task.job_id);
+    if (it == active_.end()) return;
+    a = it->second;
+    if (a->stop.load()) {
+      TaskFinished(a, 1);
+      return;
+    }
+    if (!a->started) {
+      a->started = true;
+      a->start_time = std::chrono::steady_clock::now();
+      int64_t done = 0;
+      for (int64_t d : a->done) done += d;
+      a->done_at_start = done;
+    }
+    if (a->state == kJobQueued) {
+      a->state = kJobRunning;
+      mark_running = true;
+      Touch();
+    }
+  }
+  if (mark_running) {
+    if (absl::Status s = store_->SetJobState(task.job_id, kJobRunning); !s.ok()) {
+      std::lock_guard<std::mutex> lock(mu_);
+      if (a->failure.ok()) a->failure = s;
+      a->stop.store(true);
+      TaskFinished(a, 1);
+      return;
+    }
+  }
+  std::vector<TrialResult> results =
+      RunBlock(*a->exp, task.algorithm, task.first, task.count, &a->stop);
+  if (results.empty()) {
+    std::lock_guard<std::mutex> lock(mu_);
+    TaskFinished(a, 1);
+    return;
+  }
+  const int64_t n = static_cast<int64_t>(results.size());
+  const int algorithm = task.algorithm;
+  store_->PutResultsAsync(task.job_id, std::move(results),
+                          [this, a, algorithm, n](absl::Status s) {
+                            std::lock_guard<std::mutex> lock(mu_);
+                            if (s.ok()) {
+                              a->done[algorithm] += n;
+                            } else {
+                              if (a->failure.ok()) a->failure = s;
+                              a->stop.store(true);
+                            }
+                            TaskFinished(a, 1);
+                            Touch();
+                          });
+}
+
+void JobManager::TaskFinished(const std::shared_ptr<Active>& a, int64_t n) {
+  if (n <= 0) return;
+  a->outstanding -= n;
+  if (a->outstanding == 0 && !a->finishing) {
+    a->finishing = true;
+    to_finish_.push_back(a->id);
+    changed_.notify_all();
+  }
+}
+
+void JobManager::FinisherLoop() {
+  std::unique_lock<std::mutex> lock(mu_);
+  for (;;) {
+    changed_.wait(lock, [this] { return !to_finish_.empty() || stopped_.load(); });
+    if (to_finish_.empty()) {
+      if (stopped_.load()) return;
+      continue;
+    }
+    std::string id = std::move(to_finish_.front());
+    to_finish_.pop_front();
+    lock.unlock();
+    Finish(id);
+    lock.lock();
+  }
+}
+
+void JobManager::Finish(const std::string& id) {
+  std::lock_guard<std::mutex> create_lock(create_mu_);
+  std::shared_ptr<Active> a;
+  std::string state;
+  std::string error;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = active_.find(id);
+    if (it == active_.end()) return;
+    a = it->second;
+    int64_t done = 0;
+    for (int64_t d : a->done) done += d;
+    const int64_t total = a->trials * static_cast<int64_t>(a->done.size());
+    if (a->cancel_requested) {
+      state = kJobCancelled;  // already durable
+    } else if (!a->failure.ok()) {
+      state = kJobFailed;
+      error = std::string(a->failure.message());
+    } else if (done == total) {
+      state = kJobSucceeded;
+    } else if (shutting_down_) {
+      // Interrupted by the shutdown: stays RUNNING in the store and resumes at the next start.
+      active_.erase(it);
+      Touch();
+      return;
+    } else {
+      state = kJobFailed;
+      error = absl::StrCat("internal: the tasks ended with ", total - done, " trials missing");
+    }
+  }
+  absl::Status s = absl::OkStatus();
+  if (state != kJobCancelled) s = store_->SetJobState(id, state, error);
+  std::lock_guard<std::mutex> lock(mu_);
+  if (!s.ok()) {
+    // The state could not be stored: the job stays unfinished in the store and resumes (and
+    // finishes) at the next start; forget it here.
+    std::fprintf(stderr, "alicebench-server: job %s: storing state %s failed: %s\n", id.c_str(),
+                 state.c_str(), std::string(s.message()).c_str());
+  }
+  {
+    std::lock_guard<std::mutex> cache_lock(cache_mu_);
+    cache_.emplace_front(id, a->exp);
+    if (cache_.size() > kExperimentCacheSize) cache_.pop_back();
+  }
+  active_.erase(id);
+  Touch();
+}
+
+void JobManager::Touch() {
+  ++version_;
+  changed_.notify_all();
+}
+
+absl::StatusOr<std::shared_ptr<const Experiment>> JobManager::ExperimentOf(
+    const std::string& job_id) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = active_.find(job_id);
+    if (it != active_.end()) return it->second->exp;
+  }
+  {
+    std::lock_guard<std::mutex> lock(cache_mu_);
+    for (auto it = cache_.begin(); it != cache_.end(); ++it) {
+      if (it->first == job_id) {
+        auto e = it->second;
+        cache_.erase(it);
+        cache_.emplace_front(job_id, e);
+        return e;
+      }
+    }
+  }
+  absl::StatusOr<JobRecord> rec = store_->GetJob(job_id);
+  if (!rec.ok()) {
+    if (rec.status().code() == absl::StatusCode::kNotFound) {
+      return WithField(WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(job_id)}}),
+                       "job");
+    }
+    return rec.status();
+  }
+  v1::ExperimentSpec spec;
+  if (!spec.ParseFromString(rec->spec_bytes)) {
+    return absl::DataLossError(absl::StrCat("job ", job_id, ": the stored spec does not parse"));
+  }
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  if (!exp.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("job ", job_id, ": the stored spec no longer validates: ",
+                     exp.status().message()));
+  }
+  std::lock_guard<std::mutex> lock(cache_mu_);
+  cache_.emplace_front(job_id, *exp);
+  if (cache_.size() > kExperimentCacheSize) cache_.pop_back();
+  return *exp;
+}
+
+absl::StatusOr<v1::Job::State> JobManager::StateOf(const std::string& job_id) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = active_.find(job_id);
+    if (it != active_.end()) return ApiState(it->second->state);
+  }
+  absl::StatusOr<JobRecord> rec = store_->GetJob(job_id);
+  if (!rec.ok()) return rec.status();
+  return ApiState(rec->state);
+}
+
+absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Duration timeout,
+                                            const std::function<bool()>& abandoned) {
+  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
+  if (!id.ok()) return id.status();
+  if (timeout < absl::ZeroDuration()) {
+    return WithField(WithReason(absl::InvalidArgumentError("timeout: negative"),
+                                kReasonInvalidRequest),
+                     "timeout");
+  }
+  const absl::Duration max_wait = absl::Milliseconds(config_.max_wait_ms);
+  if (timeout == absl::ZeroDuration() || timeout > max_wait) timeout = max_wait;
+  const auto deadline =
+      std::chrono::steady_clock::now() + absl::ToChronoMilliseconds(timeout);
+  for (;;) {
+    absl::StatusOr<v1::Job> job = GetJob(name, v1::BASIC);
+    if (!job.ok() || IsTerminal(job->state())) return job;
+    std::unique_lock<std::mutex> lock(mu_);
+    const uint64_t seen = version_;
+    while (version_ == seen && !shutting_down_) {
+      const auto now = std::chrono::steady_clock::now();
+      if (now >= deadline || (abandoned && abandoned())) break;
+      changed_.wait_for(lock, std::min<std::chrono::steady_clock::duration>(kAbandonPoll,
+                                                                              deadline - now));
+    }
+    if (shutting_down_) {
+      return WithReason(absl::UnavailableError("the server is shutting down"),
+                        kReasonShuttingDown);
+    }
+    if (std::chrono::steady_clock::now() >= deadline || (abandoned && abandoned())) {
+      lock.unlock();
+      return GetJob(name, v1::BASIC);
+    }
+  }
+}
+
+absl::Status JobManager::WatchJob(const std::string& name,
+                                  const std::function<bool(const v1::JobProgress&)>& send,
+                                  const std::function<bool()>& abandoned) {
+  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
+  if (!id.ok()) return id.status();
+  const auto interval = std::chrono::milliseconds(config_.watch_interval_ms);
+  std::string last;
+  for (;;) {
+    absl::StatusOr<v1::Job> job = GetJob(name, v1::BASIC);
+    if (!job.ok()) return job.status();
+    v1::JobProgress p = job->progress();
+    p.set_state(job->state());
+    p.set_cancel_requested(job->cancel_requested());
+    // Change detection ignores the rate, ETA and timestamp (they move on every look).
+    v1::JobProgress key = p;
+    key.clear_trials_per_second();
+    key.clear_eta_seconds();
+    key.clear_update_time();
+    std::string k = key.SerializeAsString();
+    const bool terminal = IsTerminal(job->state());
+    if (k != last || terminal) {
+      if (!send(p)) return absl::OkStatus();
+      last = std::move(k);
+    }
+    if (terminal) return absl::OkStatus();
+    const auto next = std::chrono::steady_clock::now() + interval;
+    std::unique_lock<std::mutex> lock(mu_);
+    const uint64_t seen = version_;
+    // Wait for a change, but send no more often than `interval`.
+    for (;;) {
+      if (shutting_down_) {
+        return WithReason(absl::UnavailableError("the server is shutting down"),
+                          kReasonShuttingDown);
+      }
+      if (abandoned && abandoned()) return absl::OkStatus();
+      const auto now = std::chrono::steady_clock::now();
+      if (version_ != seen && now >= next) break;
+      changed_.wait_for(lock, version_ != seen ? std::min<std::chrono::steady_clock::duration>(
+                                                     next - now, kAbandonPoll)
+                                               : kAbandonPoll);
+    }
+  }
+}
+
+int64_t JobManager::ActiveJobs() {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int64_t>(active_.size());
+}
+
+void JobManager::BeginShutdown() {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (shutting_down_) return;
+  shutting_down_ = true;
+  for (auto& [id, a] : active_) {
+    (void)id;
+    a->stop.store(true);
+  }
+  Touch();
+}
+
+void JobManager::Shutdown() {
+  if (stopped_.load()) return;
+  BeginShutdown();
+  executor_->Stop();
+  // The running tasks have handed their results to the store: wait until they are durable
+  // (their callbacks update the jobs), then let the finisher drain and stop.
+  (void)store_->Flush();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    stopped_.store(true);
+    changed_.notify_all();
+  }
+  if (finisher_.joinable()) finisher_.join();
+}
+
+}  // namespace alicebench

@@ -1,0 +1,125 @@
+// The job lifecycle: validation at the edge, storage, tasks, progress, cancel, resume.
+//
+//   CreateJob: Experiment::Create (the one validation) -> limits -> the job row with its
+//   canonical spec bytes, hash and code version (durable) -> tasks (block b of every algorithm,
+//   then block b+1, ...) on the task queue -> returns QUEUED.
+//   A task runs RunBlock on the executor; its results go to the store's writer thread; the job's
+//   progress counts DURABLE trials only, so what a watcher sees as done is queryable.
+//   The job ends SUCCEEDED when every (algorithm, trial) is stored, CANCELLED after a cancel
+//   once its running tasks have returned (their finished trials are kept), FAILED on a store
+//   error.
+//   Start-up: every QUEUED or RUNNING job is resumed from the trials already stored: the missing
+//   trial indices are run, so the job ends with exactly the trials (and digests) of a run
+//   that was never interrupted.
+//
+// Thread-safe. The gRPC service is a thin layer over this class.
+#ifndef ALICEBENCH_SERVER_JOB_MANAGER_H_
+#define ALICEBENCH_SERVER_JOB_MANAGER_H_
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "alicebench/v1/service.pb.h"
+#include "server/config.h"
+#include "server/store.h"
+#include "server/task_queue.h"
+#include "worker/experiment.h"
+
+namespace alicebench {
+
+// The build that creates and runs jobs (stored with every job).
+const char* CodeVersion();
+
+// "jobs/<id>" or "<id>" -> "<id>"; InvalidArgument naming `field` otherwise.
+absl::StatusOr<std::string> JobIdFromName(const std::string& name, const std::string& field);
+std::string JobName(const std::string& id);  // "jobs/<id>"
+
+class JobManager {
+ public:
+  // Resumes every unfinished job of `store` (see above). `store` must outlive the manager.
+  static absl::StatusOr<std::unique_ptr<JobManager>> Create(Store* store,
+                                                            const ServerConfig& config);
+  ~JobManager();  // Shutdown()
+
+  absl::StatusOr<v1::Job> CreateJob(const v1::CreateJobRequest& req);
+  absl::StatusOr<v1::Job> GetJob(const std::string& name, v1::JobView view);
+  absl::StatusOr<v1::ListJobsResponse> ListJobs(const v1::ListJobsRequest& req);
+  absl::StatusOr<v1::Job> CancelJob(const std::string& name);
+  // Blocks until the job is terminal, `timeout` passes (capped at config.max_wait_ms), or
+  // `*abandoned` becomes true (the caller went away); then the job as it is.
+  absl::StatusOr<v1::Job> WaitJob(const std::string& name, absl::Duration timeout,
+                                  const std::function<bool()>& abandoned);
+  // Calls `send` with the current progress, then on each change (at most once per
+  // config.watch_interval_ms), and returns after the terminal message. Stops early (OK) when
+  // `send` returns false or `abandoned()` is true; Unavailable when the server shuts down.
+  absl::Status WatchJob(const std::string& name,
+                        const std::function<bool(const v1::JobProgress&)>& send,
+                        const std::function<bool()>& abandoned);
+
+  // The experiment of a job (validated and derived once, cached), for the result queries.
+  absl::StatusOr<std::shared_ptr<const Experiment>> ExperimentOf(const std::string& job_id);
+  absl::StatusOr<v1::Job::State> StateOf(const std::string& job_id);
+
+  // Refuses new jobs, interrupts running tasks between trials (their finished trials are
+  // stored; the jobs stay RUNNING in the store and resume at the next start), ends every
+  // WaitJob/WatchJob, and waits for the running tasks and the store's queue. Idempotent.
+  void BeginShutdown();
+  void Shutdown();
+
+  // For tests and benchmarks: jobs currently tracked in memory, tasks pending.
+  int64_t ActiveJobs();
+  int64_t PendingTasks() { return queue_->Pending(); }
+
+ private:
+  struct Active;
+
+  JobManager(Store* store, const ServerConfig& config);
+  absl::Status Resume();
+  // Builds the tasks of the missing trials and activates the job (mu_ NOT held).
+  absl::Status Activate(const JobRecord& rec, std::shared_ptr<const Experiment> exp,
+                        const std::vector<std::vector<int64_t>>& done, bool resumed);
+  void RunTask(const Task& task);
+  void OnStored(const std::string& job_id, int algorithm, int64_t count, absl::Status status);
+  void TaskFinished(const std::shared_ptr<Active>& job, int64_t n);  // mu_ held
+  void FinisherLoop();
+  void Finish(const std::string& job_id);
+  v1::JobProgress ProgressLocked(const Active& a) const;  // mu_ held
+  absl::StatusOr<v1::Job> JobFromRecord(const JobRecord& rec, v1::JobView view);
+  void Touch();  // mu_ held: a change every waiter should see
+
+  Store* const store_;
+  const ServerConfig config_;
+  std::unique_ptr<InMemoryTaskQueue> queue_;
+  std::unique_ptr<LocalExecutor> executor_;
+
+  std::mutex create_mu_;  // serialises CreateJob (the idempotency check and the activation)
+  std::mutex mu_;
+  std::condition_variable changed_;
+  uint64_t version_ = 0;  // bumped on every change (guarded by mu_)
+  bool shutting_down_ = false;
+  std::map<std::string, std::shared_ptr<Active>> active_;  // unfinished jobs, by id
+  std::deque<std::string> to_finish_;                      // jobs whose last task is done
+
+  // Experiments of finished jobs for the result queries (bounded; see kExperimentCacheSize).
+  std::mutex cache_mu_;
+  std::deque<std::pair<std::string, std::shared_ptr<const Experiment>>> cache_;
+
+  std::thread finisher_;
+  std::atomic<bool> stopped_{false};
+};
+
+}  // namespace alicebench
+
+#endif  // ALICEBENCH_SERVER_JOB_MANAGER_H_

@@ -1,0 +1,216 @@
+// The durable state of the service: jobs (spec, lifecycle) and per-trial result series, in one
+// SQLite file. See docs/storage.md for the schema, the blob encoding and the durability
+// guarantees.
+//
+// Threading: every method is thread-safe. All writes (jobs and results) go through ONE writer
+// thread that owns the only read-write connection and batches queued work into BEGIN IMMEDIATE
+// transactions; queries use a small pool of read-only connections (WAL readers never block the
+// writer and see only committed data).
+#ifndef ALICEBENCH_SERVER_STORE_H_
+#define ALICEBENCH_SERVER_STORE_H_
+
+#include <cstdint>
+#include <functional>
+#include <future>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "server/trial_codec.h"
+#include "worker/trial.h"
+
+namespace alicebench {
+
+// Job lifecycle states, as stored (the service maps them to the API enum).
+inline constexpr char kJobQueued[] = "QUEUED";
+inline constexpr char kJobRunning[] = "RUNNING";
+inline constexpr char kJobSucceeded[] = "SUCCEEDED";
+inline constexpr char kJobFailed[] = "FAILED";
+inline constexpr char kJobCancelled[] = "CANCELLED";
+bool IsValidJobState(const std::string& state);
+bool IsTerminalJobState(const std::string& state);  // SUCCEEDED, FAILED, CANCELLED
+
+struct JobRecord {
+  std::string id;          // CreateJob assigns "job-<16 hex>" when empty
+  std::string request_id;  // client idempotency key; empty = none
+  std::string name;
+  // User labels, in the caller's order. Each is 1..kMaxLabelLength bytes, printable, and
+  // contains no ',' (they are stored comma-joined); CreateJob rejects others.
+  std::vector<std::string> labels;
+  std::string spec_bytes;  // canonical ExperimentSpec bytes
+  uint64_t spec_hash = 0;  // decides whether a reused request_id is the same request
+  std::string code_version;
+  std::string state = kJobQueued;
+  std::string error;  // set with FAILED (or CANCELLED); empty otherwise
+  int64_t create_time_ms = 0;  // CreateJob sets both to now (Unix ms) when 0
+  int64_t update_time_ms = 0;
+  int64_t trials_total = 0;  // trials x algorithms the job will produce
+  bool nondeterministic = false;  // a re-delivered result had a different digest
+};
+
+inline constexpr int kMaxLabelLength = 128;
+
+struct JobPage {
+  std::vector<JobRecord> jobs;
+  std::string next_page_token;  // empty on the last page
+};
+
+// One row of ListTrials: what a table of trials shows, read without decoding the series.
+struct TrialSummary {
+  int algorithm = 0;
+  int64_t trial = 0;  // the trial index, which is also the seed of its random streams
+  Outcome outcome = Outcome::kOk;
+  int64_t failure_step = -1;
+  int64_t checkpoints = 0;  // length of each series
+  // The last checkpoint's values (NaN when the series are empty).
+  double final_cost = 0.0;
+  double final_comparator_cost = 0.0;
+  double final_x_norm2 = 0.0;
+  uint64_t digest = 0;
+};
+
+struct TrialPage {
+  std::vector<TrialSummary> trials;
+  std::string next_page_token;
+};
+
+struct StoreOptions {
+  // Read-only connections for queries (each query holds one for its duration).
+  int read_connections = 4;
+  // How long a connection waits on a lock held by ANOTHER process (e.g. the sqlite3 shell or a
+  // second server by mistake) before failing with Unavailable.
+  int busy_timeout_ms = 5000;
+  // Results batches: the writer commits at most this many queued trials in one transaction
+  // (bounds the latency of one commit; many small PutResults calls still share a commit).
+  int max_batch_trials = 512;
+  // false (default): results commits use synchronous=NORMAL (durable against a process crash,
+  // kill -9 included; a power loss may roll back the last results commits, which a resumed job
+  // simply recomputes). true: synchronous=FULL for results too. Job rows and state changes are
+  // always committed with synchronous=FULL. See docs/storage.md.
+  bool sync_results = false;
+  // Check each TrialResult's digest against ComputeDigest() in PutResults (InvalidArgument
+  // "results[i].digest: ..." when it differs), so a corrupted series is never stored as valid.
+  bool verify_digests = true;
+  // PutResults blocks its caller while more than this many encoded bytes wait for the writer
+  // (backpressure: producers cannot outrun the disk without bound). One call is always admitted
+  // when nothing is queued, whatever its size.
+  int64_t max_queued_bytes = int64_t{256} << 20;
+  // Memory-map the file for the read connections (bytes; 0 = off): it makes LoadResults of
+  // large jobs much cheaper.
+  int64_t mmap_size = int64_t{1} << 32;
+};
+
+class Store {
+ public:
+  // Opens (creating if absent) the database at `path` and migrates it to the current schema.
+  // Errors: FailedPrecondition when the file's schema (PRAGMA user_version) is NEWER than this
+  // binary's; DataLoss when it is not a database or PRAGMA quick_check is not "ok";
+  // Unavailable/Internal for I/O errors. Each names the path.
+  static absl::StatusOr<std::unique_ptr<Store>> Open(const std::string& path,
+                                                      StoreOptions opts = {});
+  // Drains everything queued (as Flush), then closes every connection.
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  // The schema version this binary writes (PRAGMA user_version).
+  static int SchemaVersion();
+
+  // ---- Jobs. Every write is durable when it returns.
+
+  // Inserts `job` (QUEUED unless job.state says otherwise) and returns the stored row.
+  // Idempotent on request_id: the same request_id with the same spec_hash returns the existing
+  // row unchanged; with a different spec_hash, InvalidArgument("request_id: reused with a
+  // different spec"). AlreadyExists when `id` is taken; InvalidArgument for a bad label/state.
+  absl::StatusOr<JobRecord> CreateJob(const JobRecord& job);
+  absl::StatusOr<JobRecord> GetJob(const std::string& id);  // NotFound("job <id>: not found")
+  // Jobs newest first (creation order, stable under concurrent inserts). `state` and `label`
+  // filter when non-empty. page_size 0 means kDefaultPageSize, larger than kMaxPageSize is
+  // clamped, negative is InvalidArgument("page_size: ..."). page_token is opaque and bound to
+  // the filter: a token from another filter or a garbled one is InvalidArgument("page_token:
+  // ...") (AIP-158).
+  absl::StatusOr<JobPage> ListJobs(const std::string& state, const std::string& label,
+                                   int page_size, const std::string& page_token);
+  // Sets state (and error; cleared when empty) and update_time_ms. NotFound if absent.
+  absl::Status SetJobState(const std::string& id, const std::string& state,
+                           const std::string& error = "");
+  // Sets trials_total (e.g. once the spec has been expanded). NotFound if absent.
+  absl::Status SetTrialsTotal(const std::string& id, int64_t trials_total);
+  // QUEUED or RUNNING jobs, oldest first: what a restarted server must resume.
+  absl::StatusOr<std::vector<JobRecord>> ListUnfinishedJobs();
+
+  // ---- Results.
+
+  // Queues `results` for the writer thread and returns at once. The future becomes ready when
+  // the batch holding them is COMMITTED (durable as StoreOptions::sync_results says), or with
+  // the error that stopped them: NotFound (no such job), InvalidArgument (series of unequal
+  // length, negative algorithm/trial, a digest that does not match its series). One call is
+  // atomic: all of its results are stored or none. Rows are keyed (job, algorithm, trial) and
+  // written idempotently: a result already present is skipped; if its digest differs from the
+  // stored one, the stored row is kept, the job is marked nondeterministic and the conflict is
+  // recorded (the future is still OK).
+  std::future<absl::Status> PutResults(const std::string& job_id,
+                                       std::vector<TrialResult> results);
+  // Same, calling `done` (on the writer thread: keep it short) instead of fulfilling a future.
+  void PutResultsAsync(const std::string& job_id, std::vector<TrialResult> results,
+                       std::function<void(absl::Status)> done);
+  // Waits until everything queued before this call is committed (or failed).
+  absl::Status Flush();
+
+  // Every result of the job, ordered by (algorithm, trial). An unknown job gives NotFound; a
+  // known job without results gives an empty vector. DataLoss if a stored blob is corrupt.
+  absl::StatusOr<std::vector<TrialResult>> LoadResults(const std::string& job_id);
+  absl::StatusOr<std::vector<TrialResult>> LoadResults(const std::string& job_id, int algorithm);
+  // The same (algorithm < 0: every algorithm) filling only `fields`, TrialField bits of
+  // server/trial_codec.h; the other series are left empty (and r.digest then describes the full
+  // stored result, not the partial one). A curve needs one or two series: skipping the rest cuts
+  // the memory written per trial from 88 to 8-16 bytes per checkpoint, which is most of the
+  // cost of a large load (bench/store_bench.cc).
+  absl::StatusOr<std::vector<TrialResult>> LoadResults(const std::string& job_id, int algorithm,
+                                                       uint32_t fields);
+  // algorithm -> number of stored trials (algorithms without results are absent).
+  absl::StatusOr<std::map<int, int64_t>> CountResults(const std::string& job_id);
+  // Sorted trial indices stored for (job, algorithm): what a resumed job need not run again.
+  absl::StatusOr<std::vector<int64_t>> DoneTrials(const std::string& job_id, int algorithm);
+  // Trials ordered by (algorithm, trial); algorithm < 0 means every algorithm. Paging as
+  // ListJobs (the token is bound to job_id and the algorithm filter).
+  absl::StatusOr<TrialPage> ListTrials(const std::string& job_id, int algorithm, int page_size,
+                                       const std::string& page_token);
+  // NotFound("job <id> algorithm <a> trial <t>: not found") when absent.
+  absl::StatusOr<TrialResult> GetTrial(const std::string& job_id, int algorithm, int64_t trial);
+
+  // Digest conflicts recorded for the job (re-delivered results whose digest differed).
+  struct DigestConflict {
+    int algorithm = 0;
+    int64_t trial = 0;
+    uint64_t stored_digest = 0;
+    uint64_t new_digest = 0;
+    int64_t time_ms = 0;
+  };
+  absl::StatusOr<std::vector<DigestConflict>> ListDigestConflicts(const std::string& job_id);
+
+  // ---- Maintenance.
+
+  // Online backup (sqlite3_backup API) of a consistent snapshot to `dest_path`, written to
+  // dest_path + ".tmp" and renamed into place, so dest_path is never a partial copy. Writers
+  // are not blocked.
+  absl::Status Backup(const std::string& dest_path);
+  // PRAGMA integrity_check: "ok", or the problems it lists, one per line.
+  absl::StatusOr<std::string> Check();
+
+  static constexpr int kDefaultPageSize = 50;
+  static constexpr int kMaxPageSize = 1000;
+
+  class Impl;
+
+ private:
+  explicit Store(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace alicebench
+
+#endif  // ALICEBENCH_SERVER_STORE_H_

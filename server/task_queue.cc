@@ -1,0 +1,73 @@
+#include "server/task_queue.h"
+
+#include <algorithm>
+#include <utility>
+
+namespace alicebench {
+
+void InMemoryTaskQueue::Push(std::vector<Task> tasks) {
+  std::lock_guard<std::mutex> lock(mu_);
+  for (Task& t : tasks) tasks_.push_back(std::move(t));
+}
+
+std::optional<Task> InMemoryTaskQueue::TryPop() {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (tasks_.empty()) return std::nullopt;
+  Task t = std::move(tasks_.front());
+  tasks_.pop_front();
+  return t;
+}
+
+int64_t InMemoryTaskQueue::DropJob(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto it = std::remove_if(tasks_.begin(), tasks_.end(),
+                                 [&](const Task& t) { return t.job_id == job_id; });
+  const int64_t dropped = tasks_.end() - it;
+  tasks_.erase(it, tasks_.end());
+  return dropped;
+}
+
+int64_t InMemoryTaskQueue::Pending() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int64_t>(tasks_.size());
+}
+
+LocalExecutor::LocalExecutor(TaskQueue* queue, int threads, RunFn run)
+    : queue_(queue), threads_(std::max(1, threads)), run_(std::move(run)) {
+  // max_allowed_parallelism counts the workers plus one external thread; the arena reserves no
+  // slot for an external thread (nobody calls execute() on it), so `threads_` workers join.
+  global_control_ = std::make_unique<tbb::global_control>(
+      tbb::global_control::max_allowed_parallelism, static_cast<size_t>(threads_) + 1);
+  arena_ = std::make_unique<tbb::task_arena>(threads_, /*reserved_for_masters=*/0);
+}
+
+LocalExecutor::~LocalExecutor() { Stop(); }
+
+void LocalExecutor::Notify(int64_t n) {
+  if (n <= 0 || stopping_.load()) return;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    outstanding_ += n;
+  }
+  for (int64_t i = 0; i < n; ++i) arena_->enqueue([this] { RunOne(); });
+}
+
+void LocalExecutor::RunOne() {
+  if (!stopping_.load()) {
+    if (std::optional<Task> t = queue_->TryPop()) {
+      running_.fetch_add(1);
+      run_(*t);
+      running_.fetch_sub(1);
+    }
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  if (--outstanding_ == 0) idle_.notify_all();
+}
+
+void LocalExecutor::Stop() {
+  stopping_.store(true);
+  std::unique_lock<std::mutex> lock(mu_);
+  idle_.wait(lock, [this] { return outstanding_ == 0; });
+}
+
+}  // namespace alicebench

@@ -1,0 +1,234 @@
+// Restart safety: the real alicebench-server binary is killed with SIGKILL at random moments
+// while a job runs (a few times, bounded), the SQLite file passes PRAGMA integrity_check after
+// each kill, and after the last restart the job ends with exactly the trials of an
+// uninterrupted run: every (algorithm, trial) once, none lost, digests bit-identical to the
+// engine's.
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/service_client.h"
+#include "gtest/gtest.h"
+#include "tests/e2e/e2e_util.h"
+#include "worker/experiment.h"
+#include "worker/runner.h"
+
+#ifndef ALICEBENCH_SERVER_BIN
+#error "ALICEBENCH_SERVER_BIN must name the alicebench-server binary"
+#endif
+
+namespace alicebench {
+namespace {
+
+using testing::SmallSpec;
+using testing::TempDir;
+
+// The number of kills and the window they fall in: enough to hit a commit, a task start and an
+// idle moment with high probability, bounded so the test stays well under a minute.
+constexpr int kKills = 3;
+constexpr int kMinDelayMs = 80;
+constexpr int kMaxDelayMs = 700;
+constexpr int kStartTimeoutMs = 20'000;
+
+struct Child {
+  pid_t pid = -1;
+  std::string address;
+};
+
+// Starts the server and reads "listening on HOST:PORT" from its stdout.
+Child StartServer(const std::string& config) {
+  int out[2];
+  EXPECT_EQ(pipe(out), 0);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    dup2(out[1], STDOUT_FILENO);
+    close(out[0]);
+    close(out[1]);
+    execl(ALICEBENCH_SERVER_BIN, ALICEBENCH_SERVER_BIN, "--config", config.c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  close(out[1]);
+  Child c;
+  c.pid = pid;
+  std::string line;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(kStartTimeoutMs);
+  while (std::chrono::steady_clock::now() < deadline) {
+    pollfd p{out[0], POLLIN, 0};
+    if (poll(&p, 1, 100) <= 0) continue;
+    char ch;
+    const ssize_t n = read(out[0], &ch, 1);
+    if (n <= 0) break;
+    if (ch == '\n') {
+      if (line.rfind("listening on ", 0) == 0) {
+        c.address = line.substr(13);
+        break;
+      }
+      line.clear();
+    } else {
+      line.push_back(ch);
+    }
+  }
+  close(out[0]);
+  EXPECT_FALSE(c.address.empty()) << "the server did not start";
+  return c;
+}
+
+void Kill9(Child& c) {
+  ASSERT_EQ(kill(c.pid, SIGKILL), 0);
+  int status = 0;
+  ASSERT_EQ(waitpid(c.pid, &status, 0), c.pid);
+  EXPECT_TRUE(WIFSIGNALED(status));
+  c.pid = -1;
+}
+
+std::string IntegrityCheck(const std::string& db) {
+  sqlite3* h = nullptr;
+  if (sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
+    std::string e = sqlite3_errmsg(h);
+    sqlite3_close(h);
+    return "open failed: " + e;
+  }
+  std::string result;
+  sqlite3_stmt* st = nullptr;
+  if (sqlite3_prepare_v2(h, "PRAGMA integrity_check", -1, &st, nullptr) == SQLITE_OK) {
+    while (sqlite3_step(st) == SQLITE_ROW) {
+      result += reinterpret_cast<const char*>(sqlite3_column_text(st, 0));
+    }
+  } else {
+    result = sqlite3_errmsg(h);
+  }
+  sqlite3_finalize(st);
+  sqlite3_close(h);
+  return result;
+}
+
+int64_t Done(ServiceClient& client, const std::string& job) {
+  absl::StatusOr<v1::Job> j = client.GetJob(job);
+  EXPECT_TRUE(j.ok()) << j.status();
+  return j.ok() ? j->progress().trials_done() : -1;
+}
+
+TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
+  TempDir dir;
+  const std::string db = dir.File("restart.db");
+  const std::string config = dir.File("server.toml");
+  {
+    // Small blocks: many commits, so a kill is likely to land inside one.
+    std::FILE* f = std::fopen(config.c_str(), "w");
+    ASSERT_NE(f, nullptr);
+    std::fprintf(f, "[server]\nlisten = \"127.0.0.1:0\"\ndb = \"%s\"\nthreads = 2\nblock_size = 3\n",
+                 db.c_str());
+    std::fclose(f);
+  }
+  const uint64_t seed = std::random_device{}();
+  std::printf("kill schedule seed %llu\n", static_cast<unsigned long long>(seed));
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<int> delay(kMinDelayMs, kMaxDelayMs);
+
+  const v1::ExperimentSpec spec = SmallSpec(/*trials=*/240, /*horizon=*/400, /*seed=*/31);
+  const int64_t total = 2 * spec.trials();
+  Child server = StartServer(config);
+  ASSERT_FALSE(server.address.empty());
+  std::string job;
+  {
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = spec;
+    req.set_request_id("restart-test");
+    absl::StatusOr<v1::Job> j = client->CreateJob(req);
+    ASSERT_TRUE(j.ok()) << j.status();
+    job = j->name();
+  }
+
+  int64_t durable = 0;  // trials the server reported as stored before a kill
+  for (int k = 0; k < kKills; ++k) {
+    const int ms = delay(rng);
+    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+    {
+      auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+      const int64_t d = Done(*client, job);
+      if (d >= 0) durable = std::max(durable, d);
+    }
+    Kill9(server);
+    const std::string check = IntegrityCheck(db);
+    EXPECT_EQ(check, "ok") << "after kill " << k + 1 << " (" << ms << " ms)";
+    server = StartServer(config);
+    ASSERT_FALSE(server.address.empty());
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+    // The same request_id still names the same job after the crash.
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = spec;
+    req.set_request_id("restart-test");
+    absl::StatusOr<v1::Job> again = client->CreateJob(req);
+    ASSERT_TRUE(again.ok()) << again.status();
+    EXPECT_EQ(again->name(), job);
+    const int64_t after = Done(*client, job);
+    EXPECT_GE(after, durable) << "trials reported stored were lost by kill " << k + 1;
+    std::printf("kill %d after %d ms: %lld stored before, %lld after restart\n", k + 1, ms,
+                static_cast<long long>(durable), static_cast<long long>(after));
+  }
+
+  auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
+  v1::Job final_job;
+  for (int i = 0; i < 20; ++i) {
+    absl::StatusOr<v1::Job> j = client->WaitJob(job, absl::Seconds(30));
+    ASSERT_TRUE(j.ok()) << j.status();
+    final_job = *j;
+    if (j->state() == v1::Job::SUCCEEDED || j->state() == v1::Job::FAILED) break;
+  }
+  ASSERT_EQ(final_job.state(), v1::Job::SUCCEEDED) << final_job.error().message();
+  EXPECT_EQ(final_job.progress().trials_done(), total);
+  EXPECT_FALSE(final_job.nondeterministic());
+
+  std::map<std::pair<std::string, int64_t>, std::string> stored;
+  v1::ListTrialsRequest lreq;
+  lreq.set_job(job);
+  lreq.set_page_size(97);
+  int64_t rows = 0;
+  for (;;) {
+    absl::StatusOr<v1::ListTrialsResponse> r = client->ListTrials(lreq);
+    ASSERT_TRUE(r.ok()) << r.status();
+    for (const auto& t : r->trials()) {
+      ++rows;
+      EXPECT_TRUE(stored.emplace(std::make_pair(t.algorithm(), t.trial()), t.digest()).second)
+          << "duplicate " << t.algorithm() << " " << t.trial();
+    }
+    if (r->next_page_token().empty()) break;
+    lreq.set_page_token(r->next_page_token());
+  }
+  EXPECT_EQ(rows, total);
+
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  ASSERT_TRUE(exp.ok());
+  RunOptions opts;
+  opts.threads = 2;
+  const std::vector<TrialResult> ref = RunExperiment(**exp, opts);
+  ASSERT_EQ(static_cast<int64_t>(ref.size()), total);
+  int mismatches = 0;
+  for (const TrialResult& r : ref) {
+    auto it = stored.find({(*exp)->algorithms()[r.algorithm].label, r.trial});
+    ASSERT_NE(it, stored.end()) << "lost trial " << r.trial;
+    if (it->second != absl::StrFormat("%016x", r.digest)) ++mismatches;
+  }
+  EXPECT_EQ(mismatches, 0);
+
+  Kill9(server);  // the end of the test: one more crash, the file is still sound
+  EXPECT_EQ(IntegrityCheck(db), "ok");
+}
+
+}  // namespace
+}  // namespace alicebench

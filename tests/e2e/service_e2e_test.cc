@@ -1,0 +1,756 @@
+// End to end over real loopback gRPC with a real SQLite file: the server object of
+// alicebench-server (ServiceServer) on an ephemeral 127.0.0.1 port, the CLI's client
+// (ServiceClient), and the engine run directly as the reference.
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/service_client.h"
+#include "gtest/gtest.h"
+#include "server/server.h"
+#include "tests/e2e/e2e_util.h"
+#include "worker/experiment.h"
+#include "worker/runner.h"
+#include "worker/spec_io.h"
+
+namespace alicebench {
+namespace {
+
+using testing::HealthStatus;
+using testing::SmallSpec;
+using testing::SmallSpecToml;
+using testing::TempDir;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Type-7 quantile (numpy's default), written here from its definition so the test does not
+// trust worker/stats.cc: h = (n - 1) p, x[floor h] + (h - floor h) (x[floor h + 1] - x[floor h]).
+double Type7(std::vector<double> x, double p) {
+  std::sort(x.begin(), x.end());
+  const double h = static_cast<double>(x.size() - 1) * p;
+  const size_t lo = static_cast<size_t>(std::floor(h));
+  if (lo + 1 >= x.size()) return x.back();
+  if (std::isinf(x[lo + 1]) && h > static_cast<double>(lo)) return kInf;
+  if (std::isinf(x[lo])) return kInf;
+  return x[lo] + (h - static_cast<double>(lo)) * (x[lo + 1] - x[lo]);
+}
+
+// The interpolation above and the engine's may associate the same three terms differently;
+// a few ulps of the values involved is the only difference allowed.
+void ExpectQuantileEq(double expected, double actual, const std::string& where) {
+  if (std::isinf(expected) || std::isinf(actual)) {
+    EXPECT_EQ(expected, actual) << where;
+    return;
+  }
+  const double tol = 8 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::fabs(expected));
+  EXPECT_NEAR(expected, actual, tol) << where;
+}
+
+bool Terminal(v1::Job::State s) {
+  return s == v1::Job::SUCCEEDED || s == v1::Job::FAILED || s == v1::Job::CANCELLED;
+}
+
+class ServiceTest : public ::testing::Test {
+ protected:
+  void Start(ServerConfig c = {}) {
+    c.listen = "127.0.0.1:0";
+    c.db = dir_.File("e2e.db");
+    if (c.threads == 0) c.threads = 2;
+    c.watch_interval_ms = 20;
+    config_ = c;
+    absl::StatusOr<std::unique_ptr<ServiceServer>> s = ServiceServer::Start(c);
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = std::move(*s);
+    client_ = ServiceClient::Connect(server_->address(), absl::Seconds(30));
+  }
+  void Stop() {
+    client_.reset();
+    if (server_) server_->Shutdown(absl::Seconds(2));
+    server_.reset();
+  }
+  void TearDown() override { Stop(); }
+
+  v1::Job Create(const v1::ExperimentSpec& spec, const std::string& request_id = "",
+                 std::map<std::string, std::string> labels = {}) {
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = spec;
+    req.set_request_id(request_id);
+    for (auto& [k, v] : labels) (*req.mutable_labels())[k] = v;
+    absl::StatusOr<v1::Job> j = client_->CreateJob(req);
+    EXPECT_TRUE(j.ok()) << j.status();
+    return j.ok() ? *j : v1::Job();
+  }
+
+  v1::Job WaitDone(const std::string& name) {
+    for (int i = 0; i < 20; ++i) {
+      absl::StatusOr<v1::Job> j = client_->WaitJob(name, absl::Seconds(30));
+      EXPECT_TRUE(j.ok()) << j.status();
+      if (!j.ok() || Terminal(j->state())) return j.ok() ? *j : v1::Job();
+    }
+    ADD_FAILURE() << name << " did not finish";
+    return v1::Job();
+  }
+
+  std::vector<v1::TrialSummary> AllTrials(const std::string& job, int page_size,
+                                          const std::string& algorithm = "") {
+    std::vector<v1::TrialSummary> out;
+    v1::ListTrialsRequest req;
+    req.set_job(job);
+    req.set_algorithm(algorithm);
+    req.set_page_size(page_size);
+    for (int pages = 0; pages < 10000; ++pages) {
+      absl::StatusOr<v1::ListTrialsResponse> r = client_->ListTrials(req);
+      EXPECT_TRUE(r.ok()) << r.status();
+      if (!r.ok()) break;
+      EXPECT_LE(r->trials_size(), page_size);
+      for (const auto& t : r->trials()) out.push_back(t);
+      if (r->next_page_token().empty()) break;
+      req.set_page_token(r->next_page_token());
+    }
+    return out;
+  }
+
+  TempDir dir_;
+  ServerConfig config_;
+  std::unique_ptr<ServiceServer> server_;
+  std::unique_ptr<ServiceClient> client_;
+};
+
+void ExpectError(const absl::Status& s, absl::StatusCode code, const std::string& reason,
+                 const std::string& field, const std::string& what) {
+  EXPECT_EQ(s.code(), code) << what << ": " << s;
+  if (!reason.empty()) EXPECT_EQ(ErrorReason(s), reason) << what << ": " << s;
+  if (!field.empty()) {
+    EXPECT_TRUE(absl::StartsWith(ErrorField(s), field))
+        << what << ": field \"" << ErrorField(s) << "\", expected \"" << field << "...\"; " << s;
+  }
+}
+
+TEST_F(ServiceTest, SubmitWatchAndCurvesEqualTheEngine) {
+  Start();
+  const v1::ExperimentSpec spec = SmallSpec(/*trials=*/24, /*horizon=*/150);
+  const v1::Job job = Create(spec, "first-job");
+  ASSERT_FALSE(job.name().empty());
+  EXPECT_EQ(job.spec_hash(), absl::StrFormat("%016x", SpecHash(spec)));
+  EXPECT_FALSE(job.code_version().empty());
+  EXPECT_EQ(job.progress().trials_total(), 48);
+
+  std::vector<v1::JobProgress> seen;
+  absl::StatusOr<v1::JobProgress> last =
+      client_->WatchJob(job.name(), [&](const v1::JobProgress& p) { seen.push_back(p); });
+  ASSERT_TRUE(last.ok()) << last.status();
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(last->state(), v1::Job::SUCCEEDED);
+  EXPECT_EQ(last->trials_done(), 48);
+  for (size_t i = 1; i < seen.size(); ++i) {
+    EXPECT_GE(seen[i].trials_done(), seen[i - 1].trials_done()) << "progress went back";
+    EXPECT_FALSE(Terminal(seen[i - 1].state())) << "a message after the terminal one";
+  }
+  int64_t per_alg = 0;
+  for (const auto& a : last->algorithms()) {
+    EXPECT_EQ(a.trials_done(), 24) << a.label();
+    per_alg += a.trials_done();
+  }
+  EXPECT_EQ(per_alg, last->trials_done());
+
+  // The reference: the engine alone, one thread.
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  ASSERT_TRUE(exp.ok()) << exp.status();
+  const Experiment& e = **exp;
+  RunOptions opts;
+  opts.threads = 1;
+  const std::vector<TrialResult> results = RunExperiment(e, opts);
+  ASSERT_EQ(results.size(), 48u);
+
+  // Every stored trial, paginated in pages of 5: each once, with the engine's digest.
+  const std::vector<v1::TrialSummary> trials = AllTrials(job.name(), 5);
+  ASSERT_EQ(trials.size(), 48u);
+  std::set<std::pair<std::string, int64_t>> keys;
+  for (const auto& t : trials) {
+    EXPECT_TRUE(keys.emplace(t.algorithm(), t.trial()).second) << "duplicate " << t.trial();
+  }
+  for (const TrialResult& r : results) {
+    const std::string& label = e.algorithms()[r.algorithm].label;
+    auto it = std::find_if(trials.begin(), trials.end(), [&](const v1::TrialSummary& t) {
+      return t.algorithm() == label && t.trial() == r.trial;
+    });
+    ASSERT_NE(it, trials.end());
+    EXPECT_EQ(it->digest(), absl::StrFormat("%016x", r.digest)) << label << " " << r.trial;
+    EXPECT_EQ(it->job_seed(), spec.seed());
+  }
+
+  // Curves at every checkpoint equal the quantiles of the engine's trials.
+  const std::vector<double> ps = {0.0, 0.1, 0.5, 0.9, 1.0};
+  struct Case {
+    v1::Metric metric;
+    std::vector<int64_t> at;
+  };
+  for (const Case& c : {Case{v1::REGRET_PATH, {}}, Case{v1::CUM_COST, {1, 50, 150}},
+                        Case{v1::STATE_NORM2, {2, 149}}, Case{v1::REGRET_AVG, {150}}}) {
+    v1::GetCurvesRequest req;
+    req.set_job(job.name());
+    req.set_metric(c.metric);
+    for (double p : ps) req.add_quantiles(p);
+    for (int64_t k : c.at) req.add_at(k);
+    absl::StatusOr<v1::GetCurvesResponse> curves = client_->GetCurves(req);
+    ASSERT_TRUE(curves.ok()) << curves.status();
+    EXPECT_EQ(curves->job_state(), v1::Job::SUCCEEDED);
+    EXPECT_EQ(curves->convention(), v1::Cost::ALICE);
+    ASSERT_EQ(curves->curves_size(), 2);
+    for (int a = 0; a < 2; ++a) {
+      const v1::AlgorithmCurve& curve = curves->curves(a);
+      EXPECT_EQ(curve.label(), e.algorithms()[a].label);
+      EXPECT_EQ(curve.trials(), 24);
+      EXPECT_EQ(curve.outcomes().ok() + curve.outcomes().diverged() +
+                    curve.outcomes().algorithm_failed(),
+                24);
+      EXPECT_EQ(curve.contract().knows_a(), e.algorithms()[a].label == "optimal");
+      const std::vector<int64_t>& grid = e.checkpoints();
+      const size_t steps = c.at.empty() ? grid.size() : c.at.size();
+      ASSERT_EQ(curve.steps_size(), static_cast<int>(steps));
+      ASSERT_EQ(curve.quantiles_size(), static_cast<int>(ps.size()));
+      for (size_t s = 0; s < steps; ++s) {
+        const int64_t k = curve.steps(static_cast<int>(s));
+        const size_t i = std::lower_bound(grid.begin(), grid.end(), k) - grid.begin();
+        ASSERT_EQ(grid[i], k);
+        std::vector<double> column;
+        for (const TrialResult& r : results) {
+          if (r.algorithm != a) continue;
+          const bool failed = r.failure_step >= 0 && k >= r.failure_step;
+          double v = 0.0;
+          switch (c.metric) {
+            case v1::REGRET_PATH: v = r.cum_cost[i] - r.cum_comparator_cost[i]; break;
+            case v1::REGRET_AVG:
+              v = r.cum_cost[i] - static_cast<double>(k) * e.dynamics(0).J_star();
+              break;
+            case v1::CUM_COST: v = r.cum_cost[i]; break;
+            default: v = r.x_norm2[i]; break;
+          }
+          column.push_back(failed ? kInf : v);
+        }
+        for (size_t q = 0; q < ps.size(); ++q) {
+          ExpectQuantileEq(Type7(column, ps[q]),
+                           curve.quantiles(static_cast<int>(q)).values(static_cast<int>(s)),
+                           absl::StrCat(v1::Metric_Name(c.metric), " ", curve.label(), " k=", k,
+                                        " q=", ps[q]));
+        }
+        // The median's CI brackets the median.
+        const double med = curve.quantiles(2).values(static_cast<int>(s));
+        EXPECT_LE(curve.median_lo(static_cast<int>(s)), med);
+        EXPECT_GE(curve.median_hi(static_cast<int>(s)), med);
+      }
+    }
+  }
+
+  // GetTrial: the stored series bit for bit.
+  v1::GetTrialRequest treq;
+  treq.set_job(job.name());
+  treq.set_algorithm("alice");
+  treq.set_trial(3);
+  absl::StatusOr<v1::Trial> trial = client_->GetTrial(treq);
+  ASSERT_TRUE(trial.ok()) << trial.status();
+  const TrialResult& ref = results[3];  // ordered by algorithm, then trial
+  ASSERT_EQ(ref.trial, 3);
+  ASSERT_EQ(trial->cum_cost_size(), static_cast<int>(ref.cum_cost.size()));
+  for (size_t i = 0; i < ref.cum_cost.size(); ++i) {
+    EXPECT_EQ(trial->cum_cost(static_cast<int>(i)), ref.cum_cost[i]);
+    EXPECT_EQ(trial->cum_comparator_cost(static_cast<int>(i)), ref.cum_comparator_cost[i]);
+    EXPECT_EQ(trial->x_norm2(static_cast<int>(i)), ref.x_norm2[i]);
+    EXPECT_EQ(trial->u_norm2(static_cast<int>(i)), ref.u_norm2[i]);
+    EXPECT_EQ(trial->counters(static_cast<int>(i)).solver_calls(), ref.counters[i].solver_calls);
+    EXPECT_EQ(trial->steps(static_cast<int>(i)), e.checkpoints()[i]);
+  }
+  EXPECT_EQ(trial->summary().digest(), absl::StrFormat("%016x", ref.digest));
+
+  // Compare: paired over all 24 trials; the sign agrees with the medians of the differences.
+  v1::CompareRequest creq;
+  creq.set_job(job.name());
+  creq.set_algorithm_a("alice");
+  creq.set_algorithm_b("optimal");
+  absl::StatusOr<v1::CompareResponse> cmp = client_->Compare(creq);
+  ASSERT_TRUE(cmp.ok()) << cmp.status();
+  EXPECT_EQ(cmp->pairs(), 24);
+  EXPECT_EQ(cmp->at(), 150);
+  std::vector<double> d;
+  for (int t = 0; t < 24; ++t) {
+    const TrialResult& ra = results[t];
+    const TrialResult& rb = results[24 + t];
+    const size_t last_i = e.checkpoints().size() - 1;
+    d.push_back((ra.cum_cost[last_i] - ra.cum_comparator_cost[last_i]) -
+                (rb.cum_cost[last_i] - rb.cum_comparator_cost[last_i]));
+  }
+  ExpectQuantileEq(Type7(d, 0.5), cmp->median_difference(), "median paired difference");
+  EXPECT_LE(cmp->ci_lo(), cmp->median_difference());
+  EXPECT_GE(cmp->ci_hi(), cmp->median_difference());
+  EXPECT_EQ(cmp->a_lower() + cmp->b_lower() + (24 - cmp->nonzero_pairs()), 24);
+  EXPECT_GT(cmp->p_value(), 0.0);
+  EXPECT_LE(cmp->p_value(), 1.0);
+}
+
+TEST_F(ServiceTest, IdempotentSubmitAndRequestIdReuse) {
+  Start();
+  const v1::ExperimentSpec spec = SmallSpec(4, 20);
+  const v1::Job a = Create(spec, "retry-me");
+  const v1::Job b = Create(spec, "retry-me");
+  EXPECT_EQ(a.name(), b.name());
+  WaitDone(a.name());
+  const v1::Job c = Create(spec, "retry-me");  // after completion too
+  EXPECT_EQ(a.name(), c.name());
+  EXPECT_EQ(c.state(), v1::Job::SUCCEEDED);
+  // A job without request_id is a new job every time.
+  EXPECT_NE(Create(spec).name(), Create(spec).name());
+
+  v1::CreateJobRequest other;
+  *other.mutable_spec() = SmallSpec(4, 20, /*seed=*/99);
+  other.set_request_id("retry-me");
+  ExpectError(client_->CreateJob(other).status(), absl::StatusCode::kInvalidArgument,
+              "REQUEST_ID_REUSED", "request_id", "reused request_id");
+  other.set_request_id("bad id!");
+  ExpectError(client_->CreateJob(other).status(), absl::StatusCode::kInvalidArgument,
+              "INVALID_REQUEST", "request_id", "bad request_id");
+
+  // Exactly one job carries the id.
+  v1::ListJobsRequest lreq;
+  lreq.set_page_size(100);
+  absl::StatusOr<v1::ListJobsResponse> all = client_->ListJobs(lreq);
+  ASSERT_TRUE(all.ok()) << all.status();
+  int with_id = 0;
+  for (const auto& j : all->jobs()) with_id += j.request_id() == "retry-me";
+  EXPECT_EQ(with_id, 1);
+}
+
+TEST_F(ServiceTest, ListJobsPaginatesAndFilters) {
+  Start();
+  std::vector<std::string> names;
+  for (int i = 0; i < 5; ++i) {
+    names.push_back(
+        Create(SmallSpec(2, 10, 100 + i), "", {{"team", i < 3 ? "a" : "b"}}).name());
+  }
+  for (const auto& n : names) WaitDone(n);
+
+  v1::ListJobsRequest req;
+  req.set_page_size(2);
+  std::vector<std::string> listed;
+  int pages = 0;
+  for (;; ++pages) {
+    absl::StatusOr<v1::ListJobsResponse> r = client_->ListJobs(req);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_LE(r->jobs_size(), 2);
+    for (const auto& j : r->jobs()) {
+      listed.push_back(j.name());
+      EXPECT_FALSE(j.has_spec()) << "BASIC view carries no spec";
+    }
+    if (r->next_page_token().empty()) break;
+    req.set_page_token(r->next_page_token());
+    ASSERT_LT(pages, 10);
+  }
+  EXPECT_EQ(pages + 1, 3);
+  // Newest first, each once.
+  std::vector<std::string> expected(names.rbegin(), names.rend());
+  EXPECT_EQ(listed, expected);
+
+  v1::ListJobsRequest f;
+  f.set_filter(R"(labels.team = "a")");
+  absl::StatusOr<v1::ListJobsResponse> ra = client_->ListJobs(f);
+  ASSERT_TRUE(ra.ok()) << ra.status();
+  EXPECT_EQ(ra->jobs_size(), 3);
+  for (const auto& j : ra->jobs()) EXPECT_EQ(j.labels().at("team"), "a");
+  f.set_filter(R"(state = SUCCEEDED AND labels.team = b)");
+  absl::StatusOr<v1::ListJobsResponse> rb = client_->ListJobs(f);
+  ASSERT_TRUE(rb.ok()) << rb.status();
+  EXPECT_EQ(rb->jobs_size(), 2);
+  f.set_filter("state = RUNNING");
+  absl::StatusOr<v1::ListJobsResponse> rr = client_->ListJobs(f);
+  ASSERT_TRUE(rr.ok()) << rr.status();
+  EXPECT_EQ(rr->jobs_size(), 0);
+  f.set_view(v1::FULL);
+  f.set_filter("");
+  f.set_page_size(1);
+  absl::StatusOr<v1::ListJobsResponse> full = client_->ListJobs(f);
+  ASSERT_TRUE(full.ok()) << full.status();
+  ASSERT_EQ(full->jobs_size(), 1);
+  EXPECT_EQ(full->jobs(0).spec().seed(), 104u);
+
+  // Bad filters and tokens.
+  f.set_view(v1::BASIC);
+  for (const char* bad : {"state = DONE", "color = red", "state =", "labels.x = \"open",
+                          "state = QUEUED OR state = RUNNING", "state = QUEUED AND state = RUNNING"}) {
+    f.set_filter(bad);
+    ExpectError(client_->ListJobs(f).status(), absl::StatusCode::kInvalidArgument, "", "filter",
+                bad);
+  }
+  f.set_filter("");
+  f.set_page_token("garbage");
+  ExpectError(client_->ListJobs(f).status(), absl::StatusCode::kInvalidArgument, "", "page_token",
+              "garbled token");
+  // A token is bound to its filter.
+  v1::ListJobsRequest first;
+  first.set_page_size(1);
+  absl::StatusOr<v1::ListJobsResponse> p1 = client_->ListJobs(first);
+  ASSERT_TRUE(p1.ok());
+  ASSERT_FALSE(p1->next_page_token().empty());
+  first.set_page_token(p1->next_page_token());
+  first.set_filter("labels.team = a");
+  ExpectError(client_->ListJobs(first).status(), absl::StatusCode::kInvalidArgument, "",
+              "page_token", "token of another filter");
+  first.set_filter("");
+  first.set_page_size(-1);
+  ExpectError(client_->ListJobs(first).status(), absl::StatusCode::kInvalidArgument, "",
+              "page_size", "negative page_size");
+}
+
+TEST_F(ServiceTest, CancelStopsBetweenTrialsAndKeepsPartialResults) {
+  ServerConfig c;
+  c.threads = 1;
+  c.block_size = 1;
+  Start(c);
+  const v1::ExperimentSpec spec = SmallSpec(/*trials=*/2000, /*horizon=*/300);
+  const v1::Job job = Create(spec);
+  // Wait until a few trials are stored.
+  for (int i = 0; i < 600; ++i) {
+    absl::StatusOr<v1::Job> j = client_->GetJob(job.name());
+    ASSERT_TRUE(j.ok()) << j.status();
+    if (j->progress().trials_done() >= 4) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  absl::StatusOr<v1::Job> cancelled = client_->CancelJob(job.name());
+  ASSERT_TRUE(cancelled.ok()) << cancelled.status();
+  EXPECT_TRUE(cancelled->cancel_requested() || cancelled->state() == v1::Job::CANCELLED);
+  absl::StatusOr<v1::Job> again = client_->CancelJob(job.name());  // idempotent
+  ASSERT_TRUE(again.ok()) << again.status();
+  const v1::Job done = WaitDone(job.name());
+  ASSERT_EQ(done.state(), v1::Job::CANCELLED);
+  const int64_t stored = done.progress().trials_done();
+  EXPECT_GE(stored, 4);
+  EXPECT_LT(stored, 4000) << "the cancel came too late to test anything";
+
+  // Partial results stay, and stay put.
+  const std::vector<v1::TrialSummary> trials = AllTrials(job.name(), 1000);
+  EXPECT_EQ(static_cast<int64_t>(trials.size()), stored);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(AllTrials(job.name(), 1000).size(), trials.size());
+  absl::StatusOr<v1::Job> after = client_->CancelJob(job.name());
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->state(), v1::Job::CANCELLED);
+
+  // Each stored trial is the engine's.
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  ASSERT_TRUE(exp.ok());
+  for (size_t i = 0; i < trials.size(); i += std::max<size_t>(1, trials.size() / 4)) {
+    const int alg = (*exp)->FindAlgorithm(trials[i].algorithm());
+    ASSERT_GE(alg, 0);
+    const TrialResult r = RunTrial(**exp, alg, trials[i].trial());
+    EXPECT_EQ(trials[i].digest(), absl::StrFormat("%016x", r.digest));
+  }
+
+  v1::GetCurvesRequest creq;
+  creq.set_job(job.name());
+  creq.add_at(300);
+  absl::StatusOr<v1::GetCurvesResponse> curves = client_->GetCurves(creq);
+  ASSERT_TRUE(curves.ok()) << curves.status();
+  EXPECT_EQ(curves->job_state(), v1::Job::CANCELLED);
+  int64_t covered = 0;
+  for (const auto& cv : curves->curves()) covered += cv.trials();
+  EXPECT_EQ(covered, stored);
+}
+
+TEST_F(ServiceTest, ErrorPathsCarryCodeReasonAndField) {
+  ServerConfig c;
+  c.max_trial_steps_per_job = 1'000'000;
+  Start(c);
+  const v1::Job job = Create(SmallSpec(4, 30));
+  WaitDone(job.name());
+
+  ExpectError(client_->GetJob("jobs/job-0000000000000000").status(), absl::StatusCode::kNotFound,
+              "JOB_NOT_FOUND", "", "unknown job");
+  ExpectError(client_->GetJob("no such/name!").status(), absl::StatusCode::kInvalidArgument,
+              "INVALID_REQUEST", "name", "bad name");
+  ExpectError(client_->CancelJob("jobs/job-0000000000000000").status(),
+              absl::StatusCode::kNotFound, "JOB_NOT_FOUND", "", "cancel unknown job");
+  ExpectError(client_->WaitJob("", absl::Seconds(1)).status(), absl::StatusCode::kInvalidArgument,
+              "", "name", "empty name");
+
+  // CreateJob.
+  ExpectError(client_->CreateJob(v1::CreateJobRequest()).status(),
+              absl::StatusCode::kInvalidArgument, "INVALID_SPEC", "spec", "no spec");
+  {
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = SmallSpec(4, 30);
+    req.mutable_spec()->mutable_system()->mutable_a()->set_cols(2);
+    ExpectError(client_->CreateJob(req).status(), absl::StatusCode::kInvalidArgument,
+                "INVALID_SPEC", "spec.system", "A of the wrong shape");
+  }
+  {
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = SmallSpec(1000, 1000);
+    absl::Status s = client_->CreateJob(req).status();
+    ExpectError(s, absl::StatusCode::kResourceExhausted, "LIMIT_EXCEEDED", "", "trial-steps");
+    EXPECT_TRUE(absl::StrContains(s.message(), "1000000")) << s;
+    EXPECT_TRUE(absl::StrContains(s.message(), "max_trial_steps_per_job")) << s;
+  }
+  {
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = SmallSpec(4, 30);
+    (*req.mutable_labels())["Bad Key"] = "x";
+    ExpectError(client_->CreateJob(req).status(), absl::StatusCode::kInvalidArgument,
+                "INVALID_REQUEST", "labels", "bad label key");
+  }
+  {
+    v1::CreateJobRequest req;
+    req.mutable_spec_text()->set_text(
+        absl::StrCat(SmallSpecToml(4, 30), "\n[disturbance]\nkind = \"EXPLICIT\"\n"));
+    ExpectError(client_->CreateJob(req).status(), absl::StatusCode::kInvalidArgument, "",
+                "spec_text", "duplicate TOML table");
+    req.mutable_spec_text()->set_text("horizon = 10\n[disturbance]\ncsv_path = \"/etc/passwd\"\n");
+    ExpectError(client_->CreateJob(req).status(), absl::StatusCode::kInvalidArgument,
+                "INVALID_SPEC", "spec_text.disturbance.csv_path", "csv_path on the server");
+  }
+  {
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = SmallSpec(4, 30);
+    req.set_validate_only(true);
+    absl::StatusOr<v1::Job> v = client_->CreateJob(req);
+    ASSERT_TRUE(v.ok()) << v.status();
+    EXPECT_TRUE(v->name().empty()) << "validate_only stores nothing";
+  }
+
+  // Results.
+  auto curves = [&](auto mutate) {
+    v1::GetCurvesRequest req;
+    req.set_job(job.name());
+    mutate(req);
+    return client_->GetCurves(req).status();
+  };
+  ExpectError(curves([](v1::GetCurvesRequest& r) { r.add_quantiles(1.5); }),
+              absl::StatusCode::kInvalidArgument, "INVALID_REQUEST", "quantiles[0]", "quantile");
+  ExpectError(curves([](v1::GetCurvesRequest& r) { r.add_quantiles(std::nan("")); }),
+              absl::StatusCode::kInvalidArgument, "", "quantiles[0]", "NaN quantile");
+  ExpectError(curves([](v1::GetCurvesRequest& r) { r.add_at(31); }),
+              absl::StatusCode::kInvalidArgument, "", "at[0]", "not a checkpoint");
+  ExpectError(curves([](v1::GetCurvesRequest& r) { r.set_ci_level(1.5); }),
+              absl::StatusCode::kInvalidArgument, "", "ci_level", "ci_level");
+  ExpectError(curves([](v1::GetCurvesRequest& r) { r.add_algorithms("nobody"); }),
+              absl::StatusCode::kNotFound, "NOT_FOUND", "algorithms[0]", "unknown algorithm");
+  ExpectError(curves([](v1::GetCurvesRequest& r) { r.set_metric(static_cast<v1::Metric>(42)); }),
+              absl::StatusCode::kInvalidArgument, "", "metric", "unknown metric");
+  ExpectError(curves([](v1::GetCurvesRequest& r) { r.set_job("jobs/job-0000000000000000"); }),
+              absl::StatusCode::kNotFound, "JOB_NOT_FOUND", "", "curves of an unknown job");
+
+  v1::CompareRequest cmp;
+  cmp.set_job(job.name());
+  cmp.set_algorithm_a("alice");
+  cmp.set_algorithm_b("alice");
+  ExpectError(client_->Compare(cmp).status(), absl::StatusCode::kInvalidArgument, "",
+              "algorithm_b", "compare with itself");
+  cmp.set_algorithm_b("optimal");
+  cmp.set_at(31);
+  ExpectError(client_->Compare(cmp).status(), absl::StatusCode::kInvalidArgument, "", "at",
+              "compare at a non-checkpoint");
+  cmp.set_at(0);
+  cmp.set_resamples(-3);
+  ExpectError(client_->Compare(cmp).status(), absl::StatusCode::kInvalidArgument, "",
+              "resamples", "negative resamples");
+
+  v1::GetTrialRequest tr;
+  tr.set_job(job.name());
+  tr.set_algorithm("alice");
+  tr.set_trial(4);
+  ExpectError(client_->GetTrial(tr).status(), absl::StatusCode::kInvalidArgument, "", "trial",
+              "trial out of range");
+  tr.set_trial(0);
+  tr.set_algorithm("bob");
+  ExpectError(client_->GetTrial(tr).status(), absl::StatusCode::kNotFound, "", "algorithm",
+              "unknown algorithm");
+  v1::ListTrialsRequest lt;
+  lt.set_job(job.name());
+  lt.set_page_size(-1);
+  ExpectError(client_->ListTrials(lt).status(), absl::StatusCode::kInvalidArgument, "",
+              "page_size", "negative page size");
+  lt.set_page_size(1);
+  lt.set_page_token("not-a-token");
+  ExpectError(client_->ListTrials(lt).status(), absl::StatusCode::kInvalidArgument, "",
+              "page_token", "garbled trial token");
+
+  // Admin.
+  ExpectError(client_->Backup("relative.db").status(), absl::StatusCode::kInvalidArgument, "",
+              "destination", "relative backup path");
+  const std::string dest = dir_.File("backup.db");
+  absl::StatusOr<v1::BackupResponse> b = client_->Backup(dest);
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_GT(b->bytes(), 0);
+  ExpectError(client_->Backup(dest).status(), absl::StatusCode::kAlreadyExists, "",
+              "destination", "backup over a file");
+  absl::StatusOr<v1::CheckResponse> chk = client_->Check();
+  ASSERT_TRUE(chk.ok()) << chk.status();
+  EXPECT_TRUE(chk->ok());
+
+  // A time-varying A has no J*: regret_avg is refused, regret_path works.
+  {
+    v1::ExperimentSpec drift = SmallSpec(2, 20);
+    auto* sched = drift.mutable_system()->mutable_schedule();
+    sched->set_kind(v1::Schedule::DRIFT);
+    auto* D = sched->mutable_d();
+    D->set_rows(3);
+    D->set_cols(3);
+    for (int i = 0; i < 9; ++i) D->add_data(i == 0 ? 0.001 : 0.0);
+    const v1::Job dj = Create(drift);
+    ASSERT_FALSE(dj.name().empty());
+    WaitDone(dj.name());
+    v1::GetCurvesRequest req;
+    req.set_job(dj.name());
+    req.set_metric(v1::REGRET_AVG);
+    ExpectError(client_->GetCurves(req).status(), absl::StatusCode::kInvalidArgument, "",
+                "metric", "regret_avg with drift");
+    req.set_metric(v1::REGRET_PATH);
+    EXPECT_TRUE(client_->GetCurves(req).ok());
+  }
+  // The server still serves.
+  EXPECT_EQ(HealthStatus(server_->address()), 1);
+}
+
+TEST_F(ServiceTest, QueuedJobsLimit) {
+  ServerConfig c;
+  c.threads = 1;
+  c.max_queued_jobs = 2;
+  Start(c);
+  const v1::Job a = Create(SmallSpec(3000, 300));
+  const v1::Job b = Create(SmallSpec(3000, 300, 8));
+  v1::CreateJobRequest req;
+  *req.mutable_spec() = SmallSpec(2, 10);
+  absl::Status s = client_->CreateJob(req).status();
+  ExpectError(s, absl::StatusCode::kResourceExhausted, "LIMIT_EXCEEDED", "", "queue full");
+  EXPECT_TRUE(absl::StrContains(s.message(), "max_queued_jobs")) << s;
+  EXPECT_TRUE(absl::StrContains(s.message(), "2")) << s;
+  ASSERT_TRUE(client_->CancelJob(a.name()).ok());
+  ASSERT_TRUE(client_->CancelJob(b.name()).ok());
+  WaitDone(a.name());
+  WaitDone(b.name());
+  EXPECT_TRUE(client_->CreateJob(req).ok()) << "room again once they ended";
+}
+
+// Graceful shutdown with a job running, then a restart that resumes it to exactly the trials
+// an uninterrupted run has.
+TEST_F(ServiceTest, ShutdownWhileRunningThenResumeGivesTheUninterruptedTrials) {
+  ServerConfig c;
+  c.threads = 1;
+  c.block_size = 2;
+  Start(c);
+  EXPECT_EQ(HealthStatus(server_->address()), 1);
+  const v1::ExperimentSpec spec = SmallSpec(400, 300);
+  const v1::Job job = Create(spec);
+  for (int i = 0; i < 600; ++i) {
+    absl::StatusOr<v1::Job> j = client_->GetJob(job.name());
+    ASSERT_TRUE(j.ok());
+    if (j->progress().trials_done() >= 6) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  std::atomic<bool> watch_ended{false};
+  absl::Status watch_status;
+  std::thread watcher([&] {
+    watch_status = client_->WatchJob(job.name(), nullptr).status();
+    watch_ended = true;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  const auto t0 = std::chrono::steady_clock::now();
+  server_->Shutdown(absl::Seconds(2));
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  watcher.join();
+  EXPECT_LT(secs, 10.0) << "shutdown is bounded by the grace period plus one trial";
+  EXPECT_TRUE(watch_ended);
+  EXPECT_EQ(watch_status.code(), absl::StatusCode::kUnavailable) << watch_status;
+  server_.reset();
+
+  // Restart on the same file: the job resumes and ends with the engine's trials.
+  Start(c);
+  const v1::Job done = WaitDone(job.name());
+  ASSERT_EQ(done.state(), v1::Job::SUCCEEDED);
+  const std::vector<v1::TrialSummary> trials = AllTrials(job.name(), 1000);
+  ASSERT_EQ(trials.size(), 800u);
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  ASSERT_TRUE(exp.ok());
+  RunOptions opts;
+  opts.threads = 2;
+  const std::vector<TrialResult> ref = RunExperiment(**exp, opts);
+  std::map<std::pair<std::string, int64_t>, std::string> stored;
+  for (const auto& t : trials) stored[{t.algorithm(), t.trial()}] = t.digest();
+  ASSERT_EQ(stored.size(), 800u);
+  for (const TrialResult& r : ref) {
+    const auto key = std::make_pair((*exp)->algorithms()[r.algorithm].label, r.trial);
+    EXPECT_EQ(stored[key], absl::StrFormat("%016x", r.digest));
+  }
+}
+
+TEST_F(ServiceTest, TwentyConcurrentClientsWhileAJobRuns) {
+  ServerConfig c;
+  c.threads = 1;
+  Start(c);
+  const v1::Job job = Create(SmallSpec(600, 300));
+  constexpr int kClients = 20;
+  constexpr int kCallsPerClient = 30;  // bounded: the test never waits on the job itself
+  std::atomic<int> errors{0};
+  std::atomic<int> calls{0};
+  std::vector<double> worst(kClients, 0.0);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kClients; ++i) {
+    threads.emplace_back([&, i] {
+      auto client = ServiceClient::Connect(server_->address(), absl::Seconds(10));
+      for (int k = 0; k < kCallsPerClient; ++k) {
+        const auto t0 = std::chrono::steady_clock::now();
+        absl::Status s;
+        switch ((i + k) % 4) {
+          case 0: s = client->GetJob(job.name()).status(); break;
+          case 1: {
+            v1::ListTrialsRequest r;
+            r.set_job(job.name());
+            r.set_page_size(50);
+            s = client->ListTrials(r).status();
+            break;
+          }
+          case 2: {
+            v1::GetCurvesRequest r;
+            r.set_job(job.name());
+            r.add_at(300);
+            s = client->GetCurves(r).status();
+            break;
+          }
+          default: {
+            v1::ListJobsRequest r;
+            s = client->ListJobs(r).status();
+            break;
+          }
+        }
+        const double dt =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        worst[i] = std::max(worst[i], dt);
+        ++calls;
+        if (!s.ok()) {
+          ++errors;
+          ADD_FAILURE() << "client " << i << ": " << s;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(5));
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(errors.load(), 0);
+  EXPECT_EQ(calls.load(), kClients * kCallsPerClient);
+  const double max_latency = *std::max_element(worst.begin(), worst.end());
+  // Generous for a 2-core machine shared with builds; a starved gRPC thread pool would take
+  // tens of seconds (the whole job) instead.
+  EXPECT_LT(max_latency, 5.0);
+  std::printf("20 clients x %d calls: worst latency %.3f s\n", kCallsPerClient, max_latency);
+  ASSERT_TRUE(client_->CancelJob(job.name()).ok());
+}
+
+}  // namespace
+}  // namespace alicebench

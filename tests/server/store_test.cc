@@ -1,0 +1,709 @@
+#include "server/store.h"
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_split.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "server/trial_codec.h"
+#include "tests/server/trial_testing.h"
+
+namespace alicebench {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::HasSubstr;
+using testing::BitDiff;
+using testing::MakeDivergedTrial;
+using testing::MakeTrial;
+
+constexpr int kCheckpoints = 50;  // small series keep the suite fast; the codec test covers 1000
+
+class StoreTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string tmpl = (fs::temp_directory_path() / "store_test.XXXXXX").string();
+    ASSERT_NE(mkdtemp(tmpl.data()), nullptr);
+    dir_ = tmpl;
+    path_ = (fs::path(dir_) / "alicebench.db").string();
+  }
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(dir_, ec);
+  }
+
+  std::unique_ptr<Store> OpenOrDie(const std::string& path, StoreOptions opts = {}) {
+    absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path, opts);
+    EXPECT_TRUE(s.ok()) << s.status();
+    return s.ok() ? *std::move(s) : nullptr;
+  }
+
+  static JobRecord NewJob(const std::string& name, std::vector<std::string> labels = {},
+                          const std::string& request_id = "", uint64_t spec_hash = 1) {
+    JobRecord j;
+    j.name = name;
+    j.labels = std::move(labels);
+    j.request_id = request_id;
+    j.spec_bytes = std::string("spec\0bytes of ", 14) + name;  // embedded NUL: it is a BLOB
+    j.spec_hash = spec_hash;
+    j.code_version = "0.1.0+gtest";
+    j.trials_total = 40;
+    return j;
+  }
+
+  static std::vector<TrialResult> Trials(int algorithm, int64_t first, int64_t count,
+                                         uint64_t salt = 0) {
+    std::vector<TrialResult> out;
+    for (int64_t t = first; t < first + count; ++t)
+      out.push_back(MakeTrial(algorithm, t, kCheckpoints, salt));
+    return out;
+  }
+
+  std::string dir_, path_;
+};
+
+TEST_F(StoreTest, CreateAndGetJobKeepEveryField) {
+  auto store = OpenOrDie(path_);
+  ASSERT_NE(store, nullptr);
+  JobRecord in = NewJob("exp1", {"paper", "alice-exp1"});
+  in.spec_hash = 0xfedcba9876543210ULL;  // top bit set: stored as a negative INTEGER
+  absl::StatusOr<JobRecord> created = store->CreateJob(in);
+  ASSERT_TRUE(created.ok()) << created.status();
+  EXPECT_THAT(created->id, ::testing::StartsWith("job-"));
+  EXPECT_GT(created->create_time_ms, 0);
+  EXPECT_EQ(created->state, kJobQueued);
+
+  absl::StatusOr<JobRecord> got = store->GetJob(created->id);
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_EQ(got->id, created->id);
+  EXPECT_EQ(got->name, "exp1");
+  EXPECT_EQ(got->labels, (std::vector<std::string>{"paper", "alice-exp1"}));
+  EXPECT_EQ(got->spec_bytes, in.spec_bytes);
+  EXPECT_EQ(got->spec_hash, 0xfedcba9876543210ULL);
+  EXPECT_EQ(got->code_version, "0.1.0+gtest");
+  EXPECT_EQ(got->trials_total, 40);
+  EXPECT_EQ(got->create_time_ms, created->create_time_ms);
+  EXPECT_FALSE(got->nondeterministic);
+
+  EXPECT_EQ(store->GetJob("job-nope").status().code(), absl::StatusCode::kNotFound);
+  JobRecord dup = NewJob("again");
+  dup.id = created->id;
+  EXPECT_EQ(store->CreateJob(dup).status().code(), absl::StatusCode::kAlreadyExists);
+}
+
+TEST_F(StoreTest, CreateRejectsBadLabelsAndStatesNamingTheField) {
+  auto store = OpenOrDie(path_);
+  absl::StatusOr<JobRecord> r = store->CreateJob(NewJob("x", {"ok", "a,b"}));
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(r.status().message()), HasSubstr("labels[1]"));
+  EXPECT_EQ(store->CreateJob(NewJob("x", {""})).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->CreateJob(NewJob("x", {std::string(kMaxLabelLength + 1, 'a')})).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  JobRecord bad = NewJob("x");
+  bad.state = "DONE";
+  r = store->CreateJob(bad);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(r.status().message()), HasSubstr("state"));
+}
+
+TEST_F(StoreTest, CreateIsIdempotentOnRequestId) {
+  auto store = OpenOrDie(path_);
+  absl::StatusOr<JobRecord> a = store->CreateJob(NewJob("first", {}, "req-1", 77));
+  ASSERT_TRUE(a.ok()) << a.status();
+  absl::StatusOr<JobRecord> b = store->CreateJob(NewJob("retry", {}, "req-1", 77));
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_EQ(b->id, a->id);
+  EXPECT_EQ(b->name, "first");  // the existing row, unchanged
+  absl::StatusOr<JobPage> all = store->ListJobs("", "", 0, "");
+  ASSERT_TRUE(all.ok());
+  EXPECT_EQ(all->jobs.size(), 1u);
+
+  absl::StatusOr<JobRecord> c = store->CreateJob(NewJob("other", {}, "req-1", 78));
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(c.status().message(), "request_id: reused with a different spec");
+
+  // Jobs without a request_id never collide with each other.
+  ASSERT_TRUE(store->CreateJob(NewJob("n1")).ok());
+  ASSERT_TRUE(store->CreateJob(NewJob("n2")).ok());
+  EXPECT_EQ(store->ListJobs("", "", 0, "")->jobs.size(), 3u);
+}
+
+TEST_F(StoreTest, ConcurrentCreatesWithOneRequestIdMakeOneJob) {
+  auto store = OpenOrDie(path_);
+  std::vector<std::string> ids(8);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < 8; ++i) {
+    threads.emplace_back([&, i] {
+      absl::StatusOr<JobRecord> j = store->CreateJob(NewJob("race", {}, "req-race", 5));
+      ids[i] = j.ok() ? j->id : std::string(j.status().message());
+    });
+  }
+  for (auto& t : threads) t.join();
+  for (const std::string& id : ids) EXPECT_EQ(id, ids[0]);
+  EXPECT_EQ(store->ListJobs("", "", 0, "")->jobs.size(), 1u);
+}
+
+TEST_F(StoreTest, ListJobsPaginatesStablyWithFilters) {
+  auto store = OpenOrDie(path_);
+  std::vector<std::string> ids;  // creation order
+  for (int i = 0; i < 7; ++i) {
+    std::vector<std::string> labels = {i % 2 == 0 ? "even" : "odd"};
+    if (i % 3 == 0) labels.push_back("three");
+    absl::StatusOr<JobRecord> j = store->CreateJob(NewJob(absl::StrCat("job", i), labels));
+    ASSERT_TRUE(j.ok()) << j.status();
+    ids.push_back(j->id);
+  }
+  ASSERT_TRUE(store->SetJobState(ids[1], kJobRunning).ok());
+  ASSERT_TRUE(store->SetJobState(ids[4], kJobRunning).ok());
+
+  // Pages of 3, newest first; a job created between pages does not disturb later pages.
+  std::vector<std::string> seen;
+  std::string token;
+  int pages = 0;
+  do {
+    absl::StatusOr<JobPage> page = store->ListJobs("", "", 3, token);
+    ASSERT_TRUE(page.ok()) << page.status();
+    EXPECT_LE(page->jobs.size(), 3u);
+    for (const JobRecord& j : page->jobs) seen.push_back(j.id);
+    token = page->next_page_token;
+    if (++pages == 1) {
+      ASSERT_TRUE(store->CreateJob(NewJob("late")).ok());
+    }
+  } while (!token.empty() && pages < 10);
+  EXPECT_EQ(pages, 3);
+  EXPECT_EQ(seen, std::vector<std::string>(ids.rbegin(), ids.rend()));
+
+  // Filters.
+  auto names = [&](const std::string& state, const std::string& label) {
+    std::vector<std::string> out;
+    absl::StatusOr<JobPage> p = store->ListJobs(state, label, 100, "");
+    EXPECT_TRUE(p.ok()) << p.status();
+    if (p.ok())
+      for (const JobRecord& j : p->jobs) out.push_back(j.name);
+    return out;
+  };
+  EXPECT_EQ(names(kJobRunning, ""), (std::vector<std::string>{"job4", "job1"}));
+  EXPECT_EQ(names("", "three"), (std::vector<std::string>{"job6", "job3", "job0"}));
+  EXPECT_EQ(names(kJobQueued, "odd"), (std::vector<std::string>{"job5", "job3"}));
+  EXPECT_EQ(names(kJobRunning, "three"), std::vector<std::string>{});
+  EXPECT_EQ(names("", "nobody"), std::vector<std::string>{});
+
+  // A filtered listing pages too, and its token only works with the same filter.
+  absl::StatusOr<JobPage> p1 = store->ListJobs("", "even", 2, "");
+  ASSERT_TRUE(p1.ok());
+  ASSERT_EQ(p1->jobs.size(), 2u);
+  ASSERT_FALSE(p1->next_page_token.empty());
+  absl::StatusOr<JobPage> p2 = store->ListJobs("", "even", 2, p1->next_page_token);
+  ASSERT_TRUE(p2.ok()) << p2.status();
+  EXPECT_EQ(p2->jobs.size(), 2u);  // job2, job0
+  EXPECT_TRUE(p2->next_page_token.empty());
+  EXPECT_EQ(p2->jobs.back().name, "job0");
+  absl::StatusOr<JobPage> wrong = store->ListJobs("", "odd", 2, p1->next_page_token);
+  EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(wrong.status().message()), HasSubstr("page_token"));
+
+  // Bad tokens and sizes.
+  for (const std::string bad : {"garbage", "AAAA", "", "%%%"}) {
+    if (bad.empty()) continue;
+    absl::StatusOr<JobPage> r = store->ListJobs("", "", 2, bad);
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_THAT(std::string(r.status().message()), HasSubstr("page_token")) << bad;
+  }
+  std::string damaged = p1->next_page_token;
+  damaged[damaged.size() / 2] = damaged[damaged.size() / 2] == 'A' ? 'B' : 'A';
+  EXPECT_EQ(store->ListJobs("", "even", 2, damaged).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  absl::StatusOr<JobPage> neg = store->ListJobs("", "", -1, "");
+  EXPECT_EQ(neg.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(neg.status().message()), HasSubstr("page_size"));
+  EXPECT_EQ(store->ListJobs("BOGUS", "", 0, "").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  // page_size 0 is the default, huge sizes are clamped.
+  EXPECT_EQ(store->ListJobs("", "", 0, "")->jobs.size(), 8u);
+  EXPECT_EQ(store->ListJobs("", "", 1 << 30, "")->jobs.size(), 8u);
+}
+
+TEST_F(StoreTest, SetJobStateAndUnfinishedJobs) {
+  auto store = OpenOrDie(path_);
+  const std::string a = store->CreateJob(NewJob("a"))->id;
+  const std::string b = store->CreateJob(NewJob("b"))->id;
+  const std::string c = store->CreateJob(NewJob("c"))->id;
+  ASSERT_TRUE(store->SetJobState(a, kJobRunning).ok());
+  ASSERT_TRUE(store->SetJobState(b, kJobFailed, "system: (A, B) is not stabilisable").ok());
+  absl::StatusOr<JobRecord> jb = store->GetJob(b);
+  EXPECT_EQ(jb->state, kJobFailed);
+  EXPECT_EQ(jb->error, "system: (A, B) is not stabilisable");
+  EXPECT_GE(jb->update_time_ms, jb->create_time_ms);
+
+  absl::StatusOr<std::vector<JobRecord>> unfinished = store->ListUnfinishedJobs();
+  ASSERT_TRUE(unfinished.ok());
+  ASSERT_EQ(unfinished->size(), 2u);
+  EXPECT_EQ((*unfinished)[0].id, a);  // oldest first
+  EXPECT_EQ((*unfinished)[1].id, c);
+
+  EXPECT_EQ(store->SetJobState("job-missing", kJobRunning).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->SetJobState(a, "DONE").code(), absl::StatusCode::kInvalidArgument);
+  ASSERT_TRUE(store->SetTrialsTotal(a, 1234).ok());
+  EXPECT_EQ(store->GetJob(a)->trials_total, 1234);
+  EXPECT_EQ(store->SetTrialsTotal("job-missing", 1).code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(StoreTest, ResultsRoundTripBitExact) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("r"))->id;
+  std::vector<TrialResult> in = Trials(1, 0, 10);
+  std::vector<TrialResult> alg0 = Trials(0, 0, 10);
+  // Special doubles and a failed trial among them.
+  const std::vector<double> special = testing::SpecialDoubles();
+  for (size_t i = 0; i < special.size(); ++i) alg0[3].cum_cost[i] = special[i];
+  alg0[3].digest = ComputeDigest(alg0[3]);
+  alg0[7] = MakeDivergedTrial(0, 7, kCheckpoints, 20);
+  in.insert(in.end(), alg0.begin(), alg0.end());  // out of key order on purpose
+  ASSERT_TRUE(store->PutResults(job, in).get().ok());
+
+  absl::StatusOr<std::vector<TrialResult>> all = store->LoadResults(job);
+  ASSERT_TRUE(all.ok()) << all.status();
+  ASSERT_EQ(all->size(), 20u);
+  for (size_t i = 0; i < 20; ++i) {
+    const TrialResult& expect = i < 10 ? alg0[i] : in[i - 10];  // ordered (algorithm, trial)
+    EXPECT_EQ(BitDiff((*all)[i], expect), "") << i;
+  }
+  absl::StatusOr<std::vector<TrialResult>> one = store->LoadResults(job, 1);
+  ASSERT_TRUE(one.ok());
+  ASSERT_EQ(one->size(), 10u);
+  EXPECT_EQ(BitDiff((*one)[4], in[4]), "");
+  EXPECT_TRUE(store->LoadResults(job, 5)->empty());
+
+  absl::StatusOr<TrialResult> t = store->GetTrial(job, 0, 3);
+  ASSERT_TRUE(t.ok()) << t.status();
+  EXPECT_EQ(BitDiff(*t, alg0[3]), "");
+  EXPECT_EQ(store->GetTrial(job, 0, 99).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->GetTrial("job-missing", 0, 0).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->LoadResults("job-missing").status().code(), absl::StatusCode::kNotFound);
+
+  absl::StatusOr<std::map<int, int64_t>> counts = store->CountResults(job);
+  ASSERT_TRUE(counts.ok());
+  EXPECT_EQ(*counts, (std::map<int, int64_t>{{0, 10}, {1, 10}}));
+  ASSERT_TRUE(store->PutResults(job, {MakeTrial(1, 15, kCheckpoints)}).get().ok());
+  EXPECT_EQ(*store->DoneTrials(job, 1),
+            (std::vector<int64_t>{0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15}));
+  EXPECT_TRUE(store->DoneTrials(job, 2)->empty());
+}
+
+TEST_F(StoreTest, ListTrialsPaginatesWithSummaries) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("t"))->id;
+  std::vector<TrialResult> in = Trials(0, 0, 9);
+  in[4] = MakeDivergedTrial(0, 4, kCheckpoints, 10);
+  std::vector<TrialResult> alg1 = Trials(1, 0, 5);
+  in.insert(in.end(), alg1.begin(), alg1.end());
+  ASSERT_TRUE(store->PutResults(job, in).get().ok());
+
+  std::vector<TrialSummary> seen;
+  std::string token;
+  int pages = 0;
+  do {
+    absl::StatusOr<TrialPage> page = store->ListTrials(job, -1, 4, token);
+    ASSERT_TRUE(page.ok()) << page.status();
+    seen.insert(seen.end(), page->trials.begin(), page->trials.end());
+    token = page->next_page_token;
+  } while (!token.empty() && ++pages < 10);
+  ASSERT_EQ(seen.size(), in.size());
+  for (size_t i = 0; i < in.size(); ++i) {  // `in` is already in key order
+    EXPECT_EQ(seen[i].algorithm, in[i].algorithm);
+    EXPECT_EQ(seen[i].trial, in[i].trial);
+    EXPECT_EQ(seen[i].digest, in[i].digest);
+    EXPECT_EQ(seen[i].outcome, in[i].outcome);
+    EXPECT_EQ(seen[i].failure_step, in[i].failure_step);
+    EXPECT_EQ(seen[i].checkpoints, kCheckpoints);
+    EXPECT_EQ(seen[i].final_cost, in[i].cum_cost.back());
+    EXPECT_EQ(seen[i].final_comparator_cost, in[i].cum_comparator_cost.back());
+    EXPECT_EQ(seen[i].final_x_norm2, in[i].x_norm2.back());
+  }
+  EXPECT_EQ(seen[4].outcome, Outcome::kDiverged);
+  EXPECT_EQ(seen[4].final_cost, std::numeric_limits<double>::infinity());
+
+  absl::StatusOr<TrialPage> only1 = store->ListTrials(job, 1, 3, "");
+  ASSERT_TRUE(only1.ok());
+  ASSERT_EQ(only1->trials.size(), 3u);
+  EXPECT_EQ(only1->trials[0].algorithm, 1);
+  absl::StatusOr<TrialPage> rest = store->ListTrials(job, 1, 3, only1->next_page_token);
+  ASSERT_TRUE(rest.ok());
+  EXPECT_EQ(rest->trials.size(), 2u);
+  EXPECT_TRUE(rest->next_page_token.empty());
+  // The token is bound to the job and the algorithm filter.
+  EXPECT_EQ(store->ListTrials(job, 0, 3, only1->next_page_token).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->ListTrials(job, 1, 3, "xyz").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->ListTrials(job, 1, -3, "").status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->ListTrials("job-missing", 1, 3, "").status().code(),
+            absl::StatusCode::kNotFound);
+}
+
+TEST_F(StoreTest, DuplicateDeliveryIsIdempotent) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("d"))->id;
+  const std::vector<TrialResult> in = Trials(0, 0, 6);
+  ASSERT_TRUE(store->PutResults(job, in).get().ok());
+  ASSERT_TRUE(store->PutResults(job, in).get().ok());
+  std::vector<TrialResult> twice = {in[2], in[2]};  // duplicates inside one call too
+  ASSERT_TRUE(store->PutResults(job, twice).get().ok());
+  EXPECT_EQ(store->CountResults(job)->at(0), 6);
+  EXPECT_FALSE(store->GetJob(job)->nondeterministic);
+  EXPECT_TRUE(store->ListDigestConflicts(job)->empty());
+}
+
+TEST_F(StoreTest, DifferentDigestMarksJobNondeterministic) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("nd"))->id;
+  const std::string other = store->CreateJob(NewJob("other"))->id;
+  const std::vector<TrialResult> in = Trials(0, 0, 4);
+  ASSERT_TRUE(store->PutResults(job, in).get().ok());
+  ASSERT_TRUE(store->PutResults(other, in).get().ok());
+  TrialResult changed = MakeTrial(0, 2, kCheckpoints, /*salt=*/9);  // same key, other series
+  ASSERT_NE(changed.digest, in[2].digest);
+  ASSERT_TRUE(store->PutResults(job, {changed}).get().ok());
+
+  EXPECT_TRUE(store->GetJob(job)->nondeterministic);
+  EXPECT_FALSE(store->GetJob(other)->nondeterministic);
+  EXPECT_EQ(BitDiff(*store->GetTrial(job, 0, 2), in[2]), "");  // the first result stands
+  absl::StatusOr<std::vector<Store::DigestConflict>> conflicts = store->ListDigestConflicts(job);
+  ASSERT_TRUE(conflicts.ok());
+  ASSERT_EQ(conflicts->size(), 1u);
+  EXPECT_EQ((*conflicts)[0].trial, 2);
+  EXPECT_EQ((*conflicts)[0].stored_digest, in[2].digest);
+  EXPECT_EQ((*conflicts)[0].new_digest, changed.digest);
+}
+
+TEST_F(StoreTest, PutResultsRejectsBadInputAndUnknownJobs) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("bad"))->id;
+  std::vector<TrialResult> in = Trials(0, 0, 3);
+  in[1].x_norm2[5] += 1.0;  // digest no longer matches
+  absl::Status s = store->PutResults(job, in).get();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("results[1].digest"));
+  in = Trials(0, 0, 3);
+  in[2].u_norm2.pop_back();
+  in[2].digest = ComputeDigest(in[2]);
+  s = store->PutResults(job, in).get();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("results[2].u_norm2"));
+  in = Trials(0, 0, 1);
+  in[0].trial = -1;
+  EXPECT_EQ(store->PutResults(job, in).get().code(), absl::StatusCode::kInvalidArgument);
+  // One call is atomic: nothing of the rejected calls was stored.
+  EXPECT_TRUE(store->CountResults(job)->empty());
+
+  // An unknown job fails only its own call, even when it shares a transaction with others.
+  std::vector<std::future<absl::Status>> futures;
+  for (int i = 0; i < 6; ++i) {
+    futures.push_back(store->PutResults(i == 3 ? "job-missing" : job, Trials(0, 10 * i, 3)));
+  }
+  for (int i = 0; i < 6; ++i) {
+    absl::Status r = futures[i].get();
+    if (i == 3) {
+      EXPECT_EQ(r.code(), absl::StatusCode::kNotFound) << r;
+    } else {
+      EXPECT_TRUE(r.ok()) << r;
+    }
+  }
+  EXPECT_EQ(store->CountResults(job)->at(0), 15);
+  EXPECT_EQ(store->PutResults("job-missing", {}).get().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(StoreTest, ConcurrentPutResultsFromManyThreads) {
+  StoreOptions opts;
+  opts.max_batch_trials = 16;       // several commits, each shared by several callers
+  opts.max_queued_bytes = 64 << 10;  // and backpressure kicks in
+  auto store = OpenOrDie(path_, opts);
+  const std::string job = store->CreateJob(NewJob("c"))->id;
+  constexpr int kThreads = 4, kCalls = 25, kPerCall = 4;
+  std::vector<std::thread> threads;
+  std::atomic<int> failures{0};
+  for (int th = 0; th < kThreads; ++th) {
+    threads.emplace_back([&, th] {
+      std::vector<std::future<absl::Status>> pending;
+      for (int c = 0; c < kCalls; ++c) {
+        const int64_t first = (int64_t{th} * kCalls + c) * kPerCall;
+        pending.push_back(store->PutResults(job, Trials(th % 2, first, kPerCall)));
+        // Readers run alongside the writer.
+        if (c % 5 == 0 && !store->CountResults(job).ok()) ++failures;
+      }
+      for (auto& f : pending)
+        if (!f.get().ok()) ++failures;
+    });
+  }
+  for (auto& t : threads) t.join();
+  EXPECT_EQ(failures.load(), 0);
+  ASSERT_TRUE(store->Flush().ok());
+  absl::StatusOr<std::vector<TrialResult>> all = store->LoadResults(job);
+  ASSERT_TRUE(all.ok());
+  ASSERT_EQ(all->size(), static_cast<size_t>(kThreads * kCalls * kPerCall));
+  for (const TrialResult& r : *all) {
+    ASSERT_EQ(BitDiff(r, MakeTrial(r.algorithm, r.trial, kCheckpoints)), "") << r.trial;
+  }
+}
+
+TEST_F(StoreTest, AsyncCallbackAndFlush) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("a"))->id;
+  std::atomic<int> done{0};
+  for (int i = 0; i < 10; ++i) {
+    store->PutResultsAsync(job, Trials(0, i, 1), [&](absl::Status s) {
+      if (s.ok()) ++done;
+    });
+  }
+  ASSERT_TRUE(store->Flush().ok());
+  EXPECT_EQ(done.load(), 10);  // Flush returns after every earlier callback ran
+  EXPECT_EQ(store->CountResults(job)->at(0), 10);
+}
+
+TEST_F(StoreTest, ReopenKeepsEverything) {
+  std::string id;
+  {
+    auto store = OpenOrDie(path_);
+    id = store->CreateJob(NewJob("persist", {"x"}, "req-p", 3))->id;
+    ASSERT_TRUE(store->SetJobState(id, kJobRunning).ok());
+    // Not waited for: the destructor must drain the queue.
+    (void)store->PutResults(id, Trials(0, 0, 12));
+    (void)store->PutResults(id, Trials(1, 0, 12));
+  }
+  auto store = OpenOrDie(path_);
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<JobRecord> j = store->GetJob(id);
+  ASSERT_TRUE(j.ok());
+  EXPECT_EQ(j->state, kJobRunning);
+  EXPECT_EQ(j->labels, std::vector<std::string>{"x"});
+  absl::StatusOr<std::vector<TrialResult>> all = store->LoadResults(id);
+  ASSERT_TRUE(all.ok());
+  ASSERT_EQ(all->size(), 24u);
+  for (const TrialResult& r : *all)
+    EXPECT_EQ(BitDiff(r, MakeTrial(r.algorithm, r.trial, kCheckpoints)), "");
+  // Idempotency survives the restart.
+  EXPECT_EQ(store->CreateJob(NewJob("persist", {}, "req-p", 3))->id, id);
+  EXPECT_EQ(*store->Check(), "ok");
+}
+
+void SetUserVersion(const std::string& path, int v) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, absl::StrCat("PRAGMA user_version = ", v).c_str(), nullptr,
+                         nullptr, nullptr),
+            SQLITE_OK);
+  sqlite3_close(db);
+}
+
+TEST_F(StoreTest, NewerSchemaIsRefused) {
+  { ASSERT_NE(OpenOrDie(path_), nullptr); }
+  SetUserVersion(path_, Store::SchemaVersion() + 1);
+  absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path_);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(s.status().message()), HasSubstr("newer"));
+  EXPECT_THAT(std::string(s.status().message()), HasSubstr(path_));
+  // The current version opens again.
+  SetUserVersion(path_, Store::SchemaVersion());
+  EXPECT_TRUE(Store::Open(path_).ok());
+}
+
+TEST_F(StoreTest, ForeignDatabaseIsRefused) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "CREATE TABLE t (x)", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(db);
+  absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path_);
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+TEST_F(StoreTest, GarbageFileIsRefused) {
+  {
+    std::ofstream f(path_, std::ios::binary);
+    std::mt19937_64 rng(1);
+    for (int i = 0; i < 8192; ++i) f.put(static_cast<char>(rng()));
+  }
+  absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path_);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kDataLoss) << s.status();
+}
+
+TEST_F(StoreTest, CorruptPagesAreRefusedAtOpen) {
+  {
+    auto store = OpenOrDie(path_);
+    const std::string job = store->CreateJob(NewJob("c"))->id;
+    for (int i = 0; i < 4; ++i) ASSERT_TRUE(store->PutResults(job, Trials(0, i * 20, 20)).get().ok());
+  }
+  ASSERT_FALSE(fs::exists(path_ + "-wal"));  // checkpointed at close: the damage is in the file
+  const auto size = fs::file_size(path_);
+  ASSERT_GT(size, 8u * 16384);
+  {
+    // Scribble over pages 2..5 (b-tree pages of the schema's tables), leave page 1 alone.
+    std::fstream f(path_, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(16384);
+    std::mt19937_64 rng(2);
+    for (int i = 0; i < 4 * 16384; ++i) f.put(static_cast<char>(rng()));
+  }
+  absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path_);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kDataLoss) << s.status();
+}
+
+TEST_F(StoreTest, BackupOpensWithTheSameResults) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("b", {"bk"}))->id;
+  ASSERT_TRUE(store->PutResults(job, Trials(0, 0, 30)).get().ok());
+  // A backup taken while a writer is busy is a consistent snapshot.
+  std::atomic<bool> stop{false};
+  std::thread writer([&] {
+    for (int64_t t = 100; !stop.load(); t += 5) (void)store->PutResults(job, Trials(1, t, 5)).get();
+  });
+  const std::string dest = (fs::path(dir_) / "backup.db").string();
+  absl::Status s = store->Backup(dest);
+  stop = true;
+  writer.join();
+  ASSERT_TRUE(s.ok()) << s;
+  EXPECT_FALSE(fs::exists(dest + ".tmp"));
+  EXPECT_EQ(store->Backup(path_).code(), absl::StatusCode::kInvalidArgument);
+
+  auto copy = OpenOrDie(dest);
+  ASSERT_NE(copy, nullptr);
+  EXPECT_EQ(*copy->Check(), "ok");
+  EXPECT_EQ(copy->GetJob(job)->labels, std::vector<std::string>{"bk"});
+  absl::StatusOr<std::vector<TrialResult>> a = copy->LoadResults(job, 0);
+  ASSERT_TRUE(a.ok());
+  ASSERT_EQ(a->size(), 30u);
+  for (const TrialResult& r : *a) EXPECT_EQ(BitDiff(r, MakeTrial(0, r.trial, kCheckpoints)), "");
+  // Whatever part of algorithm 1 made it in is intact.
+  absl::StatusOr<std::vector<TrialResult>> b = copy->LoadResults(job, 1);
+  ASSERT_TRUE(b.ok());
+  for (const TrialResult& r : *b) EXPECT_EQ(BitDiff(r, MakeTrial(1, r.trial, kCheckpoints)), "");
+}
+
+TEST_F(StoreTest, CheckSaysOk) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("k"))->id;
+  ASSERT_TRUE(store->PutResults(job, Trials(0, 0, 10)).get().ok());
+  absl::StatusOr<std::string> c = store->Check();
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(*c, "ok");
+}
+
+// The child of the crash test: writes batches of results forever and reports each trial on
+// `fd` only after its batch is acknowledged. Never returns.
+[[noreturn]] void CrashChild(const std::string& path, const std::string& job, int fd) {
+  absl::StatusOr<std::unique_ptr<Store>> opened = Store::Open(path);
+  if (!opened.ok()) _exit(2);
+  Store& store = **opened;
+  absl::StatusOr<std::vector<int64_t>> done = store.DoneTrials(job, 0);
+  if (!done.ok()) _exit(3);
+  int64_t next = done->empty() ? 0 : done->back() + 1;
+  constexpr int kInFlight = 3, kBatch = 5;
+  for (;;) {
+    std::vector<std::future<absl::Status>> calls;
+    for (int c = 0; c < kInFlight; ++c) {
+      std::vector<TrialResult> batch;
+      for (int i = 0; i < kBatch; ++i) batch.push_back(MakeTrial(0, next + c * kBatch + i, 200));
+      calls.push_back(store.PutResults(job, std::move(batch)));
+    }
+    for (int c = 0; c < kInFlight; ++c) {
+      if (!calls[c].get().ok()) _exit(4);
+      std::string lines;
+      for (int i = 0; i < kBatch; ++i) lines += absl::StrCat(next + c * kBatch + i, "\n");
+      if (write(fd, lines.data(), lines.size()) != static_cast<ssize_t>(lines.size())) _exit(5);
+    }
+    next += kInFlight * kBatch;
+  }
+}
+
+TEST_F(StoreTest, AcknowledgedResultsSurviveKill9) {
+  std::string job;
+  {
+    auto store = OpenOrDie(path_);
+    job = store->CreateJob(NewJob("crash"))->id;
+  }
+  std::mt19937_64 rng(424242);
+  std::set<int64_t> acknowledged;
+  constexpr int kIterations = 4;
+  // Bounded waits: the test fails rather than hangs if the child never gets going.
+  constexpr auto kStartTimeout = std::chrono::seconds(30);
+  for (int iter = 0; iter < kIterations; ++iter) {
+    int fds[2];
+    ASSERT_EQ(pipe(fds), 0);
+    const pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      close(fds[0]);
+      CrashChild(path_, job, fds[1]);
+    }
+    close(fds[1]);
+    // Wait for the first acknowledgement, then kill at a random moment 0..150 ms later.
+    std::string received;
+    char buf[4096];
+    fcntl(fds[0], F_SETFL, O_NONBLOCK);
+    const auto start = std::chrono::steady_clock::now();
+    while (received.find('\n') == std::string::npos &&
+           std::chrono::steady_clock::now() - start < kStartTimeout) {
+      const ssize_t n = read(fds[0], buf, sizeof(buf));
+      if (n > 0) received.append(buf, n);
+      if (n == 0) break;  // the child died
+      if (n < 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(rng() % 150));
+    kill(pid, SIGKILL);
+    int wstatus = 0;
+    ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
+    EXPECT_TRUE(WIFSIGNALED(wstatus) && WTERMSIG(wstatus) == SIGKILL)
+        << "child exited on its own with status " << WEXITSTATUS(wstatus);
+    fcntl(fds[0], F_SETFL, 0);
+    for (ssize_t n; (n = read(fds[0], buf, sizeof(buf))) > 0;) received.append(buf, n);
+    close(fds[0]);
+    // Only complete lines count (the kill may cut a write short).
+    const size_t complete = received.rfind('\n');
+    ASSERT_NE(complete, std::string::npos) << "no acknowledgement in iteration " << iter;
+    const size_t before = acknowledged.size();
+    for (absl::string_view line :
+         absl::StrSplit(absl::string_view(received).substr(0, complete), '\n')) {
+      acknowledged.insert(std::strtoll(std::string(line).c_str(), nullptr, 10));
+    }
+    EXPECT_GT(acknowledged.size(), before);
+
+    auto store = OpenOrDie(path_);
+    ASSERT_NE(store, nullptr);
+    absl::StatusOr<std::string> check = store->Check();
+    ASSERT_TRUE(check.ok());
+    EXPECT_EQ(*check, "ok");
+    absl::StatusOr<std::vector<int64_t>> done = store->DoneTrials(job, 0);
+    ASSERT_TRUE(done.ok());
+    const std::set<int64_t> present(done->begin(), done->end());
+    for (int64_t t : acknowledged) ASSERT_TRUE(present.count(t)) << "lost trial " << t;
+    // Whatever is present is intact (a torn commit would show here).
+    for (int64_t t : *done) {
+      absl::StatusOr<TrialResult> r = store->GetTrial(job, 0, t);
+      ASSERT_TRUE(r.ok()) << r.status();
+      ASSERT_EQ(BitDiff(*r, MakeTrial(0, t, 200)), "") << t;
+    }
+    std::printf("[ crash    ] iteration %d: %zu acknowledged, %zu stored\n", iter,
+                acknowledged.size(), present.size());
+  }
+}
+
+}  // namespace
+}  // namespace alicebench

@@ -1,0 +1,261 @@
+#include "server/trial_codec.h"
+
+#include <bit>
+#include <cstdio>
+#include <limits>
+#include <random>
+#include <string>
+
+#include "gtest/gtest.h"
+#include "tests/server/trial_testing.h"
+
+namespace alicebench {
+namespace {
+
+using testing::BitDiff;
+using testing::MakeDivergedTrial;
+using testing::MakeTrial;
+using testing::SpecialDoubles;
+
+// Decodes into a result that already has the row key, as the store does.
+TrialResult RoundTrip(const TrialResult& r) {
+  absl::StatusOr<std::string> blob = EncodeTrialSeries(r);
+  EXPECT_TRUE(blob.ok()) << blob.status();
+  TrialResult back;
+  back.algorithm = r.algorithm;
+  back.trial = r.trial;
+  if (blob.ok()) {
+    absl::Status s = DecodeTrialSeries(*blob, &back);
+    EXPECT_TRUE(s.ok()) << s;
+  }
+  return back;
+}
+
+TEST(TrialCodecTest, RoundTripsTypicalTrialsOfEveryLength) {
+  for (int n : {0, 1, 2, 3, 17, 1000}) {
+    const TrialResult r = MakeTrial(1, 42, n);
+    EXPECT_EQ(BitDiff(r, RoundTrip(r)), "") << "n = " << n;
+  }
+}
+
+TEST(TrialCodecTest, AlgorithmAndTrialAreNotPartOfTheBlob) {
+  TrialResult a = MakeTrial(0, 7, 10);
+  TrialResult b = a;
+  b.algorithm = 3;
+  b.trial = 99;
+  EXPECT_EQ(*EncodeTrialSeries(a), *EncodeTrialSeries(b));
+  TrialResult out;
+  out.algorithm = 5;
+  out.trial = 6;
+  ASSERT_TRUE(DecodeTrialSeries(*EncodeTrialSeries(a), &out).ok());
+  EXPECT_EQ(out.algorithm, 5);
+  EXPECT_EQ(out.trial, 6);
+}
+
+TEST(TrialCodecTest, SpecialDoublesSurviveBitForBit) {
+  const std::vector<double> special = SpecialDoubles();
+  TrialResult r = MakeTrial(0, 1, static_cast<int>(special.size()) * 3);
+  // Every special value in every series, at shifted positions, plus constant special tails
+  // (the tail encoding must compare bit patterns: NaN != NaN, -0.0 == 0.0 as doubles).
+  std::vector<double>* series[] = {&r.cum_cost, &r.cum_comparator_cost, &r.x_norm2,
+                                   &r.x_norminf, &r.u_norm2};
+  for (int s = 0; s < 5; ++s) {
+    for (size_t i = 0; i < special.size(); ++i) (*series[s])[(i + s) % special.size()] = special[i];
+    const double tail = special[(4 + s) % special.size()];  // NaNs and -0.0 among them
+    for (size_t i = special.size() * 2; i < series[s]->size(); ++i) (*series[s])[i] = tail;
+  }
+  // A tail that differs from its predecessor only in the NaN payload.
+  r.u_norm2[r.u_norm2.size() - 2] = testing::FromBits(0x7ff8000000000001ULL);
+  r.u_norm2.back() = testing::FromBits(0x7ff8000000000002ULL);
+  // -0.0 followed by +0.0: equal as doubles, different bits.
+  r.x_norm2[r.x_norm2.size() - 2] = -0.0;
+  r.x_norm2.back() = 0.0;
+  r.digest = ComputeDigest(r);
+  EXPECT_EQ(BitDiff(r, RoundTrip(r)), "");
+}
+
+TEST(TrialCodecTest, CountersOfAnyValueRoundTrip) {
+  TrialResult r = MakeTrial(0, 1, 8);
+  const int64_t lo = std::numeric_limits<int64_t>::min();
+  const int64_t hi = std::numeric_limits<int64_t>::max();
+  const int64_t values[] = {lo, hi, 0, -1, hi, lo, 5, 5};
+  for (int k = 0; k < 8; ++k) {
+    r.counters[k].solver_calls = values[k];       // wrapping deltas at both ends
+    r.counters[k].fallbacks = values[7 - k];
+    r.counters[k].epochs = -k;                    // decreasing
+    r.counters[k].max_iter_steps = k * k;         // no two equal deltas
+  }
+  r.digest = ComputeDigest(r);
+  EXPECT_EQ(BitDiff(r, RoundTrip(r)), "");
+}
+
+TEST(TrialCodecTest, FailedTrialKeepsItsOutcomeAndInfTail) {
+  const TrialResult r = MakeDivergedTrial(2, 3, 1000, 100);
+  const TrialResult back = RoundTrip(r);
+  EXPECT_EQ(BitDiff(r, back), "");
+  EXPECT_EQ(back.outcome, Outcome::kDiverged);
+  EXPECT_EQ(back.failure_step, 101);
+  // The +inf tail is stored once per series: far smaller than the 100-checkpoint prefix raw.
+  const std::string blob = *EncodeTrialSeries(r);
+  EXPECT_LT(blob.size(), 100 * 5 * sizeof(double) + 200) << blob.size();
+}
+
+TEST(TrialCodecTest, CountersCostAlmostNothingAndSizeIsReported) {
+  constexpr int kCheckpoints = 1000;
+  const TrialResult r = MakeTrial(0, 0, kCheckpoints);
+  const std::string blob = *EncodeTrialSeries(r);
+  const double per_checkpoint = static_cast<double>(blob.size()) / kCheckpoints;
+  std::printf("[ bytes    ] %zu bytes for %d checkpoints: %.2f bytes per trial-checkpoint "
+              "(raw doubles alone: 40)\n",
+              blob.size(), kCheckpoints, per_checkpoint);
+  // Five raw doubles per checkpoint are irreducible; the six counters must not add a byte each
+  // (runs of equal deltas: constant columns and unit-step columns are one run each).
+  EXPECT_GE(blob.size(), 40u * kCheckpoints);
+  EXPECT_LT(per_checkpoint, 40.0 + 1.0);
+}
+
+TEST(TrialCodecTest, RejectsUnequalSeriesNamingTheField) {
+  TrialResult r = MakeTrial(0, 0, 10);
+  r.x_norminf.pop_back();
+  absl::StatusOr<std::string> blob = EncodeTrialSeries(r);
+  ASSERT_FALSE(blob.ok());
+  EXPECT_EQ(blob.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(blob.status().message().find("x_norminf"), std::string::npos) << blob.status();
+
+  r = MakeTrial(0, 0, 10);
+  r.counters.push_back({});
+  blob = EncodeTrialSeries(r);
+  ASSERT_FALSE(blob.ok());
+  EXPECT_NE(blob.status().message().find("counters"), std::string::npos) << blob.status();
+
+  r = MakeTrial(0, 0, 10);
+  r.outcome = static_cast<Outcome>(9);
+  blob = EncodeTrialSeries(r);
+  ASSERT_FALSE(blob.ok());
+  EXPECT_NE(blob.status().message().find("outcome"), std::string::npos) << blob.status();
+}
+
+TEST(TrialCodecTest, RejectsEveryTruncation) {
+  TrialResult r = MakeDivergedTrial(0, 0, 60, 40);
+  r.counters[10].fallbacks = 3;
+  const std::string blob = *EncodeTrialSeries(r);
+  for (size_t len = 0; len < blob.size(); ++len) {
+    TrialResult out;
+    absl::Status s = DecodeTrialSeries(std::string_view(blob).substr(0, len), &out);
+    ASSERT_EQ(s.code(), absl::StatusCode::kDataLoss) << "length " << len << ": " << s;
+  }
+  // And an extension.
+  TrialResult out;
+  EXPECT_EQ(DecodeTrialSeries(blob + '\0', &out).code(), absl::StatusCode::kDataLoss);
+}
+
+TEST(TrialCodecTest, RejectsRandomCorruption) {
+  const std::string blob = *EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70));
+  std::mt19937_64 rng(20240601);
+  constexpr int kTrials = 3000;
+  for (int t = 0; t < kTrials; ++t) {
+    std::string bad = blob;
+    const int flips = 1 + static_cast<int>(rng() % 4);
+    for (int f = 0; f < flips; ++f) {
+      const size_t at = rng() % bad.size();
+      bad[at] = static_cast<char>(bad[at] ^ static_cast<char>(1 + rng() % 255));
+    }
+    TrialResult out;
+    ASSERT_EQ(DecodeTrialSeries(bad, &out).code(), absl::StatusCode::kDataLoss) << "case " << t;
+  }
+}
+
+// Corruption that also fixes up the length and checksum (what a buggy writer, not bit rot,
+// would produce) must still be rejected or decoded without crashing or over-allocating.
+TEST(TrialCodecTest, SurvivesCorruptionBehindAValidChecksum) {
+  const std::string blob = *EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70));
+  std::mt19937_64 rng(7);
+  int rejected = 0;
+  constexpr int kTrials = 3000;
+  for (int t = 0; t < kTrials; ++t) {
+    std::string bad = blob;
+    if (t % 3 == 0) bad.resize(40 + rng() % (bad.size() - 40));  // truncated body
+    const int flips = 1 + static_cast<int>(rng() % 3);
+    for (int f = 0; f < flips; ++f) {
+      // Skip the length field (16..23) so the header stays consistent; hit header and body.
+      size_t at = 4 + rng() % (bad.size() - 4);
+      if (at >= 16 && at < 24) at = 8 + rng() % 4;  // the checkpoint count instead
+      bad[at] = static_cast<char>(rng());
+    }
+    // Re-seal: fix the total length and append a valid checksum over the damaged bytes.
+    std::string body = bad.size() >= blob.size() ? bad.substr(0, bad.size() - 8) : bad;
+    const uint64_t total = body.size() + 8;
+    for (int i = 0; i < 8; ++i) body[16 + i] = static_cast<char>((total >> (8 * i)) & 0xff);
+    const uint64_t sum = TrialBlobChecksum(body);
+    for (int i = 0; i < 8; ++i) body.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
+    TrialResult out;
+    absl::Status s = DecodeTrialSeries(body, &out);
+    if (!s.ok()) {
+      ASSERT_EQ(s.code(), absl::StatusCode::kDataLoss) << s;
+      ++rejected;
+    } else {
+      // Accepted: then it must describe a self-consistent result.
+      const size_t n = out.cum_cost.size();
+      ASSERT_EQ(out.u_norm2.size(), n);
+      ASSERT_EQ(out.counters.size(), n);
+      ASSERT_LE(n, static_cast<size_t>(kMaxTrialCheckpoints));
+    }
+  }
+  // A flip inside a raw double is a different but well-formed value, so only part of the cases
+  // can be rejected; the structural checks must have fired on some of them.
+  std::printf("[ corrupt  ] %d of %d re-sealed corruptions rejected\n", rejected, kTrials);
+  EXPECT_GT(rejected, 0);
+}
+
+// Re-sealed blobs with a wrong checkpoint count: the counter runs no longer cover it, so each
+// is rejected before any series is sized for it.
+TEST(TrialCodecTest, RejectsAWrongCheckpointCountBehindAValidChecksum) {
+  const std::string blob = *EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70));
+  for (uint32_t n : {0u, 1u, 79u, 81u, 160u, 1u << 20, 1u << 24, 0xffffffffu}) {
+    std::string bad = blob.substr(0, blob.size() - 8);
+    for (int i = 0; i < 4; ++i) bad[8 + i] = static_cast<char>((n >> (8 * i)) & 0xff);
+    const uint64_t sum = TrialBlobChecksum(bad);
+    for (int i = 0; i < 8; ++i) bad.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
+    TrialResult out;
+    EXPECT_EQ(DecodeTrialSeries(bad, &out).code(), absl::StatusCode::kDataLoss) << n;
+  }
+}
+
+TEST(TrialCodecTest, RejectsOtherVersionsAndForeignBytes) {
+  std::string blob = *EncodeTrialSeries(MakeTrial(0, 0, 5));
+  TrialResult out;
+  std::string future = blob;
+  future[4] = 2;
+  absl::Status s = DecodeTrialSeries(future, &out);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+  EXPECT_NE(s.message().find("version 2"), std::string::npos) << s;
+  EXPECT_EQ(DecodeTrialSeries(std::string(blob.size(), 'x'), &out).code(),
+            absl::StatusCode::kDataLoss);
+  EXPECT_EQ(DecodeTrialSeries("", &out).code(), absl::StatusCode::kDataLoss);
+  EXPECT_EQ(*PeekTrialCheckpoints(blob), 5);
+}
+
+// The checksum's guarantee: any change confined to one aligned 8-byte word is detected.
+TEST(TrialCodecTest, ChecksumDetectsEverySingleWordChange) {
+  const std::string blob = *EncodeTrialSeries(MakeTrial(0, 0, 30));
+  const std::string body = blob.substr(0, blob.size() - 8);
+  const uint64_t good = TrialBlobChecksum(body);
+  std::mt19937_64 rng(11);
+  for (size_t w = 0; w * 8 < body.size(); ++w) {
+    for (int rep = 0; rep < 8; ++rep) {
+      std::string bad = body;
+      bool changed = false;
+      for (size_t i = w * 8; i < std::min(body.size(), w * 8 + 8); ++i) {
+        if (rng() & 1) {
+          bad[i] = static_cast<char>(bad[i] ^ static_cast<char>(1 + rng() % 255));
+          changed = true;
+        }
+      }
+      if (!changed) bad[w * 8] = static_cast<char>(bad[w * 8] ^ 1);
+      ASSERT_NE(TrialBlobChecksum(bad), good) << "word " << w;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace alicebench

@@ -1,0 +1,290 @@
+// The trial engine end to end: hand-computed costs and regrets, the Eq. (18) [regA] check,
+// explicit-noise replay, determinism across threads, outcomes.
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "worker/alice.h"
+#include "worker/controller.h"
+#include "worker/curves.h"
+#include "worker/experiment.h"
+#include "worker/riccati.h"
+#include "worker/runner.h"
+#include "worker/spec_io.h"
+
+namespace alicebench {
+namespace {
+
+std::shared_ptr<const Experiment> Make(const std::string& toml) {
+  absl::StatusOr<v1::ExperimentSpec> spec = ParseSpec(toml, SpecFormat::kToml);
+  EXPECT_TRUE(spec.ok()) << spec.status();
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(*spec);
+  EXPECT_TRUE(e.ok()) << e.status();
+  return e.ok() ? *e : nullptr;
+}
+
+// A scalar system small enough to do by hand: A = 2, B = Q = R = 1, so the DARE
+// P^2 - 4P - 1 = 0 gives P = 2 + sqrt(5) and K* = -2P/(1+P). x_0 = 1, w_1 = 0.5, w_2 = -0.25;
+// Alice's warm-up (t_w = 2) plays the explicit actions u_0 = 0.3, u_1 = -0.7.
+std::string TwoStepSpec(const std::string& convention) {
+  return R"(
+name = "two_step"
+horizon = 2
+trials = 1
+seed = 5
+[system]
+A = [[2.0]]
+B = [[1.0]]
+[x0]
+kind = "FIXED"
+value = [1.0]
+[disturbance]
+kind = "EXPLICIT"
+sigma = [1.0]
+sequence = [[0.5], [-0.25]]
+[cost]
+convention = ")" + convention + R"("
+eta = 1.0
+beta = 1.0
+[[algorithms]]
+label = "alice"
+[algorithms.alice]
+t_w = 2
+warmup_actions = [[0.3], [-0.7]]
+)";
+}
+
+TEST(EngineTest, TwoStepHandComputedCostsAndRegrets) {
+  const double P = 2 + std::sqrt(5.0), K = -2 * P / (1 + P);
+  // Alice's path: x_1 = 2 + 0.3 + 0.5 = 2.8, x_2 = 5.6 - 0.7 - 0.25 = 4.65.
+  // The comparator's: u = K x on the same x_0 and w.
+  const double xc1 = 2 + K + 0.5, xc2 = (2 + K) * xc1 - 0.25;
+  {
+    std::shared_ptr<const Experiment> e = Make(TwoStepSpec("DEAN"));
+    ASSERT_NE(e, nullptr);
+    const TrialResult r = RunTrial(*e, 0, 0);
+    ASSERT_EQ(e->checkpoints(), (std::vector<int64_t>{1, 2}));
+    // DEAN: c_t = x_t'Q x_t + u_t'R u_t, t = 0, 1.
+    EXPECT_DOUBLE_EQ(r.cum_cost[0], 1 + 0.09);
+    EXPECT_DOUBLE_EQ(r.cum_cost[1], 1 + 0.09 + 2.8 * 2.8 + 0.49);
+    const double c0 = 1 + K * K, c1 = xc1 * xc1 * (1 + K * K);
+    EXPECT_NEAR(r.cum_comparator_cost[0], c0, 1e-12);
+    EXPECT_NEAR(r.cum_comparator_cost[1], c0 + c1, 1e-12);
+    EXPECT_NEAR(e->dynamics(0).J_star(), P, 1e-12);  // tr(P W), W = 1
+    // Eq. (4) [regret] pathwise, and R_avg = cum - k J*.
+    EXPECT_NEAR(MetricValue(*e, r, Metric::kRegretPath, 1), 9.42 - (c0 + c1), 1e-12);
+    EXPECT_NEAR(MetricValue(*e, r, Metric::kRegretAvg, 1), 9.42 - 2 * P, 1e-12);
+    EXPECT_DOUBLE_EQ(r.x_norm2[1], 4.65);
+    EXPECT_DOUBLE_EQ(r.u_norm2[1], 0.7);
+  }
+  {
+    std::shared_ptr<const Experiment> e = Make(TwoStepSpec("ALICE"));
+    ASSERT_NE(e, nullptr);
+    const TrialResult r = RunTrial(*e, 0, 0);
+    // Eq. (3) [ft]: f_t = 1/2 x_t'Q x_t + 1/2 u_{t-1}'R u_{t-1}, t = 1, 2.
+    const double f1 = 0.5 * (2.8 * 2.8 + 0.09), f2 = 0.5 * (4.65 * 4.65 + 0.49);
+    EXPECT_DOUBLE_EQ(r.cum_cost[0], f1);
+    EXPECT_NEAR(r.cum_cost[1], f1 + f2, 1e-12);
+    const double g1 = 0.5 * (xc1 * xc1 + K * K), g2 = 0.5 * (xc2 * xc2 + K * K * xc1 * xc1);
+    EXPECT_NEAR(r.cum_comparator_cost[1], g1 + g2, 1e-12);
+    EXPECT_NEAR(e->dynamics(0).J_star(), P / 2, 1e-12);  // tr(P W)/2 under ALICE
+    EXPECT_NEAR(MetricValue(*e, r, Metric::kRegretPath, 1), f1 + f2 - g1 - g2, 1e-12);
+    EXPECT_NEAR(MetricValue(*e, r, Metric::kRegretAvg, 1), f1 + f2 - P, 1e-12);
+  }
+}
+
+// Eq. (18) [regA]: with sigma = 0, lambda = 0, t_c > T and t_w = n, every solve at t >= n gives
+// K_{t+1} = -eta/(eta+beta) (B'B)^+ B' A (SPEC section 3).
+constexpr double kRegATol = 1e-9;
+
+void CheckRegA(const Mat& A, const Mat& B, double eta, double beta) {
+  const int n = static_cast<int>(A.rows()), m = static_cast<int>(B.cols());
+  AliceConfig config;
+  config.lambda = 0.0;
+  config.t_w = n;
+  config.t_c = 1000;  // > T
+  config.eta = eta;
+  config.beta = beta;
+  AliceController alice(config, B, Vec::Zero(n));
+  alice.Reset(RandomStream(3, 0, 99));
+  const Mat BtB_pinv = (B.transpose() * B).completeOrthogonalDecomposition().pseudoInverse();
+  const Mat K_expected = -eta / (eta + beta) * BtB_pinv * B.transpose() * A;
+  Vec x = Vec::Ones(n), u(m);
+  int solves = 0;
+  for (int64_t t = 0; t < 3 * n + 5; ++t) {
+    alice.Act(t, x, &u);
+    if (t >= n) {
+      EXPECT_LE((alice.K() - K_expected).norm(), kRegATol * std::max(1.0, K_expected.norm()))
+          << "t = " << t;
+      ++solves;
+    }
+    const Vec x_next = A * x + B * u;  // no noise
+    alice.Observe(t, x_next);
+    x = x_next;
+    if (x.norm() < 1e-150) break;  // converged to the origin: nothing left to learn from
+  }
+  EXPECT_GT(solves, 0);
+  EXPECT_EQ(alice.counters().solver_calls, solves);
+}
+
+TEST(EngineTest, RegAClosedFormDeanSystem) {
+  Mat A(3, 3);
+  A << 1.01, 0.01, 0, 0.01, 1.01, 0.01, 0, 0.01, 1.01;
+  CheckRegA(A, Mat::Identity(3, 3), 10.0, 1.0);
+}
+
+TEST(EngineTest, RegAClosedFormRankDeficientB) {
+  Mat A(3, 3);
+  A << 0.9, 0.3, -0.2, 0.1, 1.1, 0.4, -0.3, 0.2, 0.8;
+  Mat B(3, 2);
+  B << 1, 0, 0, 1, 1, 1;  // m < n: B'B invertible, B B' not
+  CheckRegA(A, B, 2.0, 0.5);
+  Mat B2(3, 2);
+  B2 << 1, 2, 0, 0, 1, 2;  // rank 1: (B'B)^+ is a true pseudo-inverse
+  CheckRegA(A, B2, 1.0, 1.0);
+}
+
+const char* kGaussianSpec = R"(
+name = "replay"
+horizon = 300
+trials = 12
+seed = 20261214
+[system]
+A = [[1.01, 0.01, 0.0], [0.01, 1.01, 0.01], [0.0, 0.01, 1.01]]
+B = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+[x0]
+kind = "GAUSSIAN"
+mean = [1.0, -1.0, 0.5]
+cov = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+[disturbance]
+sigma = [1.0, 1.0, 1.0]
+[cost]
+convention = "ALICE"
+eta = 10.0
+beta = 1.0
+[[algorithms]]
+label = "alice"
+[algorithms.alice]
+t_w = 3
+[[algorithms]]
+label = "optimal"
+[algorithms.optimal]
+)";
+
+TEST(EngineTest, ExplicitNoiseReplayReproducesTheTrialExactly) {
+  std::shared_ptr<const Experiment> e = Make(kGaussianSpec);
+  ASSERT_NE(e, nullptr);
+  const int64_t trial = 7;
+  std::vector<StepRecord> steps;
+  const TrialResult original = RunTrial(*e, 0, trial, &steps);
+  ASSERT_EQ(steps.size(), 300u);
+
+  // The same experiment with x_0 and every w written out explicitly.
+  v1::ExperimentSpec spec = e->spec();
+  spec.mutable_x0()->Clear();
+  spec.mutable_x0()->set_kind(v1::InitialState::FIXED);
+  for (double v : steps[0].x) spec.mutable_x0()->add_value(v);
+  v1::Disturbance* d = spec.mutable_disturbance();
+  d->set_kind(v1::Disturbance::EXPLICIT);
+  Mat W(300, 3);
+  for (int t = 0; t < 300; ++t)
+    for (int j = 0; j < 3; ++j) W(t, j) = steps[t].w[j];
+  *d->mutable_sequence() = ToProto(W);
+  absl::StatusOr<std::shared_ptr<const Experiment>> replay = Experiment::Create(spec);
+  ASSERT_TRUE(replay.ok()) << replay.status();
+  // Same seed and trial index: Alice's own stream (her warm-up draws) is the same too.
+  const TrialResult again = RunTrial(**replay, 0, trial);
+  EXPECT_EQ(again.digest, original.digest);
+  EXPECT_EQ(again.cum_cost, original.cum_cost);
+  // And a different trial index changes Alice's warm-up, so the digest would catch a mismatch.
+  EXPECT_NE(RunTrial(**replay, 0, trial + 1).digest, original.digest);
+}
+
+TEST(EngineTest, BitIdenticalForAnyThreadCountAndBlockSize) {
+  std::shared_ptr<const Experiment> e = Make(kGaussianSpec);
+  ASSERT_NE(e, nullptr);
+  auto digests = [&](int threads, int64_t block) {
+    RunOptions o;
+    o.threads = threads;
+    o.block_size = block;
+    std::vector<uint64_t> d;
+    for (const TrialResult& r : RunExperiment(*e, o)) d.push_back(r.digest);
+    return d;
+  };
+  const std::vector<uint64_t> one = digests(1, 16);
+  ASSERT_EQ(one.size(), 24u);
+  EXPECT_EQ(digests(2, 16), one);
+  EXPECT_EQ(digests(2, 1), one);
+  EXPECT_EQ(digests(2, 5), one);
+  EXPECT_EQ(digests(1, 16), one);
+  // Trials differ from each other (the seeds matter).
+  EXPECT_NE(one[0], one[1]);
+}
+
+TEST(EngineTest, CommonRandomNumbersAndZeroRegretOfOptimal) {
+  std::shared_ptr<const Experiment> e = Make(kGaussianSpec);
+  ASSERT_NE(e, nullptr);
+  std::vector<StepRecord> a, o;
+  RunTrial(*e, 0, 3, &a);
+  const TrialResult opt = RunTrial(*e, 1, 3, &o);
+  // Every algorithm of a trial sees the same x_0 and the same w sequence.
+  EXPECT_EQ(a[0].x, o[0].x);
+  for (size_t t = 0; t < a.size(); ++t) ASSERT_EQ(a[t].w, o[t].w) << t;
+  // optimal plays the comparator's gains on the comparator's states: R_path == 0 exactly.
+  for (size_t i = 0; i < opt.cum_cost.size(); ++i)
+    ASSERT_EQ(MetricValue(*e, opt, Metric::kRegretPath, i), 0.0) << i;
+}
+
+TEST(EngineTest, DivergedTrialsRankWorstFromTheirFailureStep) {
+  std::string spec = kGaussianSpec;
+  spec.replace(spec.find("seed = 20261214"), 15, "seed = 1\ndivergence_cap = 3.0");
+  std::shared_ptr<const Experiment> e = Make(spec);
+  ASSERT_NE(e, nullptr);
+  const TrialResult r = RunTrial(*e, 0, 0);
+  ASSERT_EQ(r.outcome, Outcome::kDiverged);
+  ASSERT_GE(r.failure_step, 1);
+  for (size_t i = 0; i < e->checkpoints().size(); ++i) {
+    const bool failed = e->checkpoints()[i] >= r.failure_step;
+    EXPECT_EQ(std::isinf(r.cum_cost[i]), failed) << i;
+    EXPECT_TRUE(std::isfinite(r.cum_comparator_cost[i]));
+  }
+}
+
+TEST(EngineTest, TimeVaryingScheduleUsesTheTrackingOracle) {
+  std::string spec = kGaussianSpec;
+  spec += R"(
+[system.schedule]
+kind = "DRIFT"
+D = [[0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+)";
+  std::shared_ptr<const Experiment> e = Make(spec);
+  ASSERT_NE(e, nullptr);
+  const Dynamics& d = e->dynamics(0);
+  ASSERT_TRUE(d.time_varying());
+  EXPECT_TRUE(std::isnan(d.J_star()));  // R_avg is not defined
+  Mat A100(3, 3);
+  A100 << 11.01, 0.01, 0, 0.01, 1.01, 0.01, 0, 0.01, 1.01;  // A + 100 D
+  EXPECT_LE((d.A(100) - A100).norm(), 1e-12);
+  absl::StatusOr<DareSolution> s = SolveDare(A100, e->B(), e->Q(), e->R());
+  ASSERT_TRUE(s.ok());
+  EXPECT_LE((d.ComparatorGain(100) - s->K).norm(), 1e-12);
+}
+
+TEST(EngineTest, NotStabilisableIsRejectedNamingTheField) {
+  std::string spec = kGaussianSpec;
+  // No input reaches the unstable modes of A (all near 1.01): no stabilising LQR exists.
+  const std::string B = "B = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]";
+  spec.replace(spec.find(B), B.size(), "B = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]");
+  absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpec(spec, SpecFormat::kToml);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(*parsed);
+  ASSERT_FALSE(e.ok());
+  EXPECT_EQ(e.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(e.status().message().find("system"), std::string::npos) << e.status();
+  EXPECT_NE(e.status().message().find("stabilisable"), std::string::npos) << e.status();
+}
+
+}  // namespace
+}  // namespace alicebench

@@ -1,0 +1,389 @@
+// worker/sls.h: the FIR SLS synthesis and the common-Lyapunov relaxation of Dean et al. 2018,
+// their own checks (eps -> 0 gives the nominal LQR: h^2 -> tr P, Phi_x[k] -> (A + BK)^{k-1},
+// K_cl -> K_nom), the realised controller's impulse response, agreement of the formulations and
+// libraries on an instance where the H-infinity bound is active, and the fallbacks.
+#include "worker/sls.h"
+
+#include <string>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "worker/riccati.h"
+
+namespace alicebench {
+namespace {
+
+using ::testing::HasSubstr;
+
+// Dean's A (SPEC section 4) and B = I.
+Mat DeanA() {
+  Mat A(3, 3);
+  A << 1.01, 0.01, 0, 0.01, 1.01, 0.01, 0, 0.01, 1.01;
+  return A;
+}
+
+RobustSynthesisProblem DeanProblem(double eps, double q) {
+  return {DeanA(), Mat::Identity(3, 3), q * Mat::Identity(3, 3), Mat::Identity(3, 3), eps, eps};
+}
+
+// The H-infinity bound is active for eps in about (0.461, 0.49) on Dean's system with Q = 10 I
+// (the H2 optimum's norm is 2.12 eps; beyond ~0.49 nothing is feasible).
+constexpr double kActiveEps = 0.47;
+
+// Closed-loop simulation of (A, B) with the realised controller from x_0 = 0, psi_0 = 0 and an
+// impulse w_0 = e_a: x_{t+1} = A x_t + B u_t + w_t. Returns x_1..x_T and u_1..u_T.
+void Impulse(const Mat& A, const Mat& B, const DynamicController& K, int a, int T,
+             std::vector<Vec>* xs, std::vector<Vec>* us) {
+  const int n = static_cast<int>(A.rows());
+  Vec x = Vec::Unit(n, a), psi = Vec::Zero(K.states());
+  // t = 0: x_0 = 0 gives u_0 = 0 and psi_1 = 0, so x_1 = w_0.
+  for (int t = 1; t <= T; ++t) {
+    const Vec u = K.C_k * psi + K.D_k * x;
+    xs->push_back(x);
+    us->push_back(u);
+    psi = K.A_k * psi + K.B_k * x;
+    x = A * x + B * u;
+  }
+}
+
+class SlsFirFormulationTest
+    : public ::testing::TestWithParam<std::tuple<SlsFirFormulation, SdpLibrary>> {
+ protected:
+  SlsFirOptions Options() const {
+    SlsFirOptions o;
+    o.formulation = std::get<0>(GetParam());
+    o.sdp.library = std::get<1>(GetParam());
+    o.screen_inactive_hinf = false;  // exercise the SDP
+    return o;
+  }
+};
+
+// Their test_sls_synth: with eps -> 0 the FIR design is the nominal LQR truncated to F taps.
+TEST_P(SlsFirFormulationTest, TinyErrorGivesTheNominalLqr) {
+  const RobustSynthesisProblem p = DeanProblem(1e-4, 1.0);
+  absl::StatusOr<DareSolution> dare = SolveDare(p.A_hat, p.B_hat, p.Q, p.R);
+  ASSERT_TRUE(dare.ok()) << dare.status();
+  SlsFirOptions o = Options();
+  o.fir_length = 15;  // their test's length
+  absl::StatusOr<SlsFirDesign> d = SynthesizeSlsFir(p, o);
+  ASSERT_TRUE(d.ok()) << d.status();
+  ASSERT_TRUE(d->outcome.usable) << SdpStatusName(d->outcome.status) << " "
+                                 << d->outcome.library_status;
+  EXPECT_GT(d->outcome.num_variables, 0);
+  // h^2 -> tr P: the FIR truncation costs ~||L^F||^2 = 1e-12 here, the solver ~1e-7 relative.
+  EXPECT_NEAR(d->h2_squared, dare->P.trace(), 1e-6 * dare->P.trace());
+  const Mat L = p.A_hat + p.B_hat * dare->K;
+  Mat Lk = Mat::Identity(3, 3);
+  for (int k = 0; k < o.fir_length; ++k) {
+    EXPECT_LT((d->Phi_x[k] - Lk).cwiseAbs().maxCoeff(), 1e-5) << "k = " << k + 1;
+    EXPECT_LT((d->Phi_u[k] - dare->K * Lk).cwiseAbs().maxCoeff(), 1e-5) << "k = " << k + 1;
+    Lk = L * Lk;
+  }
+}
+
+// At an instance with the H-infinity bound active, every formulation and library finds the same
+// optimum, which meets the bound and costs more than the unconstrained (H2) optimum.
+TEST_P(SlsFirFormulationTest, ActiveBoundAgreesAcrossFormulations) {
+  const RobustSynthesisProblem p = DeanProblem(kActiveEps, 10.0);
+  SlsFirOptions reference_options;
+  reference_options.formulation = SlsFirFormulation::kLmi;
+  reference_options.sdp.library = SdpLibrary::kSdpa;
+  reference_options.screen_inactive_hinf = false;
+  absl::StatusOr<SlsFirDesign> ref = SynthesizeSlsFir(p, reference_options);
+  absl::StatusOr<SlsFirDesign> d = SynthesizeSlsFir(p, Options());
+  ASSERT_TRUE(ref.ok() && d.ok());
+  ASSERT_TRUE(ref->outcome.usable && d->outcome.usable) << d->outcome.library_status;
+  EXPECT_NEAR(d->h2_squared, ref->h2_squared, 1e-6 * ref->h2_squared);
+  // Their bound with gamma = 0.98; the grid bound adds a Lipschitz margin of ~2e-3.
+  EXPECT_LT(d->hinf_bound, 0.98 + 3e-3);
+  absl::StatusOr<DareSolution> dare = SolveDare(p.A_hat, p.B_hat, p.Q, p.R);
+  EXPECT_GT(d->h2_squared, dare->P.trace() + 1e-4);  // the bound costs something
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    All, SlsFirFormulationTest,
+    ::testing::Combine(::testing::Values(SlsFirFormulation::kLmi, SlsFirFormulation::kEquality),
+                       ::testing::Values(SdpLibrary::kCsdp, SdpLibrary::kSdpa)),
+    [](const auto& info) {
+      return std::string(std::get<0>(info.param) == SlsFirFormulation::kLmi ? "Lmi" : "Equality") +
+             "_" + SdpLibraryName(std::get<1>(info.param));
+    });
+
+// The realised controller (n (F - 1) states) reproduces Phi on the closed-loop impulse response
+// of (A_hat, B_hat), and the response ends after F steps (FIR), at an active instance.
+TEST(SlsFir, RealisedControllerReproducesPhi) {
+  const RobustSynthesisProblem p = DeanProblem(kActiveEps, 10.0);
+  SlsFirOptions o;
+  o.screen_inactive_hinf = false;
+  absl::StatusOr<SlsFirDesign> d = SynthesizeSlsFir(p, o);
+  ASSERT_TRUE(d.ok() && d->outcome.usable);
+  const DynamicController K = RealizeFirController(d->Phi_x, d->Phi_u);
+  EXPECT_EQ(K.states(), 3 * (12 - 1));
+  for (int a = 0; a < 3; ++a) {
+    std::vector<Vec> xs, us;
+    Impulse(p.A_hat, p.B_hat, K, a, 20, &xs, &us);
+    for (int k = 1; k <= 20; ++k) {
+      const Vec x_expected = k <= 12 ? Vec(d->Phi_x[k - 1].col(a)) : Vec::Zero(3);
+      const Vec u_expected = k <= 12 ? Vec(d->Phi_u[k - 1].col(a)) : Vec::Zero(3);
+      EXPECT_LT((xs[k - 1] - x_expected).norm(), 1e-9) << "a = " << a << ", k = " << k;
+      EXPECT_LT((us[k - 1] - u_expected).norm(), 1e-9) << "a = " << a << ", k = " << k;
+    }
+  }
+  // The closed loop's average cost on (A_hat, B_hat) with unit noise is then h^2 itself.
+  absl::StatusOr<double> J = ClosedLoopCost(p.A_hat, p.B_hat, K, p.Q, p.R, 1.0);
+  ASSERT_TRUE(J.ok()) << J.status();
+  EXPECT_NEAR(*J, d->h2_squared, 1e-8 * d->h2_squared);
+}
+
+// The screen: when the H2 optimum meets the bound, no SDP runs, and the answer is the SDP's.
+TEST(SlsFir, ScreenReturnsTheSdpOptimumWithoutSolving) {
+  const RobustSynthesisProblem p = DeanProblem(0.2, 10.0);
+  absl::StatusOr<SlsFirDesign> screened = SynthesizeSlsFir(p, SlsFirOptions{});
+  SlsFirOptions full;
+  full.screen_inactive_hinf = false;
+  absl::StatusOr<SlsFirDesign> solved = SynthesizeSlsFir(p, full);
+  ASSERT_TRUE(screened.ok() && solved.ok());
+  EXPECT_EQ(screened->outcome.path, "closed_form");
+  EXPECT_EQ(screened->outcome.num_variables, 0);
+  EXPECT_EQ(solved->outcome.path, "sdp_equality");
+  ASSERT_TRUE(screened->outcome.usable && solved->outcome.usable);
+  EXPECT_LT(screened->hinf_bound, 0.98);
+  EXPECT_NEAR(screened->h2_squared, solved->h2_squared, 1e-6 * solved->h2_squared);
+  for (int k = 0; k < 12; ++k) {
+    EXPECT_LT((screened->Phi_x[k] - solved->Phi_x[k]).cwiseAbs().maxCoeff(), 1e-5);
+    EXPECT_LT((screened->Phi_u[k] - solved->Phi_u[k]).cwiseAbs().maxCoeff(), 1e-5);
+  }
+  // At the active instance the screen is inconclusive and the SDP runs.
+  absl::StatusOr<SlsFirDesign> active = SynthesizeSlsFir(DeanProblem(kActiveEps, 10.0), {});
+  ASSERT_TRUE(active.ok());
+  EXPECT_EQ(active->outcome.path, "sdp_equality");
+}
+
+// Huge errors: no FIR response meets the H-infinity bound (||H||_inf >= eps_A / sqrt(alpha)
+// from the tap Phi_x[1] = I alone); both formulations say INFEASIBLE.
+TEST(SlsFir, HugeErrorIsInfeasible) {
+  for (SlsFirFormulation f : {SlsFirFormulation::kLmi, SlsFirFormulation::kEquality}) {
+    SlsFirOptions o;
+    o.formulation = f;
+    absl::StatusOr<SlsFirDesign> d = SynthesizeSlsFir(DeanProblem(2.0, 10.0), o);
+    ASSERT_TRUE(d.ok()) << d.status();
+    EXPECT_EQ(d->outcome.status, SdpStatus::kInfeasible) << d->outcome.library_status;
+    EXPECT_FALSE(d->outcome.usable);
+    EXPECT_TRUE(d->Phi_x.empty());
+  }
+}
+
+// B_hat = 0: no FIR response is achievable at all; no SDP is solved.
+TEST(SlsFir, UnreachableSubspaceIsInfeasibleWithoutSdp) {
+  RobustSynthesisProblem p = DeanProblem(0.01, 1.0);
+  p.B_hat = Mat::Zero(3, 3);
+  absl::StatusOr<SlsFirDesign> d = SynthesizeSlsFir(p, SlsFirOptions{});
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_EQ(d->outcome.status, SdpStatus::kInfeasible);
+  EXPECT_EQ(d->outcome.path, "subspace");
+  EXPECT_EQ(d->outcome.num_variables, 0);
+}
+
+TEST(SlsFir, BadInputNamesTheField) {
+  RobustSynthesisProblem p = DeanProblem(0.1, 1.0);
+  p.eps_A = -1.0;
+  EXPECT_THAT(SynthesizeSlsFir(p, {}).status().message(), HasSubstr("eps_A"));
+  p = DeanProblem(0.1, 1.0);
+  SlsFirOptions o;
+  o.gamma = 1.0;
+  EXPECT_THAT(SynthesizeSlsFir(p, o).status().message(), HasSubstr("gamma"));
+  o = SlsFirOptions{};
+  o.fir_length = 1;
+  EXPECT_THAT(SynthesizeSlsFir(p, o).status().message(), HasSubstr("fir_length"));
+  p.B_hat = Mat::Identity(2, 3);
+  EXPECT_THAT(SynthesizeSlsFir(p, {}).status().message(), HasSubstr("B_hat"));
+  p = DeanProblem(0.1, 0.0);  // Q = 0 is allowed, but not in the equality form
+  o = SlsFirOptions{};
+  o.formulation = SlsFirFormulation::kEquality;
+  EXPECT_THAT(SynthesizeSlsFir(p, o).status().message(), HasSubstr("positive definite"));
+}
+
+// The H-infinity bound of the screen against exact norms: h(z) = z^-1 + z^-2 has
+// max |1 + e^-jw| = 2 (w = 0); a one-tap FIR's norm is the tap's largest singular value.
+TEST(SlsFir, HinfUpperBoundBracketsExactNorms) {
+  const std::vector<Mat> scalar = {Mat::Ones(1, 1), Mat::Ones(1, 1)};
+  const double b = FirHinfUpperBound(scalar, 1024);
+  EXPECT_GE(b, 2.0);
+  EXPECT_LT(b, 2.0 + 0.5 * M_PI / 1023 * 3 + 1e-12);
+  Mat H(2, 2);
+  H << 3, 1, 0, 2;
+  const double sigma = Eigen::JacobiSVD<Mat>(H).singularValues()(0);
+  const double b1 = FirHinfUpperBound({H}, 64);
+  EXPECT_GE(b1, sigma - 1e-12);
+  EXPECT_LT(b1, sigma + 0.5 * M_PI / 63 * sigma + 1e-12);
+}
+
+// Their test_sls_common_lyapunov: with eps -> 0 the common-Lyapunov gain is the nominal LQR.
+TEST(SlsCl, TinyErrorGivesTheNominalLqr) {
+  for (SdpLibrary lib : {SdpLibrary::kCsdp, SdpLibrary::kSdpa}) {
+    const RobustSynthesisProblem p = DeanProblem(1e-4, 1.0);
+    SlsClOptions o;
+    o.sdp.library = lib;
+    absl::StatusOr<SlsClDesign> d = SynthesizeSlsCommonLyapunov(p, o);
+    ASSERT_TRUE(d.ok()) << d.status();
+    ASSERT_TRUE(d->outcome.usable) << d->outcome.library_status;
+    absl::StatusOr<DareSolution> dare = SolveDare(p.A_hat, p.B_hat, p.Q, p.R);
+    // Their tolerance (np.allclose(K, K_nom, atol=1e-6)).
+    EXPECT_LT((d->K - dare->K).cwiseAbs().maxCoeff(), 1e-6) << SdpLibraryName(lib);
+    // u = K x stabilises: their sign is ours.
+    EXPECT_LT(SpectralRadius(p.A_hat + p.B_hat * d->K), 1.0);
+  }
+}
+
+TEST(SlsCl, HugeErrorIsInfeasible) {
+  absl::StatusOr<SlsClDesign> d = SynthesizeSlsCommonLyapunov(DeanProblem(2.0, 10.0), {});
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_EQ(d->outcome.status, SdpStatus::kInfeasible) << d->outcome.library_status;
+  EXPECT_FALSE(d->outcome.usable);
+}
+
+// Controllers on hand-fed data: the prime on the true system, then transitions of a very
+// different system so that the oracle's error bound becomes huge at the first epoch end.
+PriorData MakePrime(int length) {
+  const Mat A = DeanA();
+  PriorData prior;
+  prior.X = Mat(length, 3);
+  prior.U = Mat(length, 3);
+  prior.X_next = Mat(length, 3);
+  RandomStream rs(7, 0, kPrimeStream);
+  Vec x = Vec::Zero(3), g(3), h(3);
+  for (int s = 0; s < length; ++s) {
+    rs.Normals(s, &g, kPrimeExcitationSlot);
+    rs.Normals(s, &h, kPrimeNoiseSlot);
+    const Vec u = -0.5 * x + g;
+    const Vec x_next = A * x + u + h;
+    prior.X.row(s) = x.transpose();
+    prior.U.row(s) = u.transpose();
+    prior.X_next.row(s) = x_next.transpose();
+    x = x_next;
+  }
+  prior.design_step = length;
+  return prior;
+}
+
+template <typename ControllerT, typename ConfigT>
+void CheckFallback(const ConfigT& config) {
+  absl::StatusOr<ErrorBoundSource> bounds = ErrorBoundSource::Create(
+      v1::ErrorBoundParams{}, "error_bound", ErrorOracle(DeanA(), Mat::Identity(3, 3)));
+  ASSERT_TRUE(bounds.ok()) << bounds.status();
+  ControllerT c(config, *bounds, 3, 3, 10.0 * Mat::Identity(3, 3), Mat::Identity(3, 3));
+  c.Reset(RandomStream(1, 0, 99));
+  c.Prime(MakePrime(100));
+  ASSERT_FALSE(c.failed());
+  ASSERT_EQ(c.designs().size(), 1u);
+  EXPECT_TRUE(c.designs()[0].outcome.usable);
+  EXPECT_EQ(c.designs()[0].step, -1);
+  const Mat K_before = c.K();
+  // Epoch 0 lasts 10 steps. Feed x_{t+1} = 3 x_t + u_t with large states: the ridge estimate
+  // moves to A_hat ~ 3 I, eps_A ~ 2, and the design is infeasible.
+  Vec x = 100.0 * Vec::Ones(3), u(3);
+  for (int t = 0; t < 10; ++t) {
+    c.Act(t, x, &u);
+    const Vec x_next = 3.0 * x + u + Vec::Unit(3, t % 3) * 50.0;
+    c.Observe(t, x_next);
+    x = x_next / x_next.norm() * 100.0;  // keep the magnitudes fixed
+  }
+  ASSERT_EQ(c.designs().size(), 2u);
+  const DesignRecord& r = c.designs()[1];
+  EXPECT_EQ(r.step, 9);
+  EXPECT_EQ(r.epoch, 1);
+  EXPECT_GT(r.eps_A, 1.0);
+  EXPECT_EQ(r.outcome.status, SdpStatus::kInfeasible) << r.outcome.library_status;
+  EXPECT_FALSE(c.failed());
+  EXPECT_EQ(c.K(), K_before);  // the current controller is kept
+  EXPECT_EQ(c.counters().fallbacks, 1);
+  EXPECT_EQ(c.counters().infeasible_steps, 1);
+  EXPECT_EQ(c.counters().solver_calls, 2);
+  EXPECT_EQ(c.counters().epochs, 1);
+}
+
+TEST(SlsControllers, InfeasibleDesignKeepsTheCurrentController) {
+  SlsFirConfig fir;
+  fir.schedule.sigma_explore = 0.0;
+  CheckFallback<SlsFirController>(fir);
+  SlsClConfig cl;
+  cl.schedule.sigma_explore = 0.0;
+  CheckFallback<SlsClController>(cl);
+}
+
+// The prime's design already infeasible (error bounds inflated 100x): no controller at all, the
+// trial ends ALGORITHM_FAILED.
+TEST(SlsControllers, InfeasiblePrimeDesignFailsTheTrial) {
+  v1::ErrorBoundParams p;
+  p.set_multiplier(1e3);
+  absl::StatusOr<ErrorBoundSource> bounds =
+      ErrorBoundSource::Create(p, "error_bound", ErrorOracle(DeanA(), Mat::Identity(3, 3)));
+  ASSERT_TRUE(bounds.ok()) << bounds.status();
+  SlsFirController c(SlsFirConfig{}, *bounds, 3, 3, 10.0 * Mat::Identity(3, 3),
+                     Mat::Identity(3, 3));
+  c.Reset(RandomStream(1, 0, 99));
+  c.Prime(MakePrime(100));
+  EXPECT_TRUE(c.failed());
+  ASSERT_EQ(c.designs().size(), 1u);
+  EXPECT_EQ(c.designs()[0].outcome.status, SdpStatus::kInfeasible);
+  EXPECT_EQ(c.counters().fallbacks, 1);
+}
+
+// The FIR controller plays its dynamic realisation: with exploration off, u_t equals the
+// closed-form output of (A_k, B_k, C_k, D_k) run on the same states.
+TEST(SlsControllers, FirControllerPlaysTheDynamicRealisation) {
+  absl::StatusOr<ErrorBoundSource> bounds = ErrorBoundSource::Create(
+      v1::ErrorBoundParams{}, "error_bound", ErrorOracle(DeanA(), Mat::Identity(3, 3)));
+  ASSERT_TRUE(bounds.ok());
+  SlsFirConfig config;
+  config.schedule.sigma_explore = 0.0;
+  SlsFirController c(config, *bounds, 3, 3, 10.0 * Mat::Identity(3, 3), Mat::Identity(3, 3));
+  c.Reset(RandomStream(1, 0, 99));
+  c.Prime(MakePrime(100));
+  ASSERT_FALSE(c.failed());
+  const DynamicController K = c.controller();
+  Vec psi = Vec::Zero(K.states()), x(3), u(3);
+  for (int t = 0; t < 5; ++t) {  // within epoch 0: no redesign
+    x << std::sin(t), std::cos(2.0 * t), 0.5 * t;
+    c.Act(t, x, &u);
+    const Vec expected = K.C_k * psi + K.D_k * x;
+    EXPECT_LT((u - expected).norm(), 1e-12) << t;
+    psi = K.A_k * psi + K.B_k * x;
+    c.Observe(t, DeanA() * x + u);
+  }
+}
+
+TEST(SlsControllers, ConfigErrorsNameTheField) {
+  v1::SlsFirParams p;
+  p.set_fir_length(1);
+  EXPECT_THAT(MakeSlsFirConfig(p, "algorithms[3].sls_fir").status().message(),
+              HasSubstr("algorithms[3].sls_fir.fir_length"));
+  p = v1::SlsFirParams{};
+  p.set_gamma(1.5);
+  EXPECT_THAT(MakeSlsFirConfig(p, "f").status().message(), HasSubstr("f.gamma"));
+  p = v1::SlsFirParams{};
+  p.mutable_sdp()->set_tolerance(0.5);
+  EXPECT_THAT(MakeSlsFirConfig(p, "f").status().message(), HasSubstr("f.sdp.tolerance"));
+  v1::SlsClParams q;
+  q.set_tau(0.0);
+  EXPECT_THAT(MakeSlsClConfig(q, "g").status().message(), HasSubstr("g.tau"));
+  q = v1::SlsClParams{};
+  q.set_epoch_multiplier(0);
+  EXPECT_THAT(MakeSlsClConfig(q, "g").status().message(), HasSubstr("g.epoch_multiplier"));
+  // Defaults are their notebook's.
+  absl::StatusOr<SlsFirConfig> d = MakeSlsFirConfig(v1::SlsFirParams{}, "f");
+  ASSERT_TRUE(d.ok());
+  EXPECT_EQ(d->synthesis.fir_length, 12);
+  EXPECT_EQ(d->synthesis.gamma, 0.98);
+  EXPECT_EQ(d->synthesis.alpha, 0.5);
+  EXPECT_EQ(d->schedule.epoch_multiplier, 10);
+  EXPECT_EQ(d->schedule.sigma_explore, 0.1);
+  EXPECT_EQ(d->schedule.reg, 1e-5);
+  absl::StatusOr<SlsClConfig> dc = MakeSlsClConfig(v1::SlsClParams{}, "g");
+  ASSERT_TRUE(dc.ok());
+  EXPECT_EQ(dc->synthesis.tau, 0.999);
+}
+
+}  // namespace
+}  // namespace alicebench
