@@ -533,6 +533,8 @@ absl::Status RenderFigure(const Experiment& e, const std::vector<MetricCurves>& 
     return std::string("NaN");
   };
   int64_t min_trials = std::numeric_limits<int64_t>::max(), max_trials = 0;
+  // A log y axis needs positive data: gnuplot refuses a panel with no positive value.
+  std::vector<bool> positive(panels.size(), true);
   for (size_t p = 0; p < panels.size(); ++p) {
     const MetricCurves& mc = *panels[p];
     const auto [lo_it, hi_it] =
@@ -547,6 +549,10 @@ absl::Status RenderFigure(const Experiment& e, const std::vector<MetricCurves>& 
            << ": step median q" << mc.request.quantiles[ql] << " q" << mc.request.quantiles[qh]
            << "\n";
       for (size_t s = 0; s < c.steps.size(); ++s) {
+        for (int q : {qm, ql, qh}) {
+          const double v = c.quantiles[q][s];
+          if (std::isfinite(v) && v <= 0.0) positive[p] = false;
+        }
         data << c.steps[s] << ' ' << gp_num(c.quantiles[qm][s]) << ' '
              << gp_num(c.quantiles[ql][s]) << ' ' << gp_num(c.quantiles[qh][s]) << '\n';
       }
@@ -614,8 +620,14 @@ absl::Status RenderFigure(const Experiment& e, const std::vector<MetricCurves>& 
     gp << "set title " << GpQuote(title) << "\n";
   }
   int index = 0;
-  for (const MetricCurves* mc : panels) {
-    gp << "set ylabel " << GpQuote(MetricAxisLabel(mc->request.metric, e.convention())) << "\n";
+  for (size_t p = 0; p < panels.size(); ++p) {
+    const MetricCurves* mc = panels[p];
+    const bool log_y = options.log_y && positive[p];
+    if (options.log_y) gp << (log_y ? "set logscale y\n" : "unset logscale y\n");
+    gp << "set ylabel "
+       << GpQuote(absl::StrCat(MetricAxisLabel(mc->request.metric, e.convention()),
+                               options.log_y && !log_y ? "  (linear: values <= 0)" : ""))
+       << "\n";
     gp << "plot ";
     std::vector<std::string> parts;
     for (size_t a = 0; a < mc->curves.size(); ++a, ++index) {

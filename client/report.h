@@ -69,6 +69,7 @@ struct FigureOptions {
   std::string output;                     // ends in .png or .svg
   Metric regret = Metric::kRegretPath;    // left panel; the right one is state_norm2
   bool log_x = false;
+  bool log_y = false;  // on each panel whose plotted values are all > 0 (others stay linear)
   int width = 1400, height = 560;         // pixels
   std::string gnuplot = "gnuplot";        // the program, looked up on PATH
 };

@@ -162,6 +162,8 @@ absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(const Experiment& e,
     c.quantiles.assign(req.quantiles.size(), std::vector<double>(columns.size(), kNaN));
     c.median_lo.assign(columns.size(), kNaN);
     c.median_hi.assign(columns.size(), kNaN);
+    const stats::MedianCiRanks ranks = stats::MedianCiBinomialRanks(
+        std::max<int64_t>(c.trials, 1), req.ci_level);
     for (size_t s = 0; s < columns.size(); ++s) {
       const size_t i = columns[s];
       c.steps.push_back(grid[i]);
@@ -176,9 +178,9 @@ absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(const Experiment& e,
       std::sort(column.begin(), column.end());
       for (size_t q = 0; q < req.quantiles.size(); ++q)
         c.quantiles[q][s] = stats::QuantileSorted(column, req.quantiles[q]);
-      const stats::Interval ci = stats::MedianCiBinomial(column, req.ci_level);
-      c.median_lo[s] = ci.lo;
-      c.median_hi[s] = ci.hi;
+      // The same ranks at every step of this algorithm (its trial count does not change).
+      c.median_lo[s] = column[ranks.lo_rank - 1];
+      c.median_hi[s] = column[ranks.hi_rank - 1];
     }
     curves.push_back(std::move(c));
   }

@@ -60,19 +60,6 @@ double LogBinomial(double n, double k) {
   return std::lgamma(n + 1.0) - std::lgamma(k + 1.0) - std::lgamma(n - k + 1.0);
 }
 
-// P(B <= k) for B ~ Binomial(n, 1/2), summed in log space so that large n does not underflow
-// term by term before the sum matters.
-double BinomialHalfCdf(int64_t n, int64_t k) {
-  if (k < 0) return 0.0;
-  if (k >= n) return 1.0;
-  const double log_half_n = static_cast<double>(n) * std::log(0.5);
-  double sum = 0.0;
-  for (int64_t i = 0; i <= k; ++i) {
-    sum += std::exp(LogBinomial(static_cast<double>(n), static_cast<double>(i)) + log_half_n);
-  }
-  return std::min(sum, 1.0);
-}
-
 // Number of (a, b) interleavings with U = k for sample sizes m <= N: the coefficients of the
 // Gaussian binomial [N + m choose m]_q = prod_{i=1..m} (1 - q^(N+i)) / (1 - q^i) (Mann and
 // Whitney 1947; the same counts as scipy's recurrence f(m,n,k) = f(m-1,n,k-n) + f(m,n-1,k)).
@@ -153,21 +140,33 @@ double QuantileSorted(std::span<const double> sorted, double p) {
   return g >= 0.5 ? b - diff * (1.0 - g) : a + diff * g;
 }
 
-Interval MedianCiBinomial(std::span<const double> sorted, double level) {
-  const int64_t n = static_cast<int64_t>(sorted.size());
-  if (n == 0) return {kNaN, kNaN, 0.0};
+MedianCiRanks MedianCiBinomialRanks(int64_t n, double level) {
   // The interval [x_(j), x_(n+1-j)] (1-based) covers the median with probability
   // P(j <= B <= n - j) = 1 - 2 P(B <= j - 1), B ~ Binomial(n, 1/2). Take the largest j that
   // still reaches `level`; when even j = 1 does not, the widest interval and its coverage.
-  int64_t j = 1;
-  double coverage = 1.0 - 2.0 * BinomialHalfCdf(n, 0);
-  while (j + 1 <= (n + 1) / 2) {
-    const double next = 1.0 - 2.0 * BinomialHalfCdf(n, j);
-    if (next < level) break;
-    ++j;
-    coverage = next;
+  // P(B <= j - 1) is accumulated term by term (smallest first), each term
+  // C(n, i) 2^-n = exp(log C(n, i) - n log 2) in log space so large n cannot overflow.
+  const double dn = static_cast<double>(n);
+  const double log_half_n = dn * std::log(0.5);
+  auto pmf = [&](int64_t i) {
+    return std::exp(LogBinomial(dn, static_cast<double>(i)) + log_half_n);
+  };
+  double cdf = pmf(0);  // P(B <= j - 1) for j = 1
+  MedianCiRanks r{1, n, std::max(1.0 - 2.0 * cdf, 0.0)};
+  for (int64_t j = 2; j <= (n + 1) / 2; ++j) {
+    cdf += pmf(j - 1);
+    const double coverage = 1.0 - 2.0 * cdf;
+    if (coverage < level) break;
+    r = {j, n + 1 - j, coverage};
   }
-  return {sorted[j - 1], sorted[n - j], std::max(coverage, 0.0)};
+  return r;
+}
+
+Interval MedianCiBinomial(std::span<const double> sorted, double level) {
+  const int64_t n = static_cast<int64_t>(sorted.size());
+  if (n == 0) return {kNaN, kNaN, 0.0};
+  const MedianCiRanks r = MedianCiBinomialRanks(n, level);
+  return {sorted[r.lo_rank - 1], sorted[r.hi_rank - 1], r.level};
 }
 
 Interval BootstrapMedianCi(std::span<const double> values, double level, int resamples,

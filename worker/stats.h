@@ -23,6 +23,16 @@ struct Interval {
 // the Binomial(n, 1/2) distribution so that coverage >= level. REQUIRES: sorted ascending.
 Interval MedianCiBinomial(std::span<const double> sorted, double level);
 
+// The 1-based ranks [lo_rank, hi_rank] = [j, n + 1 - j] MedianCiBinomial takes for n values,
+// and their coverage. A function of (n, level) alone: callers with many columns of the same
+// size compute it once. REQUIRES: n >= 1.
+struct MedianCiRanks {
+  int64_t lo_rank = 1;
+  int64_t hi_rank = 1;
+  double level = 0.0;
+};
+MedianCiRanks MedianCiBinomialRanks(int64_t n, double level);
+
 // Percentile bootstrap CI for the median (type-7 median of each resample), with a recorded seed
 // (Philox; identical on every machine).
 Interval BootstrapMedianCi(std::span<const double> values, double level, int resamples,

@@ -25,6 +25,7 @@ namespace alicebench {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 namespace fs = std::filesystem;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -320,6 +321,11 @@ std::string Head(const fs::path& p, size_t n) {
   return s;
 }
 
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
 TEST_F(ReportTest, FigureIsAValidPngAndSvg) {
   if (!HasProgram("gnuplot")) GTEST_SKIP() << "gnuplot is not installed";
   FigureOptions opt;
@@ -332,14 +338,24 @@ TEST_F(ReportTest, FigureIsAValidPngAndSvg) {
   EXPECT_TRUE(fs::exists(dir_ / "fig.gp"));
   EXPECT_TRUE(fs::exists(dir_ / "fig.dat"));
 
+  EXPECT_THAT(Slurp(dir_ / "fig.gp"), HasSubstr("set logscale x"));
+  EXPECT_THAT(Slurp(dir_ / "fig.gp"), Not(HasSubstr("\nset logscale y")));
+
   opt.output = (dir_ / "fig.svg").string();
   opt.regret = Metric::kRegretAvg;
+  opt.log_x = false;
+  opt.log_y = true;
   st = RenderFigure(*e_, curves_, opt);
   ASSERT_TRUE(st.ok()) << st;
   const std::string svg = Head(opt.output, 4096);
   EXPECT_THAT(svg, HasSubstr("<svg"));
-  std::ifstream in(opt.output);
-  const std::string all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string all = Slurp(opt.output);
+  // R_avg is negative here (cost below k J*): that panel stays linear, ||x||_2 goes log.
+  const std::string gp = Slurp(dir_ / "fig.gp");
+  EXPECT_THAT(gp, HasSubstr("unset logscale y\nset ylabel 'regret R_avg"));
+  EXPECT_THAT(gp, HasSubstr("(linear: values <= 0)"));
+  EXPECT_THAT(gp, HasSubstr("set logscale y\nset ylabel '||x_k||_2'"));
+  EXPECT_THAT(gp, Not(HasSubstr("set logscale x")));
   EXPECT_THAT(all, HasSubstr("lqr.b"));  // the key names each algorithm
   EXPECT_THAT(all, HasSubstr("9 trials"));
   EXPECT_THAT(all, HasSubstr("Bob's"));  // the title survived gnuplot's quoting
