@@ -153,6 +153,15 @@ int main(int argc, char** argv) {
   all->clear();
   const double load_ms = MedianMs(reps, [&] { Die(store.LoadResults(id).status(), "load"); });
   const double load_alg_ms = MedianMs(reps, [&] { Die(store.LoadResults(id, 0).status(), "load"); });
+  // What a regret curve needs: the two cumulative costs of every trial.
+  const double load_costs_ms = MedianMs(reps, [&] {
+    Die(store.LoadResults(id, -1, kFieldCumCost | kFieldCumComparatorCost).status(), "load");
+  });
+  const double decode_costs_ms = MedianMs(reps, [&] {
+    for (size_t i = 0; i < blobs.size(); ++i)
+      Die(DecodeTrialSeries(blobs[i], &decoded[i], kFieldCumCost | kFieldCumComparatorCost),
+          "decode");
+  });
   const double list_ms =
       MedianMs(reps, [&] { Die(store.ListTrials(id, -1, 1000, "").status(), "list"); });
   const double done_ms = MedianMs(reps, [&] { Die(store.DoneTrials(id, 0).status(), "done"); });
@@ -171,7 +180,7 @@ int main(int argc, char** argv) {
 
   std::printf("blob bytes per trial-checkpoint     %8.2f  (%llu bytes; raw doubles alone: 40)\n",
               blob_bytes / trial_checkpoints, static_cast<unsigned long long>(blob_bytes));
-  std::printf("database bytes per trial-checkpoint %8.2f  (%.1f MB file + WAL)\n",
+  std::printf("database bytes per trial-checkpoint %8.2f  (%.1f MB file + WAL, open)\n",
               db_bytes / trial_checkpoints, db_bytes / 1e6);
   std::printf("encode, codec only          %9.1f ms  (%.1f us per trial)\n", encode_ms,
               1e3 * encode_ms / total);
@@ -185,12 +194,20 @@ int main(int argc, char** argv) {
   std::printf("LoadResults(job) without mmap   %9.1f ms  (%.2fx with mmap)\n", load_nommap_ms,
               load_nommap_ms / load_ms);
   std::printf("LoadResults(job, algorithm)     %9.1f ms\n", load_alg_ms);
+  std::printf("reference: decode 2 cost series %9.1f ms\n", decode_costs_ms);
+  std::printf("LoadResults(job, -1, 2 costs)   %9.1f ms  (%.2fx its decode-only)\n", load_costs_ms,
+              load_costs_ms / decode_costs_ms);
   std::printf("ListTrials(page of 1000)        %9.1f ms\n", list_ms);
   std::printf("DoneTrials(job, algorithm)      %9.1f ms\n", done_ms);
   std::printf("Backup                          %9.1f ms\n", backup_ms);
   std::printf("Check (integrity_check)         %9.1f ms\n", check_ms);
 
-  opened->reset();
+  opened->reset();  // checkpoints the WAL into the file and removes it
+  const uint64_t closed_bytes = FileSize(path);
+  std::printf("database file after close           %8.2f bytes per trial-checkpoint (%.1f MB; "
+              "%.1f%% over the blobs)\n",
+              closed_bytes / trial_checkpoints, closed_bytes / 1e6,
+              100.0 * (static_cast<double>(closed_bytes) / blob_bytes - 1.0));
   if (keep) {
     std::printf("kept %s\n", path.c_str());
   } else {

@@ -99,7 +99,8 @@ constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
 // Page size of a new file. Result blobs are tens of kB, so they live in overflow pages; 16 kB
 // pages quarter the overflow chain length of 4 kB ones, which makes LoadResults faster
-// (bench/store_bench.cc measures it).
+// (bench/store_bench.cc: without mmap a 4 kB-page file loaded 1.9x slower). The file is ~2%
+// larger than the blobs for 4-32 kB pages, 63% at 64 kB (each blob's last overflow page).
 constexpr int kNewFilePageSize = 16384;
 // The WAL is truncated back to this size after a checkpoint, so one large batch does not leave a
 // large file behind.
@@ -415,6 +416,9 @@ struct WriteOp {
   std::vector<EncodedResult> results;
   int64_t bytes = 0;
   std::function<void(absl::Status)> done;
+  // true: `done` runs on the completion thread, in commit order (user callbacks, Flush);
+  // false: the writer calls it directly (it only fulfils a promise).
+  bool deferred = false;
 };
 
 }  // namespace
@@ -429,6 +433,12 @@ class Store::Impl {
 
   // ---- writer side
   void Enqueue(WriteOp op);
+  // Runs done(s) now (deferred = false) or on the completion thread after everything queued
+  // there before it.
+  void Complete(std::function<void(absl::Status)> done, absl::Status s, bool deferred);
+  void CompletionLoop();
+  void Submit(const std::string& job_id, std::vector<TrialResult> results,
+              std::function<void(absl::Status)> done, bool deferred);
   absl::Status RunWrite(std::function<absl::Status(Conn&)> fn);
   void WriterLoop();
   void RunBatch(std::vector<WriteOp>& batch);
@@ -475,6 +485,14 @@ class Store::Impl {
   int64_t queued_bytes_ = 0;
   bool stop_ = false;
   std::thread writer_;
+
+  // Callbacks run here, not on the writer: a callback that blocks (say, on a lock whose holder
+  // waits for a store write) cannot stall the writer.
+  std::mutex c_mu_;
+  std::condition_variable c_cv_;
+  std::deque<std::pair<std::function<void(absl::Status)>, absl::Status>> completions_;
+  bool c_stop_ = false;
+  std::thread completer_;
 
   // Writer thread only.
   std::unordered_map<std::string, int64_t> job_seq_cache_;
@@ -556,6 +574,7 @@ absl::Status Store::Impl::Init() {
     pool_.push_back(r.get());
     readers_.push_back(std::move(r));
   }
+  completer_ = std::thread([this] { CompletionLoop(); });
   writer_ = std::thread([this] { WriterLoop(); });
   return absl::OkStatus();
 }
@@ -569,16 +588,51 @@ void Store::Impl::Shutdown() {
     q_cv_.notify_all();
     writer_.join();  // the loop drains the queue before it exits
   }
+  if (completer_.joinable()) {
+    {
+      std::lock_guard lk(c_mu_);
+      c_stop_ = true;
+    }
+    c_cv_.notify_all();
+    completer_.join();  // runs every pending callback first
+  }
   pool_.clear();
   readers_.clear();
   writer_conn_.reset();  // the last connection: SQLite checkpoints and removes the WAL
+}
+
+void Store::Impl::Complete(std::function<void(absl::Status)> done, absl::Status s,
+                           bool deferred) {
+  if (!done) return;
+  if (!deferred) {
+    done(std::move(s));
+    return;
+  }
+  {
+    std::lock_guard lk(c_mu_);
+    completions_.emplace_back(std::move(done), std::move(s));
+  }
+  c_cv_.notify_one();
+}
+
+void Store::Impl::CompletionLoop() {
+  std::unique_lock lk(c_mu_);
+  for (;;) {
+    c_cv_.wait(lk, [this] { return c_stop_ || !completions_.empty(); });
+    if (completions_.empty()) return;  // c_stop_ and drained
+    auto [done, status] = std::move(completions_.front());
+    completions_.pop_front();
+    lk.unlock();
+    done(std::move(status));
+    lk.lock();
+  }
 }
 
 void Store::Impl::Enqueue(WriteOp op) {
   std::unique_lock lk(q_mu_);
   if (stop_) {
     lk.unlock();
-    op.done(absl::FailedPreconditionError("store: closing"));
+    Complete(std::move(op.done), absl::FailedPreconditionError("store: closing"), op.deferred);
     return;
   }
   space_cv_.wait(lk, [&] {
@@ -631,7 +685,8 @@ void Store::Impl::RunBatch(std::vector<WriteOp>& batch) {
   std::vector<absl::Status> status(batch.size());
   auto finish = [&](const absl::Status* all) {
     for (size_t i = 0; i < batch.size(); ++i) {
-      if (batch[i].done) batch[i].done(all != nullptr && status[i].ok() ? *all : status[i]);
+      Complete(std::move(batch[i].done), all != nullptr && status[i].ok() ? *all : status[i],
+               batch[i].deferred);
     }
   };
   bool has_work = false, has_job_write = false;
@@ -936,33 +991,32 @@ absl::StatusOr<std::vector<JobRecord>> Store::ListUnfinishedJobs() {
 
 // ---- Results
 
-void Store::PutResultsAsync(const std::string& job_id, std::vector<TrialResult> results,
-                            std::function<void(absl::Status)> done) {
+void Store::Impl::Submit(const std::string& job_id, std::vector<TrialResult> results,
+                         std::function<void(absl::Status)> done, bool deferred) {
   WriteOp op;
   op.job_id = job_id;
   op.done = std::move(done);
+  op.deferred = deferred;
   op.results.reserve(results.size());
   for (size_t i = 0; i < results.size(); ++i) {
     const TrialResult& r = results[i];
     const std::string field = absl::StrCat("results[", i, "]");
+    absl::Status bad;
+    absl::StatusOr<std::string> blob;
     if (r.algorithm < 0) {
-      op.done(absl::InvalidArgumentError(
-          absl::StrCat(field, ".algorithm: ", r.algorithm, " is negative")));
-      return;
+      bad = absl::InvalidArgumentError(
+          absl::StrCat(field, ".algorithm: ", r.algorithm, " is negative"));
+    } else if (r.trial < 0) {
+      bad = absl::InvalidArgumentError(absl::StrCat(field, ".trial: ", r.trial, " is negative"));
+    } else if (opts_.verify_digests && ComputeDigest(r) != r.digest) {
+      bad = absl::InvalidArgumentError(
+          absl::StrCat(field, ".digest: does not match the series (algorithm ", r.algorithm,
+                       ", trial ", r.trial, ")"));
+    } else if (blob = EncodeTrialSeries(r); !blob.ok()) {
+      bad = absl::InvalidArgumentError(absl::StrCat(field, ".", blob.status().message()));
     }
-    if (r.trial < 0) {
-      op.done(absl::InvalidArgumentError(absl::StrCat(field, ".trial: ", r.trial, " is negative")));
-      return;
-    }
-    if (impl_->opts_.verify_digests && ComputeDigest(r) != r.digest) {
-      op.done(absl::InvalidArgumentError(absl::StrCat(
-          field, ".digest: does not match the series (algorithm ", r.algorithm, ", trial ",
-          r.trial, ")")));
-      return;
-    }
-    absl::StatusOr<std::string> blob = EncodeTrialSeries(r);
-    if (!blob.ok()) {
-      op.done(absl::InvalidArgumentError(absl::StrCat(field, ".", blob.status().message())));
+    if (!bad.ok()) {  // the whole call is rejected: nothing of it is stored
+      Complete(std::move(op.done), std::move(bad), op.deferred);
       return;
     }
     EncodedResult e;
@@ -981,27 +1035,34 @@ void Store::PutResultsAsync(const std::string& job_id, std::vector<TrialResult> 
     op.results.push_back(std::move(e));
   }
   if (op.results.empty()) {  // nothing to store, but the job must exist
-    absl::StatusOr<JobRecord> job = GetJob(job_id);
-    op.done(job.ok() ? absl::OkStatus() : job.status());
+    Lease lease(this);
+    absl::StatusOr<int64_t> seq = JobSeq(lease.conn(), job_id);
+    Complete(std::move(op.done), seq.ok() ? absl::OkStatus() : seq.status(), op.deferred);
     return;
   }
-  impl_->Enqueue(std::move(op));
+  Enqueue(std::move(op));
+}
+
+void Store::PutResultsAsync(const std::string& job_id, std::vector<TrialResult> results,
+                            std::function<void(absl::Status)> done) {
+  impl_->Submit(job_id, std::move(results), std::move(done), /*deferred=*/true);
 }
 
 std::future<absl::Status> Store::PutResults(const std::string& job_id,
                                             std::vector<TrialResult> results) {
   auto p = std::make_shared<std::promise<absl::Status>>();
   std::future<absl::Status> f = p->get_future();
-  PutResultsAsync(job_id, std::move(results),
-                  [p](absl::Status s) { p->set_value(std::move(s)); });
+  impl_->Submit(job_id, std::move(results),
+                [p](absl::Status s) { p->set_value(std::move(s)); }, /*deferred=*/false);
   return f;
 }
 
 absl::Status Store::Flush() {
   std::promise<absl::Status> p;
   std::future<absl::Status> f = p.get_future();
-  WriteOp op;  // a barrier: completes after everything queued before it
+  WriteOp op;  // a barrier: completes after everything queued before it, callbacks included
   op.done = [&p](absl::Status s) { p.set_value(std::move(s)); };
+  op.deferred = true;
   impl_->Enqueue(std::move(op));
   return f.get();
 }

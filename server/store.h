@@ -154,10 +154,14 @@ class Store {
   // recorded (the future is still OK).
   std::future<absl::Status> PutResults(const std::string& job_id,
                                        std::vector<TrialResult> results);
-  // Same, calling `done` (on the writer thread: keep it short) instead of fulfilling a future.
+  // Same, calling `done` instead of fulfilling a future. `done` always runs on the store's
+  // completion thread (never inside this call, never on the writer), one callback at a time in
+  // commit order; it may take the caller's locks and call any Store method except Flush (which
+  // waits for that thread). A slow callback delays later callbacks, not commits.
   void PutResultsAsync(const std::string& job_id, std::vector<TrialResult> results,
                        std::function<void(absl::Status)> done);
-  // Waits until everything queued before this call is committed (or failed).
+  // Waits until everything queued before this call is committed (or failed) and every
+  // PutResultsAsync callback for it has returned.
   absl::Status Flush();
 
   // Every result of the job, ordered by (algorithm, trial). An unknown job gives NotFound; a

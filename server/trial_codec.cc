@@ -81,6 +81,7 @@ uint64_t UnZigZag(uint64_t z) { return (z >> 1) ^ (0 - (z & 1)); }
 
 // Raw doubles: bit patterns, little-endian.
 void PutDoubles(std::string* out, const double* v, size_t count) {
+  if (count == 0) return;  // `v` may be null (an empty vector's data())
   if constexpr (kLittleHost) {
     out->append(reinterpret_cast<const char*>(v), count * sizeof(double));
   } else {
@@ -115,6 +116,7 @@ class Reader {
   void Skip(size_t bytes) { p_ += bytes; }  // REQUIRES: bytes <= remaining()
   bool Doubles(double* out, size_t count) {
     if (count > remaining() / sizeof(double)) return false;
+    if (count == 0) return true;  // `out` may be null (an empty vector's data())
     if constexpr (kLittleHost) {
       std::memcpy(out, p_, count * sizeof(double));
     } else {

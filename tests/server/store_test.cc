@@ -289,6 +289,31 @@ TEST_F(StoreTest, ResultsRoundTripBitExact) {
   ASSERT_EQ(one->size(), 10u);
   EXPECT_EQ(BitDiff((*one)[4], in[4]), "");
   EXPECT_TRUE(store->LoadResults(job, 5)->empty());
+  EXPECT_EQ(store->LoadResults(job, -1).status().code(), absl::StatusCode::kInvalidArgument);
+  // Only the series a curve needs, for one algorithm and for all.
+  absl::StatusOr<std::vector<TrialResult>> costs =
+      store->LoadResults(job, -1, kFieldCumCost | kFieldCumComparatorCost);
+  ASSERT_TRUE(costs.ok()) << costs.status();
+  ASSERT_EQ(costs->size(), 20u);
+  for (size_t i = 0; i < 20; ++i) {
+    const TrialResult& expect = i < 10 ? alg0[i] : in[i - 10];
+    EXPECT_EQ((*costs)[i].algorithm, expect.algorithm);
+    EXPECT_EQ((*costs)[i].trial, expect.trial);
+    EXPECT_EQ(std::memcmp((*costs)[i].cum_cost.data(), expect.cum_cost.data(),
+                          expect.cum_cost.size() * sizeof(double)),
+              0);
+    EXPECT_EQ((*costs)[i].cum_comparator_cost, expect.cum_comparator_cost);
+    EXPECT_TRUE((*costs)[i].x_norm2.empty());
+    EXPECT_TRUE((*costs)[i].counters.empty());
+    EXPECT_EQ((*costs)[i].outcome, expect.outcome);
+  }
+  absl::StatusOr<std::vector<TrialResult>> norms1 = store->LoadResults(job, 1, kFieldXNorm2);
+  ASSERT_TRUE(norms1.ok());
+  ASSERT_EQ(norms1->size(), 10u);
+  EXPECT_EQ((*norms1)[2].x_norm2, in[2].x_norm2);
+  EXPECT_TRUE((*norms1)[2].cum_cost.empty());
+  EXPECT_EQ(store->LoadResults("job-missing", -1, kFieldCumCost).status().code(),
+            absl::StatusCode::kNotFound);
 
   absl::StatusOr<TrialResult> t = store->GetTrial(job, 0, 3);
   ASSERT_TRUE(t.ok()) << t.status();
@@ -475,6 +500,38 @@ TEST_F(StoreTest, AsyncCallbackAndFlush) {
   ASSERT_TRUE(store->Flush().ok());
   EXPECT_EQ(done.load(), 10);  // Flush returns after every earlier callback ran
   EXPECT_EQ(store->CountResults(job)->at(0), 10);
+
+  // Errors found before queueing reach the callback too, never inside the call.
+  std::atomic<int> rejected{0};
+  std::vector<TrialResult> bad = Trials(0, 50, 1);
+  bad[0].digest ^= 1;
+  store->PutResultsAsync(job, bad, [&](absl::Status s) {
+    if (s.code() == absl::StatusCode::kInvalidArgument) ++rejected;
+  });
+  ASSERT_TRUE(store->Flush().ok());
+  EXPECT_EQ(rejected.load(), 1);
+}
+
+// A callback that takes a lock whose holder is waiting for a store write, and writes to the
+// store itself: with callbacks on the writer thread this deadlocks (the test then times out).
+TEST_F(StoreTest, CallbacksMayTakeLocksAndCallTheStore) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("locks"))->id;
+  std::mutex mu;
+  int done = 0;
+  {
+    std::lock_guard lk(mu);
+    store->PutResultsAsync(job, Trials(0, 0, 2), [&](absl::Status s) {
+      std::lock_guard l(mu);
+      if (s.ok() && store->SetJobState(job, kJobSucceeded).ok()) ++done;
+    });
+    ASSERT_TRUE(store->SetJobState(job, kJobRunning).ok());  // while holding mu
+    ASSERT_TRUE(store->PutResults(job, Trials(0, 5, 1)).get().ok());
+  }
+  ASSERT_TRUE(store->Flush().ok());
+  std::lock_guard lk(mu);
+  EXPECT_EQ(done, 1);
+  EXPECT_EQ(store->GetJob(job)->state, kJobSucceeded);
 }
 
 TEST_F(StoreTest, ReopenKeepsEverything) {

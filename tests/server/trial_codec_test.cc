@@ -114,6 +114,29 @@ TEST(TrialCodecTest, CountersCostAlmostNothingAndSizeIsReported) {
   EXPECT_LT(per_checkpoint, 40.0 + 1.0);
 }
 
+TEST(TrialCodecTest, DecodesOnlyTheSelectedFields) {
+  const TrialResult r = MakeTrial(0, 3, 40);
+  const std::string blob = *EncodeTrialSeries(r);
+  TrialResult full = MakeTrial(1, 1, 7);  // stale content must not survive a partial decode
+  ASSERT_TRUE(DecodeTrialSeries(blob, &full, kFieldCumCost | kFieldXNormInf).ok());
+  EXPECT_EQ(full.cum_cost, r.cum_cost);
+  EXPECT_EQ(full.x_norminf, r.x_norminf);
+  EXPECT_TRUE(full.cum_comparator_cost.empty());
+  EXPECT_TRUE(full.x_norm2.empty());
+  EXPECT_TRUE(full.u_norm2.empty());
+  EXPECT_TRUE(full.counters.empty());
+  EXPECT_EQ(full.digest, r.digest);
+  TrialResult counters_only;
+  ASSERT_TRUE(DecodeTrialSeries(blob, &counters_only, kFieldCounters).ok());
+  EXPECT_EQ(counters_only.counters, r.counters);
+  EXPECT_TRUE(counters_only.cum_cost.empty());
+  // A partial decode still checks the whole blob.
+  std::string bad = blob;
+  bad[bad.size() / 2] ^= 0x40;
+  EXPECT_EQ(DecodeTrialSeries(bad, &counters_only, kFieldCumCost).code(),
+            absl::StatusCode::kDataLoss);
+}
+
 TEST(TrialCodecTest, RejectsUnequalSeriesNamingTheField) {
   TrialResult r = MakeTrial(0, 0, 10);
   r.x_norminf.pop_back();
