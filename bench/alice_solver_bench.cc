@@ -16,6 +16,7 @@
 #include <map>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "worker/alice_solver.h"
@@ -145,24 +146,28 @@ BENCHMARK(BM_SpectralConstrainedActive)->Repetitions(5)->ReportAggregatesOnly(tr
 // Console output plus, at the end, each median as a ratio to the reference's median.
 class RatioReporter : public benchmark::ConsoleReporter {
  public:
+  RatioReporter() : ConsoleReporter(OO_Tabular) {}
   void ReportRuns(const std::vector<Run>& runs) override {
     ConsoleReporter::ReportRuns(runs);
     for (const Run& r : runs)
       if (r.run_type == Run::RT_Aggregate && r.aggregate_name == "median")
-        medians_[r.run_name.function_name] = r.GetAdjustedRealTime();
+        medians_[r.run_name.function_name] = {r.GetAdjustedRealTime(),
+                                              r.GetAdjustedCPUTime()};
   }
   void Finalize() override {
     ConsoleReporter::Finalize();
     const auto ref = medians_.find("BM_ReferenceEigenLlt9");
     if (ref == medians_.end()) return;
-    std::printf("\nmedian real time relative to BM_ReferenceEigenLlt9 (%.1f ns):\n",
-                ref->second);
+    // Both clocks: on a shared machine the real time includes waiting for a core.
+    std::printf("\nmedians relative to BM_ReferenceEigenLlt9 (real %.1f ns, cpu %.1f ns):\n",
+                ref->second.first, ref->second.second);
     for (const auto& [name, t] : medians_)
-      std::printf("  %-36s %10.1f ns  %6.2f x reference\n", name.c_str(), t, t / ref->second);
+      std::printf("  %-36s real %10.1f ns (%7.2f x)   cpu %10.1f ns (%7.2f x)\n", name.c_str(),
+                  t.first, t.first / ref->second.first, t.second, t.second / ref->second.second);
   }
 
  private:
-  std::map<std::string, double> medians_;
+  std::map<std::string, std::pair<double, double>> medians_;  // real, cpu
 };
 
 }  // namespace
@@ -171,7 +176,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  alicebench::RatioReporter reporter;
+  alicebench::RatioReporter reporter;  // tabular, no colour codes
   benchmark::RunSpecifiedBenchmarks(&reporter);
   benchmark::Shutdown();
   return 0;

@@ -131,6 +131,8 @@ void AliceController::Act(int64_t t, const Vec& x_t, Vec* u_t) {
     ++counters_.solver_calls;
     if (solution_.status == StepStatus::kInfeasible) ++counters_.infeasible_steps;
     if (solution_.status == StepStatus::kMaxIter) ++counters_.max_iter_steps;
+    // Invalid input (non-finite statistics) leaves K_t as it was: counted as a fallback.
+    if (solution_.status == StepStatus::kInvalidInput) ++counters_.fallbacks;
     K_ = solution_.K;
     u_t->noalias() = K_.lazyProduct(x_t);  // Eq. (10) [u]: u_t = K_{t+1} x_t
   }

@@ -23,9 +23,6 @@
 #include <cmath>
 #include <limits>
 #include <vector>
-#ifdef ALICE_SOLVER_DEBUG
-#include <cstdio>
-#endif
 
 namespace alicebench {
 namespace {
@@ -52,8 +49,9 @@ constexpr double kJacobiSkipRel = 1e-18;
 // O(eps cond); 1e-8 separates the two.
 constexpr double kXNullRelTol = 1e-8;
 // x_{t-1} is negligible (the constraint cannot be steered by K) when ||x|| * kXNegligible <=
-// ||e|| + R: meeting it would need a gain above ~1e200, which would overflow the caller.
-constexpr double kXNegligible = 1e200;
+// ||e|| + R: meeting it would need a gain above ~1e100 times the data's scale, whose J (a
+// square of it) would overflow. Such a step is treated like x_{t-1} = 0.
+constexpr double kXNegligible = 1e100;
 // Secular equation of the lambda term (R3): H(sigma) = lambda sigma / ||D(sigma)|| - 1 = 0 is
 // solved to |H| <= kSecularTol (H is a relative quantity: the stationarity residual relative
 // to ||D|| / sigma), or until the bracket is a few ulps wide. Safeguarded Newton converges in
@@ -65,13 +63,11 @@ constexpr double kBracketRelWidth = 8.0 * kEps;
 // SPECTRAL (R5): a primal barrier method with the theory-based damped Newton step
 // (the objective t f0 - log det F - log g is self-concordant). The duality gap at the centre
 // of parameter t is theta / t, theta = r + n (+1 with the ball); stop when it is below
-// kSpectralRelGap times the objective's scale. 1e-11 is ~1e5 eps: the Hessian's condition
-// grows like t^2, so this is about the smallest gap double precision certifies reliably.
-#ifdef ALICE_SOLVER_DEBUG_GAP
-constexpr double kSpectralRelGap = ALICE_SOLVER_DEBUG_GAP;
-#else
-constexpr double kSpectralRelGap = 1e-11;
-#endif
+// kSpectralRelGap times the objective's scale. The LMI slack s - sigma_1(D) ~ 1/t is formed
+// by cancellation, so the centre's certificate carries an error ~ eps theta / gap: the total
+// error gap + eps theta / gap is least near gap ~ sqrt(eps theta) ~ 1e-8 (measured: KKT
+// residuals ~2e-8 at 1e-8, ~1e-6 at 1e-10). The polish (R6) then takes it to rounding.
+constexpr double kSpectralRelGap = 1e-8;
 constexpr double kBarrierGrowth = 10.0;  // t <- 10 t: ~5-10 Newton steps per centering
 constexpr int kMaxBarrierOuter = 60;     // 10^60 >> any t the gap criterion needs
 constexpr int kMaxNewtonPerCentering = 200;  // damped steps each decrease f by >= 0.027
@@ -85,6 +81,13 @@ constexpr double kNewtonDecrementTol = 1e-16;
 constexpr double kStagnationRatio = 0.25;
 // Full Newton steps inside the quadratic-convergence region decrement < 1/4 (self-concordance).
 constexpr double kQuadraticRegion = 0.25;
+// R6 polish: Newton on the KKT system converges quadratically, ~3-4 steps from the barrier's
+// point; 12 is the cap. Its result is accepted when the residual is below kPolishResidualTol
+// of the terms' size (~1e3 eps) and Z >= 0, s >= sigma_1(D), nu >= 0 and the objective agree
+// with the barrier's certified bracket to kPolishPsdTol (a margin of ~1e4 eps).
+constexpr int kMaxPolishIter = 12;
+constexpr double kPolishResidualTol = 1e-12;
+constexpr double kPolishPsdTol = 1e-12;
 // Diagnostics only: the barrier's answer counts as on the ball when the slack R^2 - ||w||^2 is
 // below 1e-6 R^2 (interior points approach an active constraint at the rate of the gap).
 constexpr double kSpectralBindingRel = 1e-6;
@@ -297,8 +300,9 @@ void AliceStepSolver::Impl::SolveFrobeniusPositiveLambda(int* iterations, bool* 
   // D = 0 (W stays at W_t) iff 0 is feasible and some nu >= 0 with nu (||e|| - R) = 0 gives
   // ||G + nu e x'||_F <= lambda (the subgradient condition at D = 0).
   const double ne = e_.norm();
-  bool zero_feasible = mode_ == BallMode::kNone || (mode_ == BallMode::kBall && ne <= R_) ||
-                       (mode_ == BallMode::kEquality && ne == 0.0);
+  const bool zero_feasible = mode_ == BallMode::kNone ||
+                             (mode_ == BallMode::kBall && ne <= R_) ||
+                             (mode_ == BallMode::kEquality && ne == 0.0);
   if (zero_feasible) {
     double nu = 0.0;
     if (mode_ != BallMode::kNone && ne > 0.0 && ne >= R_) {
@@ -421,8 +425,9 @@ void AliceStepSolver::Impl::SolveLambdaZero() {
 //   min <G, D> + 1/2 sum a_j ||d_j||^2 + lambda s
 //   s.t. F = [[s I_r, D], [D', s I_n]] > 0   (||D||_2 < s),   g = R^2 - ||e + D x||^2 > 0,
 // with D = D0 + Y P' (P = I; on kEquality, D0 = -e x'/||x||^2 and P an orthonormal basis of
-// x-perp). The dual point at the centre gives the certificate: Lambda = -2 X12 / (t lambda),
-// nu = 2 / (t g), X = F^-1, with ||Lambda||_* <= tr(X)/(t lambda) = 1.
+// x-perp), to a certified gap of kSpectralRelGap; then Newton on the KKT system (R6) from the
+// barrier's primal-dual point (Z = F^-1 / t, nu = 2 / (t g)). Certificate:
+// Lambda = -2 Z12 / lambda, with ||Lambda||_* <= tr(Z) / lambda = 1 since Z >= 0.
 void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
   const Eigen::Index r = r_, n = n_;
   *iterations = 0;
@@ -441,6 +446,7 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
     D_.setZero();
     Lt_ = G_ / -lambda_;
     mu_.setZero();
+    binding_ = false;
     return;
   }
   const bool ball = mode_ == BallMode::kBall;
@@ -475,7 +481,8 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
 
   Mat D(r, n), F(r + n, r + n), X(r + n, r + n), Hs(N, N);
   Vec grad(N), step(N), xq = P.transpose() * x_, w(r);
-  auto feasible = [&](const Mat& Yc, double sc, double* logdetF, double* g) {
+  // Sets D, X = F^-1, w and g at (Yc, sc); false outside the domain.
+  auto feasible = [&](const Mat& Yc, double sc, double* g) {
     D = D0 + Yc * P.transpose();
     if (!(sc > 0.0)) return false;
     F.setZero();
@@ -485,13 +492,8 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
     F.bottomLeftCorner(n, r) = D.transpose();
     Eigen::LLT<Mat> llt(F);
     if (llt.info() != Eigen::Success) return false;
-    double ld = 0.0;
-    for (Eigen::Index i = 0; i < r + n; ++i) {
-      const double l = llt.matrixL()(i, i);
-      if (!(l > 0.0)) return false;
-      ld += 2.0 * std::log(l);
-    }
-    *logdetF = ld;
+    for (Eigen::Index i = 0; i < r + n; ++i)
+      if (!(llt.matrixL()(i, i) > 0.0)) return false;
     *g = 1.0;
     if (ball) {
       w = e_ + D * x_;
@@ -501,8 +503,8 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
     X = llt.solve(Mat::Identity(r + n, r + n));
     return true;
   };
-  double logdetF = 0.0, g = 1.0;
-  if (!feasible(Y, s, &logdetF, &g)) {
+  double g = 1.0;
+  if (!feasible(Y, s, &g)) {
     // Cannot happen in exact arithmetic; fall back to the FROBENIUS answer (not exact).
     D_ = D_frob;
     *converged = false;
@@ -567,9 +569,6 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
       Eigen::LDLT<Mat> ldlt(Hs);
       step = ldlt.solve(-grad);
       const double dec2 = -grad.dot(step);
-#ifdef ALICE_SOLVER_DEBUG
-      std::fprintf(stderr, "outer %d it %d t %.3e dec2 %.3e s %.6e\n", outer, it, t, dec2, s);
-#endif
       if (!std::isfinite(dec2) || dec2 < 0.0) {
         *converged = false;
         done = true;
@@ -590,13 +589,13 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
         for (Eigen::Index b = 0; b < nq; ++b)
           for (Eigen::Index a = 0; a < r; ++a) Ynew(a, b) = Y(a, b) + alpha * step(a + r * b);
         snew = s + alpha * step(N - 1);
-        if (feasible(Ynew, snew, &logdetF, &g)) {
+        if (feasible(Ynew, snew, &g)) {
           ok = true;
           break;
         }
       }
       if (!ok) {
-        feasible(Y, s, &logdetF, &g);  // restore D, X, w, g at the current point
+        feasible(Y, s, &g);  // restore D, X, w, g at the current point
         *converged = false;
         done = true;
         break;
@@ -610,22 +609,130 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
     t *= kBarrierGrowth;
     if (outer + 1 == kMaxBarrierOuter) *converged = false;
   }
-  D_ = D;
-  // Certificate from the dual point of the last centre.
-  Lt_ = (-2.0 / (t * lambda_)) * X.topRightCorner(r, n);
-  const double nuc = NuclearNorm(Lt_);
-#ifdef ALICE_SOLVER_DEBUG
+  // R6: polish. The barrier's accuracy is capped near sqrt(eps): the LMI slack s - sigma_1(D)
+  // ~ 1/t is computed by cancellation from O(1) numbers, so F^-1 (and the Newton step) loses
+  // the digits that a smaller gap would need. Newton's method on the exact KKT system, with
+  // the dual matrix Z as an unknown and the complementarity written as F Z + Z F = 0 (no
+  // inverse of F anywhere), converges quadratically from the barrier's point when the
+  // solution is strictly complementary (AHO); it is accepted only if the result verifies.
+  const Mat Zc = X / t;                          // the dual point of the last centre
+  const double nu_c = ball ? 2.0 / (t * g) : 0.0;  // multiplier of (1/2)||w||^2 <= R^2/2
+  const double f_barrier = (G_.cwiseProduct(D)).sum() +
+                           0.5 * (D * a_.asDiagonal() * D.transpose()).trace() +
+                           lambda_ * SpectralNorm(D);
+  const double gap_barrier = theta / t;
+  const Eigen::Index mF = r + n, nY = r * nq, nZ = mF * (mF + 1) / 2;
+  // The ball is taken as active when its multiplier, in objective units, dominates its slack.
+  const bool active = ball && nu_c * R_ * R_ / f_scale > g / (R_ * R_);
+  const Eigen::Index nU = nY + 1 + nZ + (active ? 1 : 0);
+  auto unpack = [&](const Vec& u, Mat* Du, double* su, Mat* Zu, double* nuu) {
+    Mat Yu(r, nq);
+    for (Eigen::Index b = 0; b < nq; ++b)
+      for (Eigen::Index a = 0; a < r; ++a) Yu(a, b) = u(a + r * b);
+    *Du = D0 + Yu * P.transpose();
+    *su = u(nY);
+    Zu->resize(mF, mF);
+    Eigen::Index k = nY + 1;
+    for (Eigen::Index j = 0; j < mF; ++j)
+      for (Eigen::Index i = 0; i <= j; ++i, ++k) (*Zu)(i, j) = (*Zu)(j, i) = u(k);
+    *nuu = active ? u(nU - 1) : 0.0;
+  };
+  // KKT residual of L = f0 - <Z, F> + nu/2 (||w||^2 - R^2): stationarity in (Y, s),
+  // complementarity F Z + Z F = 0 (upper triangle), and ||w||^2 = R^2 when active.
+  // Every entry is a polynomial of degree <= 2 in the unknowns.
+  auto residual = [&](const Vec& u, Vec* E) {
+    Mat Du, Zu;
+    double su = 0.0, nuu = 0.0;
+    unpack(u, &Du, &su, &Zu, &nuu);
+    E->resize(nU);
+    Mat E1 = (G_ + Du * a_.asDiagonal()) * P - 2.0 * Zu.topRightCorner(r, n) * P;
+    Vec wu;
+    if (ball) wu = e_ + Du * x_;
+    if (active) E1 += nuu * wu * xq.transpose();
+    for (Eigen::Index b = 0; b < nq; ++b)
+      for (Eigen::Index a = 0; a < r; ++a) (*E)(a + r * b) = E1(a, b);
+    (*E)(nY) = lambda_ - Zu.trace();
+    Mat Fu = Mat::Zero(mF, mF);
+    Fu.topLeftCorner(r, r).diagonal().setConstant(su);
+    Fu.bottomRightCorner(n, n).diagonal().setConstant(su);
+    Fu.topRightCorner(r, n) = Du;
+    Fu.bottomLeftCorner(n, r) = Du.transpose();
+    const Mat C = Fu * Zu + Zu * Fu;
+    Eigen::Index k = nY + 1;
+    for (Eigen::Index j = 0; j < mF; ++j)
+      for (Eigen::Index i = 0; i <= j; ++i, ++k) (*E)(k) = C(i, j);
+    if (active) (*E)(nU - 1) = wu.squaredNorm() - R_ * R_;
+  };
+  Vec u(nU);
+  for (Eigen::Index b = 0; b < nq; ++b)
+    for (Eigen::Index a = 0; a < r; ++a) u(a + r * b) = Y(a, b);
+  u(nY) = s;
   {
-    const Mat Rr = G_ + D * a_.asDiagonal() + lambda_ * Lt_ + (ball ? Mat((2.0 / (t * g)) * w * x_.transpose()) : Mat::Zero(r, n));
-    std::fprintf(stderr, "final t %.3e nuc %.17g trX/t/lam %.17g resid %.3e (G %.3e) mode %d\n", t, nuc, X.trace() / t / lambda_, Rr.norm(), G_.norm(), (int)mode_);
+    Eigen::Index k = nY + 1;
+    for (Eigen::Index j = 0; j < mF; ++j)
+      for (Eigen::Index i = 0; i <= j; ++i, ++k) u(k) = Zc(i, j);
   }
-#endif
-  if (nuc > 1.0) Lt_ /= nuc;  // the centre has tr(X)/t = lambda up to the Newton residual
-  binding_ = mode_ == BallMode::kEquality || (ball && g <= kSpectralBindingRel * R_ * R_);
+  if (active) u(nU - 1) = nu_c;
+  // Per-unknown scales for the Jacobian's differences (exact for a quadratic map up to
+  // rounding, whatever the step; steps of the variables' own size keep the rounding small).
+  Vec h(nU);
+  const double y_scale = std::max(Y.cwiseAbs().maxCoeff(), dscale);
+  for (Eigen::Index i = 0; i < nY; ++i) h(i) = y_scale;
+  h(nY) = std::max(s, dscale);
+  for (Eigen::Index i = nY + 1; i < nY + 1 + nZ; ++i) h(i) = lambda_;
+  if (active) h(nU - 1) = std::max(nu_c, f_scale / (R_ * R_));
+  Vec E, Ep, Em, En;
+  residual(u, &E);
+  Mat J(nU, nU);
+  for (int it = 0; it < kMaxPolishIter; ++it) {
+    ++*iterations;
+    for (Eigen::Index j = 0; j < nU; ++j) {
+      Vec up = u, um = u;
+      up(j) += h(j);
+      um(j) -= h(j);
+      residual(up, &Ep);
+      residual(um, &Em);
+      J.col(j) = (Ep - Em) / (2.0 * h(j));
+    }
+    const Vec un = u + J.fullPivLu().solve(-E);
+    residual(un, &En);
+    if (!(En.norm() < E.norm())) break;  // at the rounding floor (or not converging)
+    u = un;
+    E = En;
+  }
+  Mat Dp, Zp;
+  double sp = 0.0, nup = 0.0;
+  unpack(u, &Dp, &sp, &Zp, &nup);
+  bool polished = false;
+  {
+    Eigen::SelfAdjointEigenSolver<Mat> ez(Zp, Eigen::EigenvaluesOnly);
+    const double sigma1 = SpectralNorm(Dp);
+    const double f_pol = (G_.cwiseProduct(Dp)).sum() +
+                         0.5 * (Dp * a_.asDiagonal() * Dp.transpose()).trace() +
+                         lambda_ * sigma1;
+    const Vec wp = ball ? Vec(e_ + Dp * x_) : Vec();
+    const double e_scale = G_.norm() + (Dp * a_.asDiagonal()).norm() + lambda_ * (1.0 + sp) +
+                           (ball ? R_ * R_ + nup * R_ * x_.norm() : 0.0);
+    polished = E.allFinite() && Dp.allFinite() && E.norm() <= kPolishResidualTol * e_scale &&
+               ez.eigenvalues().minCoeff() >= -kPolishPsdTol * lambda_ &&
+               sp >= sigma1 * (1.0 - kPolishPsdTol) && nup >= 0.0 &&
+               (!ball || active || wp.norm() <= R_) &&
+               f_pol <= f_barrier + kPolishPsdTol * f_scale &&
+               f_pol >= f_barrier - gap_barrier - kPolishPsdTol * f_scale;
+  }
+  const Mat& Zs = polished ? Zp : Zc;
+  D_ = polished ? Dp : D;
+  Lt_ = (-2.0 / lambda_) * Zs.topRightCorner(r, n);
+  // tr Z = lambda and Z >= 0 give 2 ||Z12||_* <= tr Z, i.e. ||Lambda||_* <= 1, up to rounding.
+  const double nuc = NuclearNorm(Lt_);
+  if (nuc > 1.0) Lt_ /= nuc;
+  if (ball) w = e_ + D_ * x_;
+  binding_ = mode_ == BallMode::kEquality ||
+             (polished ? active : (ball && g <= kSpectralBindingRel * R_ * R_));
   if (ball) {
-    mu_ = (2.0 / (t * g)) * w;
+    mu_ = (polished ? nup : nu_c) * w;
   } else if (mode_ == BallMode::kEquality) {
-    const Mat R0 = G_ + D * a_.asDiagonal() + lambda_ * Lt_;
+    const Mat R0 = G_ + D_ * a_.asDiagonal() + lambda_ * Lt_;
     mu_ = (R0 * x_) / -x_.squaredNorm();
   } else {
     mu_.setZero();
@@ -758,7 +865,8 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
     double quad = 0.0;
     for (Eigen::Index j = 0; j < n; ++j) quad += a_(j) * Wt_.col(j).squaredNorm();
     objective += eta * ZrV_.cwiseProduct(Wt_).sum() + 0.5 * quad;
-    if (lambda_ > 0.0) objective += lambda_ * (frobenius || rank_one ? D_.norm() : SpectralNorm(D_));
+    if (lambda_ > 0.0)
+      objective += lambda_ * (frobenius || rank_one ? D_.norm() : SpectralNorm(D_));
     // Certificate (see the header): Lambda = U Lt V', p from mu.
     LtVt_.topRows(r).noalias() = Lt_ * V_.transpose();
     out->norm_subgradient.noalias() = U_ * LtVt_.topRows(r);

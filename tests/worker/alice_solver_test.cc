@@ -192,11 +192,10 @@ struct KktTol {
 // the rounding of O(n^2) products, i.e. ~1e-14 relative; 1e-10 leaves a factor 1e4 for the
 // conditioning of S (eigenvalue spreads up to ~1e4 in these instances).
 constexpr KktTol kFrobeniusTol{1e-10, 1e-10, 1e-12, 1e-12};
-// SPECTRAL: the barrier method stops at a certified gap <= 1e-11 of the objective's scale; the
-// stationarity residual is the Newton residual at the last centre divided by t, and the
-// subgradient of the dual point is ||Lambda||_* = tr(X)/(t lambda) = 1 up to the same
-// residual. 1e-8 / 1e-9 are 100-1000x those (the gap's scale and the test's differ).
-constexpr KktTol kSpectralTol{1e-8, 1e-9, 1e-9, 1e-9};
+// SPECTRAL: the barrier method's certified gap (1e-8 of the scale) is then polished by
+// Newton on the KKT system (docs R6) to the same rounding level as FROBENIUS, so the same
+// tolerances apply; a rejected polish (barrier accuracy, ~1e-7) would fail them.
+constexpr KktTol kSpectralTol = kFrobeniusTol;
 
 ::testing::AssertionResult CheckKkt(const Instance& in, const AliceStepSolution& s,
                                     const KktTol& tol) {
@@ -518,13 +517,16 @@ void CompareWithCvxopt(const std::vector<Instance>& instances) {
     // buy. The tolerance is relative to the variable part of the objective (the constant
     // eta c / 2 is the same on both sides and is excluded from the scale); the reported
     // level 'tol' is the stopping tolerance cvxopt met (1e-13 .. 1e-8), so 1e3 * tol plus
-    // 1e-9 covers its gap, its feasibility slack times the multipliers, and our rounding.
+    // 1e-9 covers its gap, its feasibility slack times the multipliers, and our rounding;
+    // 1e-14 of the constant covers the rounding of adding it (when the variable part is 0).
     const Mat Y = in.B * s.K;
-    const double var_scale = std::abs(in.p.eta * in.p.Z.cwiseProduct(Y).sum()) +
-                             (in.p.eta + in.p.beta) * std::abs((Y.transpose() * Y * in.p.S).trace()) +
-                             in.p.lambda * (Y.norm() + (in.B * in.p.K_prev).norm()) + 1e-12;
+    const double var_scale =
+        std::abs(in.p.eta * in.p.Z.cwiseProduct(Y).sum()) +
+        (in.p.eta + in.p.beta) * std::abs((Y.transpose() * Y * in.p.S).trace()) +
+        in.p.lambda * (Y.norm() + (in.B * in.p.K_prev).norm()) + 1e-12;
     const double tol_level = r.at("tol").get<double>();
-    const double obj_tol = (1e-9 + 1e3 * tol_level) * var_scale;
+    const double obj_tol =
+        (1e-9 + 1e3 * tol_level) * var_scale + 1e-14 * std::abs(0.5 * in.p.eta * in.p.c);
     const double ref_obj = r.at("objective").get<double>();
     EXPECT_NEAR(s.objective, ref_obj, obj_tol);
     const double mu = StrongConvexity(in);
