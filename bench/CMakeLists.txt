@@ -16,3 +16,7 @@ target_compile_options(engine_bench PRIVATE ${ALICEBENCH_WARNINGS})
 target_compile_definitions(engine_bench PRIVATE ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   ALICEBENCH_CLI="$<TARGET_FILE:alicebench>")
 add_dependencies(engine_bench alicebench)
+add_executable(sls_bench sls_bench.cc)
+target_link_libraries(sls_bench PRIVATE alicebench_engine)
+target_compile_options(sls_bench PRIVATE ${ALICEBENCH_WARNINGS})
+target_compile_definitions(sls_bench PRIVATE ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

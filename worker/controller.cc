@@ -5,6 +5,7 @@
 #include "worker/estimation.h"
 #include "worker/nominal.h"
 #include "worker/ofu.h"
+#include "worker/sls.h"
 #include "worker/ts.h"
 
 namespace alicebench {
@@ -47,6 +48,10 @@ v1::InformationContract ContractFor(const v1::AlgorithmSpec& spec) {
       return DeanContract(IsOracle(spec.ofu().error_bound()));
     case v1::AlgorithmSpec::kTs:
       return DeanContract(IsOracle(spec.ts().error_bound()));
+    case v1::AlgorithmSpec::kSlsFir:
+      return DeanContract(IsOracle(spec.sls_fir().error_bound()));
+    case v1::AlgorithmSpec::kSlsCl:
+      return DeanContract(IsOracle(spec.sls_cl().error_bound()));
     default:
       break;
   }
@@ -71,9 +76,13 @@ absl::StatusOr<std::unique_ptr<Controller>> MakeController(const Experiment& e, 
       return MakeOfuController(e, algorithm);
     case v1::AlgorithmSpec::kTs:
       return MakeTsController(e, algorithm);
+    case v1::AlgorithmSpec::kSlsFir:
+      return MakeSlsFirController(e, algorithm);
+    case v1::AlgorithmSpec::kSlsCl:
+      return MakeSlsClController(e, algorithm);
     default:
       return absl::InvalidArgumentError(
-          absl::StrCat(field, ": no algorithm parameters (one of: alice, optimal, nominal, ofu, ts)"));
+          absl::StrCat(field, ": no algorithm parameters (one of: alice, optimal, nominal, ofu, ts, sls_fir, sls_cl)"));
   }
 }
 

@@ -1,5 +1,6 @@
 #include "worker/dean_protocol.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <utility>
@@ -14,6 +15,8 @@ namespace {
 constexpr double kDefaultQInitScale = 1e-3;  // K_init = dlqr(A, B, 1e-3 I, I)
 constexpr int64_t kDefaultPrimeLength = 100;
 constexpr double kDefaultExcitation = 1.0;
+// Weights come from spec files with ~16 significant digits (as riccati.cc's prechecks).
+constexpr double kWeightSymmetryTol = 1e-10;
 // A prime is precomputed per trial (L x (2n + m) doubles): cap what one trial may allocate.
 constexpr int64_t kMaxPrimeLength = 1'000'000;
 
@@ -27,6 +30,22 @@ absl::Status CheckMatrix(const v1::Matrix& M, int rows, int cols, const std::str
   for (double v : M.data())
     if (!std::isfinite(v))
       return absl::InvalidArgumentError(absl::StrCat(field, ": non-finite entry"));
+  return absl::OkStatus();
+}
+
+// Q_init symmetric PSD (pd = false) or R_init symmetric PD (pd = true), named in the error.
+absl::Status CheckWeight(const Mat& M, bool pd, const std::string& field) {
+  const double scale = std::max(1.0, M.norm());
+  const bool symmetric = (M - M.transpose()).norm() <= kWeightSymmetryTol * scale;
+  const double min_eig = symmetric ? Eigen::SelfAdjointEigenSolver<Mat>(
+                                         0.5 * (M + M.transpose()), Eigen::EigenvaluesOnly)
+                                         .eigenvalues()
+                                         .minCoeff()
+                                   : 0.0;
+  if (!symmetric || (pd ? !(min_eig > 0.0) : min_eig < -kWeightSymmetryTol * scale)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, ": must be symmetric positive ", pd ? "definite" : "semidefinite"));
+  }
   return absl::OkStatus();
 }
 
@@ -55,6 +74,26 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
   plan->seed_ = pr.has_seed() ? pr.seed() : spec.seed();
   plan->B_ = e.B();
   plan->sigma_ = e.sigma();
+  if (pr.has_excitation_draws() != pr.has_noise_draws()) {
+    return absl::InvalidArgumentError(
+        "protocol.prime: excitation_draws and noise_draws go together");
+  }
+  if (pr.has_excitation_draws()) {
+    if (!plan->shared_) {
+      return absl::InvalidArgumentError(
+          "protocol.prime.excitation_draws: explicit draws need seeding SHARED");
+    }
+    const int L = static_cast<int>(plan->length_);
+    if (absl::Status st =
+            CheckMatrix(pr.excitation_draws(), L, m, "protocol.prime.excitation_draws");
+        !st.ok())
+      return st;
+    if (absl::Status st = CheckMatrix(pr.noise_draws(), L, n, "protocol.prime.noise_draws");
+        !st.ok())
+      return st;
+    plan->excitation_draws_ = FromProto(pr.excitation_draws());
+    plan->noise_draws_ = FromProto(pr.noise_draws());
+  }
 
   // K_init: explicit, or the LQR design on the true A_0 of each schedule (their set_up_example).
   const bool explicit_gain = p.has_k_init();
@@ -72,10 +111,12 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
     if (p.has_q_init()) {
       if (absl::Status st = CheckMatrix(p.q_init(), n, n, "protocol.Q_init"); !st.ok()) return st;
       Q_init = FromProto(p.q_init());
+      if (absl::Status st = CheckWeight(Q_init, false, "protocol.Q_init"); !st.ok()) return st;
     }
     if (p.has_r_init()) {
       if (absl::Status st = CheckMatrix(p.r_init(), m, m, "protocol.R_init"); !st.ok()) return st;
       R_init = FromProto(p.r_init());
+      if (absl::Status st = CheckWeight(R_init, true, "protocol.R_init"); !st.ok()) return st;
     }
   }
   for (int d = 0; d < e.dynamics_count(); ++d) {
@@ -119,8 +160,13 @@ void PrimePlan::Run(int dynamics, int64_t trial, PriorData* out) const {
   Vec x = Vec::Zero(n), x_next(n), u(m), g(m), h(n);
   for (int64_t s = 0; s < length_; ++s) {
     const uint64_t step = static_cast<uint64_t>(s);
-    out->stream.Normals(step, &g, kPrimeExcitationSlot);
-    out->stream.Normals(step, &h, kPrimeNoiseSlot);
+    if (excitation_draws_.size() > 0) {
+      g = excitation_draws_.row(s).transpose();
+      h = noise_draws_.row(s).transpose();
+    } else {
+      out->stream.Normals(step, &g, kPrimeExcitationSlot);
+      out->stream.Normals(step, &h, kPrimeNoiseSlot);
+    }
     // Their prime: inp = K_init x + excitation N(0, I); x_next = A x + B inp + sigma_w N(0, I).
     u.noalias() = K * x;
     u += excitation_ * g;

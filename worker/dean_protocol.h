@@ -71,7 +71,8 @@ class PrimePlan {
 
   // The prime of `trial` on schedule `dynamics`: x_0 = 0,
   //   u_s = K_init x_s + excitation g_s,  x_{s+1} = A_0 x_s + B u_s + diag(sigma) h_s,
-  // g, h standard normal from the prime stream (their AdaptiveMethod.prime).
+  // g, h standard normal from the prime stream (their AdaptiveMethod.prime), or the explicit
+  // draws of the spec.
   void Run(int dynamics, int64_t trial, PriorData* out) const;
 
  private:
@@ -83,6 +84,7 @@ class PrimePlan {
   uint64_t seed_ = 0;
   Mat B_;
   Vec sigma_;
+  Mat excitation_draws_, noise_draws_;  // explicit g_s, h_s (rows), or empty
   std::vector<Mat> A0_;      // per schedule
   std::vector<Mat> K_init_;  // per schedule
 };

@@ -13,8 +13,8 @@ namespace {
 
 // The secular equation g(lambda) = eps: g is decreasing, and 1/sqrt(g) is nearly linear in
 // lambda (exactly so for one eigenvalue), so Newton on it converges in a few steps; the bracket
-// keeps every step safe. Stop when g is feasible and within kProjRelTol of eps (a few hundred
-// ulps: the projection then lies on the boundary to rounding), or the bracket has collapsed.
+// keeps every step safe. Stop when g is within kProjRelTol of eps (a few thousand ulps: the
+// projection then lies on the boundary to that precision), or the bracket has collapsed.
 constexpr double kProjRelTol = 1e-12;
 constexpr double kBracketRelTol = 1e-15;
 // Newton converges quadratically; bisection, the fallback, gains a bit per step: 200 steps
@@ -22,7 +22,10 @@ constexpr double kBracketRelTol = 1e-15;
 constexpr int kMaxRootIters = 200;
 // Doubling the upper end from 1: g(lambda) ~ 1/lambda^2, so 2^1100 exceeds any double range.
 constexpr int kMaxBracketDoublings = 1100;
-constexpr int kMaxNudges = 8;
+// The radial pull-in: tr(D V D') has rounding error ~d^2 ulp; 1e-14 covers it for d <= 72,
+// and a second pass can only be needed after a pathological first.
+constexpr int kMaxShrinks = 3;
+constexpr double kShrinkRelTol = 1e-14;
 
 // The descent solves a DARE and a Lyapunov equation at every iterate. For small n they are
 // solved directly: X = F X F' + W as the n^2 x n^2 linear system (I - F (x) F) vec X = vec W,
@@ -30,25 +33,30 @@ constexpr int kMaxNudges = 8;
 // which stabilises the next iterate (a step moves theta by ~step_size ||grad||). Beyond
 // kMaxKroneckerN the n^2 x n^2 system costs more than the doubling solvers of riccati.h.
 constexpr int kMaxKroneckerN = 8;
-// Newton-Kleinman converges quadratically from a stabilising gain; a warm start needs 2-3
-// steps. P(K) - P* is second order in K - K* (K* minimises P(K) in the PSD order), so once the
-// gain moves by less than kNewtonGainTol (relative) P is exact to ~1e-18: rounding level.
+// Newton-Kleinman converges quadratically from a stabilising gain: a warm start 1e-2 away needs
+// 3 Lyapunov solves (errors 1e-2, 1e-4, 1e-8). P(K) - P* is second order in K - K* (K*
+// minimises P(K) in the PSD order) and the next gain's error is the square of this one's, so
+// once the gain moves by less than kNewtonGainTol = 1e-7 (relative), P and the returned K are
+// exact to ~1e-14 relative, the accuracy of SolveDare's doubling.
 constexpr int kMaxNewtonSteps = 50;
-constexpr double kNewtonGainTol = 1e-9;
+constexpr double kNewtonGainTol = 1e-7;
 // Accept the Newton solution when its DARE residual passes SolveDare's own acceptance test.
 constexpr double kNewtonResidualTol = 1e-9;
 
-// X = F X F' + W by the Kronecker system; false if it is singular.
+// X = F X F' + W by the Kronecker system; false if it is singular. The n^2 x n^2 system lives
+// on the stack (at most 64 x 64 doubles, 32 KiB): the descent calls this a few times per step.
 bool KroneckerStein(const Mat& F, const Mat& W, Mat* X) {
+  using KronMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0,
+                                kMaxKroneckerN * kMaxKroneckerN, kMaxKroneckerN * kMaxKroneckerN>;
+  using KronVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxKroneckerN * kMaxKroneckerN, 1>;
   const int n = static_cast<int>(F.rows());
-  Mat M(n * n, n * n);
-  for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i)
-      for (int l = 0; l < n; ++l)
-        for (int k = 0; k < n; ++k) M(i + n * j, k + n * l) = -F(i, k) * F(j, l);
+  // vec(F X F') = (F (x) F) vec X (column-major vec): block (j, l) of F (x) F is F(j, l) F.
+  KronMat M(n * n, n * n);
+  for (int l = 0; l < n; ++l)
+    for (int j = 0; j < n; ++j) M.block(n * j, n * l, n, n) = -F(j, l) * F;
   M.diagonal().array() += 1.0;
-  const Eigen::PartialPivLU<Mat> lu(M);
-  const Vec x = lu.solve(Eigen::Map<const Vec>(W.data(), n * n));
+  const Eigen::PartialPivLU<KronMat> lu(M);
+  const KronVec x = lu.solve(Eigen::Map<const Vec>(W.data(), n * n));
   if (!x.allFinite()) return false;
   *X = Eigen::Map<const Mat>(x.data(), n, n);
   *X = 0.5 * (*X + X->transpose());
@@ -188,12 +196,17 @@ Mat WeightedBallProjector::Project(const Mat& M) const {
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
     lambda = next;
   }
-  // Feasible on the boundary: g decreases in lambda, and a relative increase delta of lambda
-  // lowers g by at most 2 delta, so a few nudges of kProjRelTol cross eps; hi is feasible.
-  for (int k = 0; k < kMaxNudges && g(lambda) > eps_; ++k) lambda *= 1.0 + kProjRelTol;
-  if (g(lambda) > eps_) lambda = hi;
   // theta* = c + (M - c) Q diag(1 / (1 + lambda w)) Q'.
-  return c_ + DQ * (1.0 / (1.0 + lambda * w_.array())).matrix().asDiagonal() * Qv_.transpose();
+  Mat theta = c_ + DQ * (1.0 / (1.0 + lambda * w_.array())).matrix().asDiagonal() * Qv_.transpose();
+  // lambda is the root to kProjRelTol, from either side, and g is evaluated in V's eigenbasis
+  // while the consumers (ts's containment test, ofu's checks) evaluate tr(D V D') directly. Pull
+  // the point in radially by that much so that it is feasible as they measure it.
+  for (int k = 0; k < kMaxShrinks; ++k) {
+    const double r = Distance2(theta);
+    if (r <= eps_) break;
+    theta = c_ + (std::sqrt(eps_ / r) * (1.0 - kShrinkRelTol)) * (theta - c_);
+  }
+  return theta;
 }
 
 absl::StatusOr<OfuSolution> OfuProjectedGradient(const Mat& theta_hat,

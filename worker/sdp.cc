@@ -95,16 +95,16 @@ absl::Status LmiProblem::Validate() const {
   for (size_t e = 0; e < entries_.size(); ++e) {
     const Entry& en = entries_[e];
     if (en.block == -1) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "objective: variable ", en.var, " out of range [0, ", num_variables_, ")"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("objective: variable ", en.var, " out of range [0, ", num_variables_, ")"));
     }
     if (en.var < -1 || en.var >= num_variables_) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "entry ", e, ": variable ", en.var, " out of range [0, ", num_variables_, ")"));
+      return absl::InvalidArgumentError(absl::StrCat("entry ", e, ": variable ", en.var,
+                                                     " out of range [0, ", num_variables_, ")"));
     }
     if (en.block < 0 || en.block >= num_blocks()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "entry ", e, ": block ", en.block, " out of range [0, ", num_blocks(), ")"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("entry ", e, ": block ", en.block, " out of range [0, ", num_blocks(), ")"));
     }
     const int size = block_size_[en.block];
     if (en.i < 0 || en.j >= size) {
@@ -113,9 +113,8 @@ absl::Status LmiProblem::Validate() const {
                                                      size));
     }
     if (block_kind_[en.block] == BlockKind::kDiagonal && en.i != en.j) {
-      return absl::InvalidArgumentError(absl::StrCat("entry ", e, ": off-diagonal (", en.i,
-                                                     ", ", en.j, ") in diagonal block ",
-                                                     en.block));
+      return absl::InvalidArgumentError(absl::StrCat("entry ", e, ": off-diagonal (", en.i, ", ",
+                                                     en.j, ") in diagonal block ", en.block));
     }
     if (!std::isfinite(en.value)) {
       return absl::InvalidArgumentError(absl::StrCat("entry ", e, ": non-finite value"));
@@ -175,9 +174,8 @@ absl::StatusOr<SdpSolution> SolveLmi(const LmiProblem& problem, const SdpOptions
 
   const auto start = std::chrono::steady_clock::now();
   absl::StatusOr<sdp_internal::RawResult> raw =
-      options.library == SdpLibrary::kSdpa
-          ? sdp_internal::SolveWithSdpa(problem, entries, options)
-          : sdp_internal::SolveWithCsdp(problem, entries, options);
+      options.library == SdpLibrary::kSdpa ? sdp_internal::SolveWithSdpa(problem, entries, options)
+                                           : sdp_internal::SolveWithCsdp(problem, entries, options);
   const auto stop = std::chrono::steady_clock::now();
   if (!raw.ok()) return raw.status();
 
@@ -188,8 +186,8 @@ absl::StatusOr<SdpSolution> SolveLmi(const LmiProblem& problem, const SdpOptions
   out.dual = std::move(raw->dual);
   // c'x from the returned point (both libraries agree with it; computed here so that the
   // meaning does not depend on which side a library calls primal).
-  out.primal_objective =
-      raw->x.size() == problem.num_variables() ? problem.objective().dot(raw->x) : raw->primal_objective;
+  out.primal_objective = raw->x.size() == problem.num_variables() ? problem.objective().dot(raw->x)
+                                                                  : raw->primal_objective;
   out.dual_objective = raw->dual_objective;
   out.iterations = raw->iterations;
   out.seconds = std::chrono::duration<double>(stop - start).count();

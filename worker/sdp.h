@@ -99,22 +99,23 @@ class LmiProblem {
 };
 
 struct SdpOptions {
-  // CSDP by default: on the SLS problems it is 1.5-2.5x faster than SDPA at equal accuracy, and
-  // SDPA writes diagnostics to std::cout that cannot be turned off (docs/sdp-solvers.md).
+  // CSDP by default: on the SLS problems it is 1.1-2.5x (FIR) and 5-20x (common Lyapunov) faster
+  // than SDPA at equal accuracy, and SDPA writes diagnostics to std::cout that cannot be turned
+  // off (docs/sdp-solvers.md).
   SdpLibrary library = SdpLibrary::kCsdp;
   // Interior-point iterations before giving up; both libraries default to 100 and our problems
-  // converge in 15-40.
+  // converge in 10-20.
   int max_iterations = 100;
   // Relative duality gap and relative feasibility at which the solve stops as optimal (SDPA's
-  // epsilonStar/epsilonDash, CSDP's objtol/axtol/atytol). 1e-7 is SDPA's default; the controllers
-  // need far less (the SLS designs change by ~1e-6 when it is tightened further).
+  // epsilonStar/epsilonDash, CSDP's objtol/axtol/atytol). 1e-7 is SDPA's default; with it the FIR
+  // SLS optimum agrees with an independent cvxopt solve to 4e-8 relative (docs/sdp-solvers.md).
   double tolerance = 1e-7;
 };
 
 struct SdpSolution {
   SdpStatus status = SdpStatus::kNumericalFailure;
-  std::string library_status;  // the library's own word: SDPA's phase ("pdOPT"), CSDP's code
-  Vec x;                       // the final iterate (meaningful for kOptimal / kNearOptimal)
+  std::string library_status;     // the library's own word: SDPA's phase ("pdOPT"), CSDP's code
+  Vec x;                          // the final iterate (meaningful for kOptimal / kNearOptimal)
   double primal_objective = 0.0;  // c'x
   double dual_objective = 0.0;    // the dual bound the library reports
   int iterations = 0;

@@ -74,8 +74,8 @@ class CsdpWorkspace {
       free_mat(dZ);
       free_mat(dX);
     }
-    for (double* v : {besty, workvec1, workvec2, workvec3, workvec4, workvec5, workvec6,
-                      workvec7, workvec8, diagO, rhs, dy, dy1, Fp, O}) {
+    for (double* v : {besty, workvec1, workvec2, workvec3, workvec4, workvec5, workvec6, workvec7,
+                      workvec8, diagO, rhs, dy, dy1, Fp, O}) {
       std::free(v);
     }
     std::free(byblocks);
@@ -100,8 +100,7 @@ class CsdpWorkspace {
 
   constraintmatrix fill{nullptr};
   sparseblock** byblocks = nullptr;
-  blockmatrix work1{}, work2{}, work3{}, bestx{}, bestz{}, cholxinv{}, cholzinv{}, Zi{}, dZ{},
-      dX{};
+  blockmatrix work1{}, work2{}, work3{}, bestx{}, bestz{}, cholxinv{}, cholzinv{}, Zi{}, dZ{}, dX{};
   bool have_work_ = false;
   double *besty = nullptr, *workvec1 = nullptr, *workvec2 = nullptr, *workvec3 = nullptr,
          *workvec4 = nullptr, *workvec5 = nullptr, *workvec6 = nullptr, *workvec7 = nullptr,
@@ -248,8 +247,8 @@ absl::StatusOr<RawResult> SolveWithCsdp(const LmiProblem& problem,
   w.have_work_ = true;
   const int nk = n > k ? n : k;
   w.besty = Alloc<double>(k);
-  for (double** v : {&w.workvec1, &w.workvec2, &w.workvec3, &w.workvec4, &w.workvec5,
-                     &w.workvec6, &w.workvec7, &w.workvec8, &w.diagO}) {
+  for (double** v : {&w.workvec1, &w.workvec2, &w.workvec3, &w.workvec4, &w.workvec5, &w.workvec6,
+                     &w.workvec7, &w.workvec8, &w.diagO}) {
     *v = Alloc<double>(nk);
   }
   for (double** v : {&w.rhs, &w.dy, &w.dy1, &w.Fp}) *v = Alloc<double>(k);
@@ -262,10 +261,10 @@ absl::StatusOr<RawResult> SolveWithCsdp(const LmiProblem& problem,
 
   double pobj = 0.0, dobj = 0.0;
   const int code =
-      sdp(n, k, w.C, w.a, /*constant_offset=*/0.0, w.constraints, w.byblocks, w.fill, w.X, w.y,
-          w.Z, w.cholxinv, w.cholzinv, &pobj, &dobj, w.work1, w.work2, w.work3, w.workvec1,
-          w.workvec2, w.workvec3, w.workvec4, w.workvec5, w.workvec6, w.workvec7, w.workvec8,
-          w.diagO, w.bestx, w.besty, w.bestz, w.Zi, w.O, w.rhs, w.dZ, w.dX, w.dy, w.dy1, w.Fp,
+      sdp(n, k, w.C, w.a, /*constant_offset=*/0.0, w.constraints, w.byblocks, w.fill, w.X, w.y, w.Z,
+          w.cholxinv, w.cholzinv, &pobj, &dobj, w.work1, w.work2, w.work3, w.workvec1, w.workvec2,
+          w.workvec3, w.workvec4, w.workvec5, w.workvec6, w.workvec7, w.workvec8, w.diagO, w.bestx,
+          w.besty, w.bestz, w.Zi, w.O, w.rhs, w.dZ, w.dX, w.dy, w.dy1, w.Fp,
           /*printlevel=*/0, CsdpParameters(options));
 
   RawResult out;

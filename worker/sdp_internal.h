@@ -16,7 +16,7 @@ struct RawResult {
   SdpStatus status = SdpStatus::kNumericalFailure;
   std::string library_status;
   Vec x;
-  std::vector<Mat> dual;  // Y_l per block (see SdpSolution::dual)
+  std::vector<Mat> dual;          // Y_l per block (see SdpSolution::dual)
   double primal_objective = 0.0;  // c'x as the library reports it
   double dual_objective = 0.0;
   int iterations = -1;  // -1 when the library does not report it (CSDP)

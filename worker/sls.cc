@@ -36,8 +36,8 @@ absl::Status ValidateProblem(const RobustSynthesisProblem& p) {
         absl::StrCat("A_hat: expected square, got ", p.A_hat.rows(), "x", p.A_hat.cols()));
   }
   if (p.B_hat.rows() != n || p.B_hat.cols() < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("B_hat: expected ", n, "xm, got ",
-                                                   p.B_hat.rows(), "x", p.B_hat.cols()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("B_hat: expected ", n, "xm, got ", p.B_hat.rows(), "x", p.B_hat.cols()));
   }
   const Eigen::Index m = p.B_hat.cols();
   if (p.Q.rows() != n || p.Q.cols() != n) {
@@ -50,10 +50,12 @@ absl::Status ValidateProblem(const RobustSynthesisProblem& p) {
     return absl::InvalidArgumentError("A_hat, B_hat, Q, R: non-finite entry");
   }
   if (!(p.eps_A >= 0.0) || !std::isfinite(p.eps_A)) {
-    return absl::InvalidArgumentError(absl::StrCat("eps_A: must be finite and >= 0, got ", p.eps_A));
+    return absl::InvalidArgumentError(
+        absl::StrCat("eps_A: must be finite and >= 0, got ", p.eps_A));
   }
   if (!(p.eps_B >= 0.0) || !std::isfinite(p.eps_B)) {
-    return absl::InvalidArgumentError(absl::StrCat("eps_B: must be finite and >= 0, got ", p.eps_B));
+    return absl::InvalidArgumentError(
+        absl::StrCat("eps_B: must be finite and >= 0, got ", p.eps_B));
   }
   if (Eigen::SelfAdjointEigenSolver<Mat>(p.R).eigenvalues()(0) <= 0.0) {
     return absl::InvalidArgumentError("R: must be symmetric positive definite");
@@ -101,20 +103,22 @@ void Place(LmiProblem* lmi, int block, int row0, int col0, int rows, int cols, T
 
 namespace {
 
-// Frequency grid of the H-infinity screen. With Dean's taps the Lipschitz margin at 1024 points
-// is ~1e-3 of gamma, so the screen is conclusive whenever the true norm is below ~0.999 gamma.
-constexpr int kScreenGridPoints = 1024;
+// Frequency grids of the H-infinity screen, tried in turn until the bound is conclusive: a
+// coarse grid settles the usual case (norm far below gamma) in ~0.1 ms; at 4096 points the
+// Lipschitz margin on Dean's taps is ~5e-4 of gamma, below which the SDP decides anyway.
+constexpr int kScreenGrids[] = {64, 512, 4096};
+// The grid of the bound reported with an SDP design (for checks).
+constexpr int kReportGridPoints = 1024;
 
 // The FIR problem with the achievability constraints eliminated and the H2 cost whitened.
 // Column a of Phi, stacked as [x_a; u_a] = [Phi_x[1] e_a; ...; Phi_x[F] e_a; Phi_u[1] e_a; ...],
-// is P.col(a) + S eta_a for eta_a in R^d, and its H2 cost is ||eta_a||^2 + kappa(a).
+// is P.col(a) + S eta_a for eta_a in R^d, and its H2 cost is ||eta_a||^2 + a constant.
 struct FirParametrization {
   int n = 0, p = 0, F = 0, d = 0;
   bool achievable = false;
   Mat X0, Gamma;  // x_a = X0 e_a + Gamma u_a (the recursion)
   Mat N, U0;      // u_a = U0 e_a + N theta_a (the terminal condition), N orthonormal
   Mat P, S;
-  Vec kappa;
   Mat Qh, Rh;
 };
 
@@ -184,9 +188,6 @@ FirParametrization Parametrize(const RobustSynthesisProblem& problem, int F) {
     const Mat Rq = qr.matrixQR().topRows(d).triangularView<Eigen::Upper>();
     Ct = Q1.transpose() * C0;
     Nt = Rq.transpose().triangularView<Eigen::Lower>().solve(fp.N.transpose()).transpose();
-    fp.kappa = (C0 - Q1 * Ct).colwise().squaredNorm().transpose();
-  } else {
-    fp.kappa = C0.colwise().squaredNorm().transpose();
   }
   const Mat Ubar = fp.U0 - Nt * Ct;
   fp.P = Mat(rows, n);
@@ -275,7 +276,8 @@ absl::StatusOr<SdpSolution> SolveFirLmiForm(const FirParametrization& fp, double
         const int i = n * (k - 1) + a, j = g + b;
         if (fp.P(row, a) != 0.0) lmi.AddConstant(hb, i, j, mult * fp.P(row, a));
         for (int q = 0; q < d; ++q) {
-          if (fp.S(row, q) != 0.0) lmi.AddCoefficient(eta0 + a * d + q, hb, i, j, mult * fp.S(row, q));
+          if (fp.S(row, q) != 0.0)
+            lmi.AddCoefficient(eta0 + a * d + q, hb, i, j, mult * fp.S(row, q));
         }
       }
     }
@@ -283,7 +285,8 @@ absl::StatusOr<SdpSolution> SolveFirLmiForm(const FirParametrization& fp, double
   absl::StatusOr<SdpSolution> sol = SolveLmi(lmi, options.sdp);
   if (!sol.ok() || !Usable(sol->status)) return sol;
   *stacked = Mat(fp.P.rows(), n);
-  for (int a = 0; a < n; ++a) stacked->col(a) = fp.P.col(a) + fp.S * sol->x.segment(eta0 + a * d, d);
+  for (int a = 0; a < n; ++a)
+    stacked->col(a) = fp.P.col(a) + fp.S * sol->x.segment(eta0 + a * d, d);
   return sol;
 }
 
@@ -419,27 +422,37 @@ absl::StatusOr<SdpSolution> SolveFirEqualityForm(const RobustSynthesisProblem& p
 
 double FirHinfUpperBound(const std::vector<Mat>& taps, int grid_points) {
   if (taps.empty()) return 0.0;
-  const Eigen::Index rows = taps[0].rows(), cols = taps[0].cols();
+  const int rows = static_cast<int>(taps[0].rows()), cols = static_cast<int>(taps[0].cols());
   double lipschitz = 0.0;
   for (size_t k = 0; k < taps.size(); ++k) {
     lipschitz += static_cast<double>(k + 1) * Eigen::JacobiSVD<Mat>(taps[k]).singularValues()(0);
   }
-  // Real taps: sigma(H(e^-jw)) = sigma(H(e^jw)), so [0, pi] suffices.
+  // Real taps: sigma(H(e^-jw)) = sigma(H(e^jw)), so [0, pi] suffices. With
+  // H(e^jw) = Hc - j Hs (Hc = sum_k H_k cos kw, Hs = sum_k H_k sin kw), the real matrix
+  // [[Hc, Hs], [-Hs, Hc]] has H's singular values (each twice): sigma_max^2 is the top eigenvalue
+  // of its 2 cols x 2 cols Gram matrix.
   const int N = std::max(grid_points, 2);
   const double step = M_PI / (N - 1);
+  Mat Hc(rows, cols), Hs(rows, cols), G(2 * cols, 2 * cols);
+  Eigen::SelfAdjointEigenSolver<Mat> eig(2 * cols);
   double best = 0.0;
-  Eigen::MatrixXcd H(rows, cols);
   for (int j = 0; j < N; ++j) {
     const double w = step * j;
-    H.setZero();
+    Hc.setZero();
+    Hs.setZero();
     for (size_t k = 0; k < taps.size(); ++k) {
-      H += std::polar(1.0, -w * static_cast<double>(k + 1)) * taps[k].cast<std::complex<double>>();
+      const double kw = w * static_cast<double>(k + 1);
+      Hc.noalias() += std::cos(kw) * taps[k];
+      Hs.noalias() += std::sin(kw) * taps[k];
     }
-    const Eigen::MatrixXcd HH = H.adjoint() * H;
-    const double lambda = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXcd>(HH, Eigen::EigenvaluesOnly)
-                              .eigenvalues()
-                              .maxCoeff();
-    best = std::max(best, std::sqrt(std::max(lambda, 0.0)));
+    G.topLeftCorner(cols, cols).noalias() = Hc.transpose() * Hc;
+    G.topLeftCorner(cols, cols).noalias() += Hs.transpose() * Hs;
+    G.bottomRightCorner(cols, cols) = G.topLeftCorner(cols, cols);
+    G.topRightCorner(cols, cols).noalias() = Hc.transpose() * Hs;
+    G.topRightCorner(cols, cols).noalias() -= Hs.transpose() * Hc;
+    G.bottomLeftCorner(cols, cols) = G.topRightCorner(cols, cols).transpose();
+    eig.compute(G, Eigen::EigenvaluesOnly);
+    best = std::max(best, std::sqrt(std::max(eig.eigenvalues()(2 * cols - 1), 0.0)));
   }
   return best + 0.5 * step * lipschitz;
 }
@@ -452,10 +465,12 @@ absl::StatusOr<SlsFirDesign> SynthesizeSlsFir(const RobustSynthesisProblem& prob
         absl::StrCat("fir_length: must be >= 2, got ", options.fir_length));
   }
   if (!(options.gamma > 0.0 && options.gamma < 1.0)) {
-    return absl::InvalidArgumentError(absl::StrCat("gamma: must be in (0, 1), got ", options.gamma));
+    return absl::InvalidArgumentError(
+        absl::StrCat("gamma: must be in (0, 1), got ", options.gamma));
   }
   if (!(options.alpha > 0.0 && options.alpha < 1.0)) {
-    return absl::InvalidArgumentError(absl::StrCat("alpha: must be in (0, 1), got ", options.alpha));
+    return absl::InvalidArgumentError(
+        absl::StrCat("alpha: must be in (0, 1), got ", options.alpha));
   }
   const bool q_definite = Eigen::SelfAdjointEigenSolver<Mat>(problem.Q).eigenvalues()(0) > 0.0;
   if (options.formulation == SlsFirFormulation::kEquality && !q_definite) {
@@ -474,7 +489,11 @@ absl::StatusOr<SlsFirDesign> SynthesizeSlsFir(const RobustSynthesisProblem& prob
 
   if (options.screen_inactive_hinf) {
     PhiFromStacked(fp, fp.P, &design);  // eta = 0: the H2 optimum
-    design.hinf_bound = FirHinfUpperBound(HinfTaps(design, mult_x, mult_u), kScreenGridPoints);
+    const std::vector<Mat> taps = HinfTaps(design, mult_x, mult_u);
+    for (int grid : kScreenGrids) {
+      design.hinf_bound = FirHinfUpperBound(taps, grid);
+      if (design.hinf_bound <= options.gamma) break;
+    }
     if (design.hinf_bound <= options.gamma) {
       design.outcome.status = SdpStatus::kOptimal;
       design.outcome.library_status = "H2 optimum meets the H-infinity bound";
@@ -500,7 +519,7 @@ absl::StatusOr<SlsFirDesign> SynthesizeSlsFir(const RobustSynthesisProblem& prob
   if (!design.outcome.usable) return design;
   PhiFromStacked(fp, stacked, &design);
   design.h2_squared = H2Squared(fp, design);
-  design.hinf_bound = FirHinfUpperBound(HinfTaps(design, mult_x, mult_u), kScreenGridPoints);
+  design.hinf_bound = FirHinfUpperBound(HinfTaps(design, mult_x, mult_u), kReportGridPoints);
   return design;
 }
 
@@ -543,7 +562,8 @@ absl::StatusOr<double> ClosedLoopCost(const Mat& A, const Mat& B, const DynamicC
   // E[x'Qx + u'Ru] with u = D_k x + C_k psi and stationary covariance sigma_w^2 X.
   Mat C_u(K.D_k.rows(), n + s);
   C_u << K.D_k, K.C_k;
-  const double cost = (Q * X->topLeftCorner(n, n)).trace() + (R * C_u * *X * C_u.transpose()).trace();
+  const double cost =
+      (Q * X->topLeftCorner(n, n)).trace() + (R * C_u * *X * C_u.transpose()).trace();
   return sigma_w * sigma_w * cost;
 }
 
@@ -574,9 +594,11 @@ absl::StatusOr<SlsClDesign> SynthesizeSlsCommonLyapunov(const RobustSynthesisPro
   LmiProblem lmi(num_vars);
   // Objective tr(Q W11) + tr(R W22) over the symmetric unknowns.
   for (int i = 0; i < n; ++i)
-    for (int j = i; j < n; ++j) lmi.AddObjective(W11(i, j), i == j ? problem.Q(i, i) : problem.Q(i, j) + problem.Q(j, i));
+    for (int j = i; j < n; ++j)
+      lmi.AddObjective(W11(i, j), i == j ? problem.Q(i, i) : problem.Q(i, j) + problem.Q(j, i));
   for (int i = 0; i < m; ++i)
-    for (int j = i; j < m; ++j) lmi.AddObjective(W22(i, j), i == j ? problem.R(i, i) : problem.R(i, j) + problem.R(j, i));
+    for (int j = i; j < m; ++j)
+      lmi.AddObjective(W22(i, j), i == j ? problem.R(i, i) : problem.R(i, j) + problem.R(j, i));
 
   // H2 block [[X, X, Z'], [X, W11, W12], [Z, W12', W22]] (upper block triangle).
   const int b1 = lmi.AddSdpBlock(2 * n + m);
@@ -656,9 +678,8 @@ constexpr int64_t kMaxFirLength = 64;
 constexpr double kMaxSdpTolerance = 1e-2;
 constexpr int64_t kMaxSdpIterations = 1000;
 
-absl::StatusOr<NominalConfig> ScheduleConfig(double reg, bool has_reg, double sigma,
-                                             bool has_sigma, int64_t multiplier,
-                                             bool has_multiplier,
+absl::StatusOr<NominalConfig> ScheduleConfig(double reg, bool has_reg, double sigma, bool has_sigma,
+                                             int64_t multiplier, bool has_multiplier,
                                              v1::NominalParams::EpochSchedule schedule,
                                              const std::string& field) {
   v1::NominalParams np;
@@ -729,8 +750,8 @@ void Record(const absl::StatusOr<DesignOutcome>& outcome, int64_t step, int64_t 
 }
 
 absl::Status NotUsable(const char* name, const DesignOutcome& o) {
-  return absl::FailedPreconditionError(absl::StrCat(name, ": design ended ", SdpStatusName(o.status),
-                                                    " (", o.library_status, ")"));
+  return absl::FailedPreconditionError(
+      absl::StrCat(name, ": design ended ", SdpStatusName(o.status), " (", o.library_status, ")"));
 }
 
 }  // namespace
@@ -834,7 +855,8 @@ absl::StatusOr<Mat> SlsFirController::Design(const RandomStream& rs, uint64_t st
     Record(est.status(), at, epoch_, {}, &counters_, &designs_);
     return est.status();
   }
-  const ErrorBounds eb = bounds_.Bounds(data_, *est, rs, step, kBootstrapSlotBase, /*spectral=*/true);
+  const ErrorBounds eb =
+      bounds_.Bounds(data_, *est, rs, step, kBootstrapSlotBase, /*spectral=*/true);
   const RobustSynthesisProblem problem{est->A_hat, est->B_hat, Q_, R_, eb.eps_A, eb.eps_B};
   absl::StatusOr<SlsFirDesign> d = SynthesizeSlsFir(problem, config_.synthesis);
   Record(d.ok() ? absl::StatusOr<DesignOutcome>(d->outcome) : d.status(), at, epoch_, eb,
@@ -866,8 +888,8 @@ void SlsFirController::Explore(int64_t t, Vec* u_t) {
   *u_t += s * noise_;
 }
 
-SlsClController::SlsClController(const SlsClConfig& config, ErrorBoundSource bounds, int n,
-                                 int m, Mat Q, Mat R)
+SlsClController::SlsClController(const SlsClConfig& config, ErrorBoundSource bounds, int n, int m,
+                                 Mat Q, Mat R)
     : DeanAdaptiveController(n, m, config.schedule.reg, std::move(Q), std::move(R)),
       config_(config),
       bounds_(std::move(bounds)),
@@ -885,7 +907,8 @@ absl::StatusOr<Mat> SlsClController::Design(const RandomStream& rs, uint64_t ste
     Record(est.status(), at, epoch_, {}, &counters_, &designs_);
     return est.status();
   }
-  const ErrorBounds eb = bounds_.Bounds(data_, *est, rs, step, kBootstrapSlotBase, /*spectral=*/true);
+  const ErrorBounds eb =
+      bounds_.Bounds(data_, *est, rs, step, kBootstrapSlotBase, /*spectral=*/true);
   const RobustSynthesisProblem problem{est->A_hat, est->B_hat, Q_, R_, eb.eps_A, eb.eps_B};
   absl::StatusOr<SlsClDesign> d = SynthesizeSlsCommonLyapunov(problem, config_.synthesis);
   Record(d.ok() ? absl::StatusOr<DesignOutcome>(d->outcome) : d.status(), at, epoch_, eb,

@@ -16,7 +16,8 @@
 // The H-infinity bound is the FIR bounded-real LMI (Dumitrescu 2007, Thm. 5.8, on the transposed
 // system, as their code does): a Gram matrix G >= 0 of size n(F+1) with
 //   [[G, Hbar], [Hbar', I]] >= 0,   sum_t G_{t,t} = gamma^2 I,   sum_t G_{t,t+k} = 0 (k >= 1),
-//   Hbar = [0; H_1'; ...; H_F'],    H_k = [eps_A/sqrt(alpha) Phi_x[k]; eps_B/sqrt(1-alpha) Phi_u[k]].
+//   Hbar = [0; H_1'; ...; H_F'],    H_k = [eps_A/sqrt(alpha) Phi_x[k]; eps_B/sqrt(1-alpha)
+//   Phi_u[k]].
 //
 // Formulated for an interior-point SDP solver (see docs/sdp-solvers.md):
 //   - every equality is eliminated: Phi_x follows from Phi_u by the recursion, the terminal
@@ -54,10 +55,10 @@
 namespace alicebench {
 
 struct RobustSynthesisProblem {
-  Mat A_hat;  // n x n
-  Mat B_hat;  // n x m
-  Mat Q;      // n x n, symmetric PSD
-  Mat R;      // m x m, symmetric PD
+  Mat A_hat;           // n x n
+  Mat B_hat;           // n x m
+  Mat Q;               // n x n, symmetric PSD
+  Mat R;               // m x m, symmetric PD
   double eps_A = 0.0;  // >= 0
   double eps_B = 0.0;  // >= 0
 };
@@ -137,12 +138,14 @@ struct DynamicController {
   int states() const { return static_cast<int>(A_k.rows()); }
 };
 // REQUIRES: Phi_x.size() == Phi_u.size() >= 2, Phi_x[0] == I.
-DynamicController RealizeFirController(const std::vector<Mat>& Phi_x, const std::vector<Mat>& Phi_u);
+DynamicController RealizeFirController(const std::vector<Mat>& Phi_x,
+                                       const std::vector<Mat>& Phi_u);
 
 // The average LQR cost sigma_w^2 tr(...) of (A, B) in feedback with `controller` under
 // w ~ N(0, sigma_w^2 I) (their h2_squared_norm). FailedPrecondition when the loop is unstable.
-absl::StatusOr<double> ClosedLoopCost(const Mat& A, const Mat& B, const DynamicController& controller,
-                                      const Mat& Q, const Mat& R, double sigma_w);
+absl::StatusOr<double> ClosedLoopCost(const Mat& A, const Mat& B,
+                                      const DynamicController& controller, const Mat& Q,
+                                      const Mat& R, double sigma_w);
 
 struct SlsClOptions {
   double tau = 0.999;  // in (0, 1]
@@ -151,8 +154,8 @@ struct SlsClOptions {
 
 struct SlsClDesign {
   DesignOutcome outcome;
-  Mat K;  // m x n, u = K x. Empty unless outcome.usable.
-  Mat X;  // n x n
+  Mat K;                   // m x n, u = K x. Empty unless outcome.usable.
+  Mat X;                   // n x n
   double objective = 0.0;  // tr(Q W11) + tr(R W22)
 };
 
@@ -171,8 +174,8 @@ absl::StatusOr<SlsClDesign> SynthesizeSlsCommonLyapunov(const RobustSynthesisPro
 
 // One design attempt, kept for every attempt of the trial (the status of every solve).
 struct DesignRecord {
-  int64_t step = -1;   // the step t after which it was made; -1: on the prime's data
-  int64_t epoch = 0;   // the epoch it starts
+  int64_t step = -1;  // the step t after which it was made; -1: on the prime's data
+  int64_t epoch = 0;  // the epoch it starts
   double eps_A = 0.0, eps_B = 0.0;
   bool call_failed = false;  // the synthesis call itself failed (error below); no design
   std::string error;
@@ -195,13 +198,11 @@ absl::StatusOr<SlsClConfig> MakeSlsClConfig(const v1::SlsClParams& p, const std:
 // The controllers of e.algorithms()[algorithm] (params sls_fir / sls_cl).
 absl::StatusOr<std::unique_ptr<Controller>> MakeSlsFirController(const Experiment& e,
                                                                  int algorithm);
-absl::StatusOr<std::unique_ptr<Controller>> MakeSlsClController(const Experiment& e,
-                                                                int algorithm);
+absl::StatusOr<std::unique_ptr<Controller>> MakeSlsClController(const Experiment& e, int algorithm);
 
 class SlsFirController final : public DeanAdaptiveController {
  public:
-  SlsFirController(const SlsFirConfig& config, ErrorBoundSource bounds, int n, int m, Mat Q,
-                   Mat R);
+  SlsFirController(const SlsFirConfig& config, ErrorBoundSource bounds, int n, int m, Mat Q, Mat R);
   void Reset(const RandomStream& own) override;
 
   const std::vector<DesignRecord>& designs() const { return designs_; }

@@ -3,6 +3,7 @@
 #include "worker/estimation.h"
 
 #include <cmath>
+#include <cstdio>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -127,6 +128,7 @@ TEST(BootstrapTest, CoverageNearNominal) {
   constexpr int kReps = 300;
   constexpr double kDelta = 0.1;
   int cover_w = 0, cover_A = 0, cover_B = 0;
+  int median_w = 0;  // the delta = 0.5 quantile: covers half the time (sd 0.029; +-3.5 sd)
   for (int rep = 0; rep < kReps; ++rep) {
     const Data d = Simulate(60, 1000 + rep);
     const RidgeRegression r = Fit(d, 1e-5);
@@ -136,6 +138,8 @@ TEST(BootstrapTest, CoverageNearNominal) {
     const ErrorBounds b = BootstrapErrorBounds(r, est, rs, 0, /*slot_base=*/1, 200, kDelta,
                                                /*spectral=*/true);
     cover_w += truth.weighted <= b.weighted;
+    median_w += truth.weighted <=
+                BootstrapErrorBounds(r, est, rs, 0, /*slot_base=*/1, 200, 0.5, false).weighted;
     cover_A += truth.eps_A <= b.eps_A;
     cover_B += truth.eps_B <= b.eps_B;
   }
@@ -143,6 +147,10 @@ TEST(BootstrapTest, CoverageNearNominal) {
     EXPECT_GE(c, 0.84 * kReps);
     EXPECT_LE(c, 0.96 * kReps);
   }
+  EXPECT_GE(median_w, 0.40 * kReps);
+  EXPECT_LE(median_w, 0.60 * kReps);
+  std::printf("coverage at 0.9: weighted %d, eps_A %d, eps_B %d; at 0.5: %d (of %d)\n", cover_w,
+              cover_A, cover_B, median_w, kReps);
 }
 
 TEST(BootstrapTest, DeterministicAndSpectralOptional) {

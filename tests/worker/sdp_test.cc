@@ -19,6 +19,13 @@ namespace {
 
 using ::testing::HasSubstr;
 
+// SDPA often stops with pdFEAS (both sides feasible, gap not proven below its tolerance because
+// it turned negative by rounding: "primal < dual") on tiny problems; the values are then as
+// accurate, which the tests check.
+bool Solved(const SdpSolution& s) {
+  return s.status == SdpStatus::kOptimal || s.status == SdpStatus::kNearOptimal;
+}
+
 // Both libraries stop at a relative gap of 1e-7 (SdpOptions::tolerance); the optima below are
 // O(1), so 1e-5 absolute leaves two orders of margin and still catches any real mistake.
 constexpr double kTol = 1e-5;
@@ -44,8 +51,7 @@ TEST_P(SdpLibraryTest, TwoByTwoWithKnownPrimalAndDual) {
   p.AddConstant(b, 0, 1, 1.0);
   absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
   ASSERT_TRUE(s.ok()) << s.status();
-  EXPECT_TRUE(s->status == SdpStatus::kOptimal || s->status == SdpStatus::kNearOptimal)
-      << SdpStatusName(s->status) << " " << s->library_status;
+  EXPECT_TRUE(Solved(*s)) << SdpStatusName(s->status) << " " << s->library_status;
   EXPECT_NEAR(s->primal_objective, 2.0, kTol);
   EXPECT_NEAR(s->dual_objective, 2.0, kTol);
   EXPECT_NEAR(s->x(0), 1.0, 1e-3);  // the optimum is a tangency: x converges like sqrt(gap)
@@ -71,7 +77,7 @@ TEST_P(SdpLibraryTest, LargestEigenvalue) {
   }
   absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
   ASSERT_TRUE(s.ok()) << s.status();
-  ASSERT_EQ(s->status, SdpStatus::kOptimal) << s->library_status;
+  ASSERT_TRUE(Solved(*s)) << s->library_status;
   EXPECT_NEAR(s->x(0), lambda_max, kTol);
   // The dual is the top eigenprojector: trace 1, rank one along the top eigenvector.
   EXPECT_NEAR(s->dual[0].trace(), 1.0, kTol);
@@ -98,7 +104,7 @@ TEST_P(SdpLibraryTest, DiagonalAndSdpBlocks) {
   p.AddConstant(sdp, 0, 1, 0.5);
   absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
   ASSERT_TRUE(s.ok()) << s.status();
-  ASSERT_EQ(s->status, SdpStatus::kOptimal) << s->library_status;
+  ASSERT_TRUE(Solved(*s)) << s->library_status;
   const double x0 = (3.0 + std::sqrt(8.0)) / 2.0;
   const double x1 = 3.0 - x0;
   EXPECT_NEAR(s->primal_objective, x0 + 2.0 * x1, kTol);
@@ -112,13 +118,13 @@ TEST_P(SdpLibraryTest, EqualityFormThroughTheDual) {
   LmiProblem p(3);  // one variable per equality
   const int b = p.AddSdpBlock(3);
   for (int i = 0; i < 3; ++i) {
-    p.AddCoefficient(i, b, i, i, 1.0);  // A_i = e_i e_i'
-    p.AddObjective(i, 1.0);             // b_i = 1
+    p.AddCoefficient(i, b, i, i, 1.0);                         // A_i = e_i e_i'
+    p.AddObjective(i, 1.0);                                    // b_i = 1
     for (int j = i; j < 3; ++j) p.AddConstant(b, i, j, -1.0);  // F_0 = C
   }
   absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
   ASSERT_TRUE(s.ok()) << s.status();
-  ASSERT_EQ(s->status, SdpStatus::kOptimal) << s->library_status;
+  ASSERT_TRUE(Solved(*s)) << s->library_status;
   EXPECT_NEAR(-s->primal_objective, -9.0, kTol);  // the equality form's optimum is -c'x
   EXPECT_LT((s->dual[0] - Mat::Ones(3, 3)).norm(), 1e-4) << s->dual[0];
 }
@@ -237,7 +243,7 @@ TEST_P(SdpLibraryTest, ConcurrentCallsAreCorrect) {
       for (int j = i; j < 6; ++j) p.AddConstant(b, i, j, -(shift + 1.0 / (1.0 + i + j)));
     }
     absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
-    *out = s.ok() && s->status == SdpStatus::kOptimal ? s->x(0) : std::nan("");
+    *out = s.ok() && Solved(*s) ? s->x(0) : std::nan("");
   };
   // Reference: lambda_max of (shift J + Hilbert-like) by Eigen.
   auto reference = [](double shift) {
@@ -262,9 +268,12 @@ TEST_P(SdpLibraryTest, ConcurrentCallsAreCorrect) {
   }
 }
 
+std::string LibraryName(const ::testing::TestParamInfo<SdpLibrary>& p) {
+  return SdpLibraryName(p.param);
+}
+
 INSTANTIATE_TEST_SUITE_P(Libraries, SdpLibraryTest,
-                         ::testing::Values(SdpLibrary::kCsdp, SdpLibrary::kSdpa),
-                         [](const auto& info) { return std::string(SdpLibraryName(info.param)); });
+                         ::testing::Values(SdpLibrary::kCsdp, SdpLibrary::kSdpa), LibraryName);
 
 // A random strictly feasible, bounded LMI solved by both libraries and by cvxopt
 // (cvxopt.solvers.sdp, run live by Debian's python): the optimal values agree.
@@ -276,7 +285,9 @@ TEST(SdpCrossCheck, RandomLmiMatchesCvxopt) {
   for (int k = 0; k <= kVars; ++k)
     for (int i = 0; i < kSize; ++i)
       for (int j = i; j < kSize; ++j) {
-        const double v = std::sin(1.0 + 3.7 * k + 1.3 * i + 0.7 * j * j);
+        // Nonlinear in k so that the F_i are linearly independent.
+        const double v =
+            std::sin(1.0 + 3.7 * k * (i + 1) + 1.3 * i + 0.7 * j * j + 0.37 * k * k * j);
         F[k](i, j) = F[k](j, i) = v;
       }
   F[0] = Mat::Identity(kSize, kSize) + 0.1 * F[0];
@@ -288,8 +299,8 @@ TEST(SdpCrossCheck, RandomLmiMatchesCvxopt) {
   std::ostringstream script;
   script.precision(17);
   script << "import cvxopt, cvxopt.solvers as s\n"
-            "s.options['show_progress']=False\ns.options['abstol']=1e-10\n"
-            "s.options['reltol']=1e-10\ns.options['feastol']=1e-10\n";
+            "s.options['show_progress']=False\ns.options['abstol']=1e-9\n"
+            "s.options['reltol']=1e-9\ns.options['feastol']=1e-9\n";
   auto mat = [&](const Mat& M, double sign) {
     std::ostringstream o;
     o.precision(17);
@@ -337,7 +348,7 @@ TEST(SdpCrossCheck, RandomLmiMatchesCvxopt) {
     o.library = lib;
     absl::StatusOr<SdpSolution> s = SolveLmi(p, o);
     ASSERT_TRUE(s.ok()) << s.status();
-    ASSERT_EQ(s->status, SdpStatus::kOptimal) << SdpLibraryName(lib) << " " << s->library_status;
+    ASSERT_TRUE(Solved(*s)) << SdpLibraryName(lib) << " " << s->library_status;
     EXPECT_NEAR(s->primal_objective, reference, kTol * (1.0 + std::abs(reference)))
         << SdpLibraryName(lib);
   }

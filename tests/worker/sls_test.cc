@@ -4,12 +4,17 @@
 // libraries on an instance where the H-infinity bound is active, and the fallbacks.
 #include "worker/sls.h"
 
+#include <fstream>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
 #include "worker/riccati.h"
+#include "worker/runner.h"
+#include "worker/spec_io.h"
 
 namespace alicebench {
 namespace {
@@ -101,14 +106,62 @@ TEST_P(SlsFirFormulationTest, ActiveBoundAgreesAcrossFormulations) {
   EXPECT_GT(d->h2_squared, dare->P.trace() + 1e-4);  // the bound costs something
 }
 
+std::string ParamName(
+    const ::testing::TestParamInfo<std::tuple<SlsFirFormulation, SdpLibrary>>& p) {
+  return std::string(std::get<0>(p.param) == SlsFirFormulation::kLmi ? "Lmi" : "Equality") + "_" +
+         SdpLibraryName(std::get<1>(p.param));
+}
+
 INSTANTIATE_TEST_SUITE_P(
     All, SlsFirFormulationTest,
     ::testing::Combine(::testing::Values(SlsFirFormulation::kLmi, SlsFirFormulation::kEquality),
                        ::testing::Values(SdpLibrary::kCsdp, SdpLibrary::kSdpa)),
-    [](const auto& info) {
-      return std::string(std::get<0>(info.param) == SlsFirFormulation::kLmi ? "Lmi" : "Equality") +
-             "_" + SdpLibraryName(std::get<1>(info.param));
-    });
+    ParamName);
+
+// Against a direct transcription of their program (full-size Gram matrix with the zero tap,
+// equalities kept, Frobenius norm as a second-order cone) solved by cvxopt:
+// tests/reference/sls_fir_cvxopt.py made tests/reference/sls_fir_cvxopt.json from
+// tests/reference/sls_fir_cvxopt_in.json. Active, inactive and infeasible instances, Dean's
+// system and a perturbed one with diagonal Q, R and eps_A != eps_B.
+TEST(SlsFir, MatchesCvxoptOnTheirFormulation) {
+  const std::string dir = std::string(ALICEBENCH_SOURCE_DIR) + "/tests/reference/";
+  std::ifstream in_file(dir + "sls_fir_cvxopt_in.json"), out_file(dir + "sls_fir_cvxopt.json");
+  ASSERT_TRUE(in_file && out_file);
+  const nlohmann::json in = nlohmann::json::parse(in_file), out = nlohmann::json::parse(out_file);
+  auto matrix = [](const nlohmann::json& rows) {
+    Mat M(rows.size(), rows[0].size());
+    for (size_t i = 0; i < rows.size(); ++i)
+      for (size_t j = 0; j < rows[i].size(); ++j) M(i, j) = rows[i][j].get<double>();
+    return M;
+  };
+  ASSERT_EQ(in["instances"].size(), out["results"].size());
+  for (size_t c = 0; c < in["instances"].size(); ++c) {
+    const nlohmann::json& inst = in["instances"][c];
+    const nlohmann::json& ref = out["results"][c];
+    const RobustSynthesisProblem p{matrix(inst["A"]),           matrix(inst["B"]),
+                                   matrix(inst["Q"]),           matrix(inst["R"]),
+                                   inst["eps_A"].get<double>(), inst["eps_B"].get<double>()};
+    SlsFirOptions o;
+    o.fir_length = inst["F"].get<int>();
+    o.gamma = inst["gamma"].get<double>();
+    o.alpha = inst["alpha"].get<double>();
+    for (SlsFirFormulation f : {SlsFirFormulation::kLmi, SlsFirFormulation::kEquality}) {
+      o.formulation = f;
+      absl::StatusOr<SlsFirDesign> d = SynthesizeSlsFir(p, o);
+      ASSERT_TRUE(d.ok()) << d.status();
+      const std::string id = inst["id"].get<std::string>() + " " + d->outcome.path;
+      if (ref["status"] == "primal infeasible") {
+        EXPECT_EQ(d->outcome.status, SdpStatus::kInfeasible) << id;
+        continue;
+      }
+      ASSERT_EQ(ref["status"], "optimal") << id;
+      ASSERT_TRUE(d->outcome.usable) << id << " " << d->outcome.library_status;
+      // Both sides stop at relative gaps of ~1e-8 (cvxopt) and 1e-7 (ours): 1e-6 relative.
+      const double h2 = ref["h2"].get<double>();
+      EXPECT_NEAR(d->h2_squared, h2, 1e-6 * h2) << id;
+    }
+  }
+}
 
 // The realised controller (n (F - 1) states) reproduces Phi on the closed-loop impulse response
 // of (A_hat, B_hat), and the response ends after F steps (FIR), at an active instance.
@@ -150,10 +203,16 @@ TEST(SlsFir, ScreenReturnsTheSdpOptimumWithoutSolving) {
   ASSERT_TRUE(screened->outcome.usable && solved->outcome.usable);
   EXPECT_LT(screened->hinf_bound, 0.98);
   EXPECT_NEAR(screened->h2_squared, solved->h2_squared, 1e-6 * solved->h2_squared);
+  // The screened response is the least-squares optimum, so (Pythagoras) the SDP's response lies
+  // at weighted squared distance exactly h2(solved) - h2(screened) from it.
+  const double gap = solved->h2_squared - screened->h2_squared;
+  EXPECT_GT(gap, -1e-9 * solved->h2_squared);
+  double distance_sq = 0.0;
   for (int k = 0; k < 12; ++k) {
-    EXPECT_LT((screened->Phi_x[k] - solved->Phi_x[k]).cwiseAbs().maxCoeff(), 1e-5);
-    EXPECT_LT((screened->Phi_u[k] - solved->Phi_u[k]).cwiseAbs().maxCoeff(), 1e-5);
+    distance_sq += (std::sqrt(p.Q(0, 0)) * (screened->Phi_x[k] - solved->Phi_x[k])).squaredNorm() +
+                   (screened->Phi_u[k] - solved->Phi_u[k]).squaredNorm();  // Q = 10 I, R = I
   }
+  EXPECT_NEAR(distance_sq, gap, 1e-9 * solved->h2_squared);
   // At the active instance the screen is inconclusive and the SDP runs.
   absl::StatusOr<SlsFirDesign> active = SynthesizeSlsFir(DeanProblem(kActiveEps, 10.0), {});
   ASSERT_TRUE(active.ok());
@@ -293,7 +352,7 @@ void CheckFallback(const ConfigT& config) {
   const DesignRecord& r = c.designs()[1];
   EXPECT_EQ(r.step, 9);
   EXPECT_EQ(r.epoch, 1);
-  EXPECT_GT(r.eps_A, 1.0);
+  EXPECT_GT(r.eps_A, 0.5);  // beyond ~0.49 no FIR design exists on this system
   EXPECT_EQ(r.outcome.status, SdpStatus::kInfeasible) << r.outcome.library_status;
   EXPECT_FALSE(c.failed());
   EXPECT_EQ(c.K(), K_before);  // the current controller is kept
@@ -383,6 +442,56 @@ TEST(SlsControllers, ConfigErrorsNameTheField) {
   absl::StatusOr<SlsClConfig> dc = MakeSlsClConfig(v1::SlsClParams{}, "g");
   ASSERT_TRUE(dc.ok());
   EXPECT_EQ(dc->synthesis.tau, 0.999);
+}
+
+// dean2018 at reduced size with sls_fir (screen on and off, so that SDPs run inside trials),
+// sls_fir with bootstrap error bounds, and sls_cl, through the engine's registry: every trial
+// bit-identical for 1 and 2 threads, contracts declared, no trial failed.
+TEST(SlsSuite, DeterministicAcrossThreadsWithContracts) {
+  absl::StatusOr<v1::ExperimentSpec> spec =
+      ParseSpecFile(std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml");
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  v1::ExperimentSpec s = *spec;
+  s.clear_algorithms();
+  s.set_trials(2);
+  s.set_horizon(40);  // epochs end at 10 and 30: two redesigns after the prime's
+  s.clear_checkpoints();
+  v1::AlgorithmSpec a;
+  a.set_label("sls_fir");
+  a.mutable_sls_fir();
+  *s.add_algorithms() = a;
+  a.set_label("sls_fir_sdp");
+  a.mutable_sls_fir()->set_screen_inactive_hinf(false);
+  *s.add_algorithms() = a;
+  a.set_label("sls_fir_bootstrap");
+  a.mutable_sls_fir()->mutable_error_bound()->set_mode(v1::ErrorBoundParams::BOOTSTRAP);
+  a.mutable_sls_fir()->mutable_error_bound()->set_bootstrap_samples(20);
+  *s.add_algorithms() = a;
+  a.Clear();
+  a.set_label("sls_cl");
+  a.mutable_sls_cl();
+  *s.add_algorithms() = a;
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(s);
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_TRUE((*e)->algorithms()[0].contract.knows_true_error());
+  EXPECT_FALSE((*e)->algorithms()[2].contract.knows_true_error());
+  EXPECT_FALSE((*e)->algorithms()[0].contract.knows_a());
+  EXPECT_TRUE((*e)->algorithms()[3].contract.knows_true_error());
+  RunOptions one, two;
+  one.threads = 1;
+  two.threads = 2;
+  two.block_size = 1;
+  const std::vector<TrialResult> r1 = RunExperiment(**e, one), r2 = RunExperiment(**e, two);
+  ASSERT_EQ(r1.size(), r2.size());
+  std::set<uint64_t> distinct;
+  for (size_t i = 0; i < r1.size(); ++i) {
+    EXPECT_EQ(r1[i].digest, r2[i].digest) << i;
+    EXPECT_EQ(r1[i].outcome, Outcome::kOk) << i;
+    EXPECT_EQ(r1[i].counters.back().solver_calls, 3) << i;  // prime + 2 epoch ends
+    distinct.insert(r1[i].digest);
+  }
+  // The screened and the SDP design are the same optimum, but not bit for bit.
+  EXPECT_EQ(distinct.size(), r1.size());
 }
 
 }  // namespace

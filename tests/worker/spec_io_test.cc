@@ -428,7 +428,8 @@ TEST(PresetTest, Experiment1) {
   EXPECT_EQ(s.system().schedule().kind(), v1::Schedule::KIND_UNSPECIFIED);
   EXPECT_THAT(s.disturbance().sigma(), ElementsAre(1.0, 1.0, 1.0));
   EXPECT_THAT(s.x0().value(), ElementsAre(0.0, 0.0, 0.0));
-  EXPECT_THAT(Labels(s), ElementsAre("alice", "optimal"));
+  // The paper's two, then the Dean et al. set added for issue 3 (SPEC section 5).
+  EXPECT_THAT(Labels(s), ElementsAre("alice", "optimal", "nominal", "ofu", "ts"));
   EXPECT_TRUE(s.algorithms(1).has_optimal());
 }
 
