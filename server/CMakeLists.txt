@@ -12,6 +12,7 @@ add_library(alicebench_service STATIC
   job_manager.cc
   results.cc
   server.cc
+  spec_guard.cc
   task_queue.cc
 )
 target_include_directories(alicebench_service PUBLIC ${PROJECT_SOURCE_DIR})
@@ -21,7 +22,8 @@ target_link_libraries(alicebench_service
 # The service half (job manager, gRPC, config): gRPC, reflection, TOML.
 target_link_libraries(alicebench_service
   PUBLIC alicebench_proto_grpc gRPC::grpc++ absl::time TBB::tbb
-  PRIVATE gRPC::grpc++_reflection tomlplusplus::tomlplusplus absl::str_format)
+  PRIVATE gRPC::grpc++_reflection tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json
+          absl::str_format)
 # The code version stored with every job: the project version and, when built from a git
 # checkout, the commit (read at configure time; re-run cmake to refresh it).
 execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD

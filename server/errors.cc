@@ -78,6 +78,9 @@ absl::Status WithField(absl::Status s, absl::string_view field) {
 std::string FieldFromMessage(absl::string_view message) {
   const size_t colon = message.find(": ");
   if (colon == absl::string_view::npos || colon == 0) return "";
+  // Request and spec paths start with a lower-case field name ("system.A", "quantiles[2]");
+  // "JSON: ..." or "Line 3: ..." are not paths.
+  if (!std::islower(static_cast<unsigned char>(message[0]))) return "";
   for (size_t i = 0; i < colon; ++i) {
     if (!IsPathChar(message[i])) return "";
   }

@@ -15,6 +15,7 @@
 #include "google/protobuf/util/time_util.h"
 #include "server/errors.h"
 #include "server/job_filter.h"
+#include "server/spec_guard.h"
 #include "worker/runner.h"
 #include "worker/spec_io.h"
 
@@ -300,16 +301,11 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req) {
   if (req.has_spec_text()) {
     prefix = "spec_text.";
     const std::string& text = req.spec_text().text();
-    if (absl::StrContains(text, "csv_path")) {
-      return WithField(
-          WithReason(absl::InvalidArgumentError(
-                         "spec_text.disturbance.csv_path: the server does not read files; "
-                         "parse the spec on the client and send `spec`"),
-                     kReasonInvalidSpec),
-          "spec_text.disturbance.csv_path");
-    }
     const SpecFormat format =
         req.spec_text().format() == v1::SpecText::JSON ? SpecFormat::kJson : SpecFormat::kToml;
+    if (absl::Status s = RefuseFileReferences(text, format); !s.ok()) {
+      return InRequestField(s, prefix, kReasonInvalidSpec);
+    }
     // A base directory that does not exist: nothing in a request resolves against the
     // server's working directory.
     absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpec(text, format, "/nonexistent");

@@ -93,7 +93,10 @@ inline int HealthStatus(const std::string& address, std::string* error = nullptr
   grpc::GenericStub stub(channel);
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
-  grpc::ByteBuffer request, response;
+  // HealthCheckRequest{service: ""} serialises to zero bytes; a default ByteBuffer is not a
+  // message at all, so build one from an empty slice.
+  grpc::Slice empty;
+  grpc::ByteBuffer request(&empty, 1), response;
   std::promise<grpc::Status> done;
   stub.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request, &response,
                  [&](grpc::Status s) { done.set_value(s); });

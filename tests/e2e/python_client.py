@@ -198,7 +198,7 @@ def main():
         assert e.code() == grpc.StatusCode.NOT_FOUND, e.code()
         assert error_details(e, rpc_status_pb2)[0] == "JOB_NOT_FOUND"
     bad = service_pb2.CreateJobRequest()
-    bad.spec_text.text = "horizon = 10\n[system]\nA = [[1.0, 2.0]]\n"
+    bad.spec_text.text = b"horizon = 10\n[system]\nA = [[1.0, 2.0]]\n"
     try:
         jobs.CreateJob(bad, timeout=DEADLINE)
         raise AssertionError("a bad spec was accepted")

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <mutex>
 #include <set>
 #include <string>
 #include <thread>
@@ -511,9 +512,20 @@ TEST_F(ServiceTest, ErrorPathsCarryCodeReasonAndField) {
         absl::StrCat(SmallSpecToml(4, 30), "\n[disturbance]\nkind = \"EXPLICIT\"\n"));
     ExpectError(client_->CreateJob(req).status(), absl::StatusCode::kInvalidArgument, "",
                 "spec_text", "duplicate TOML table");
-    req.mutable_spec_text()->set_text("horizon = 10\n[disturbance]\ncsv_path = \"/etc/passwd\"\n");
+    // The server never opens a file a request names, however the key is spelt (/dev/zero
+    // would never end).
+    for (const char* text :
+         {"horizon = 10\n[disturbance]\nkind = \"EXPLICIT\"\ncsv_path = \"/dev/zero\"\n",
+          "horizon = 10\n[disturbance]\n\"csv\\u005Fpath\" = \"/dev/zero\"\n"}) {
+      req.mutable_spec_text()->set_text(text);
+      ExpectError(client_->CreateJob(req).status(), absl::StatusCode::kInvalidArgument,
+                  "INVALID_SPEC", "spec_text.disturbance.csv_path", text);
+    }
+    req.mutable_spec_text()->set_format(v1::SpecText::JSON);
+    req.mutable_spec_text()->set_text(
+        R"({"horizon": 10, "disturbance": {"kind": "EXPLICIT", "csv\u005fpath": "/dev/zero"}})");
     ExpectError(client_->CreateJob(req).status(), absl::StatusCode::kInvalidArgument,
-                "INVALID_SPEC", "spec_text.disturbance.csv_path", "csv_path on the server");
+                "INVALID_SPEC", "spec_text.disturbance.csv_path", "escaped JSON key");
   }
   {
     v1::CreateJobRequest req;
@@ -694,12 +706,18 @@ TEST_F(ServiceTest, TwentyConcurrentClientsWhileAJobRuns) {
   ServerConfig c;
   c.threads = 1;
   Start(c);
-  const v1::Job job = Create(SmallSpec(600, 300));
+  // Three checkpoints: the test is about the server staying responsive while trials run, not
+  // about decoding long series (bench/service_bench measures GetCurves on a large job).
+  v1::ExperimentSpec spec = SmallSpec(4000, 300);
+  for (int64_t k : {100, 200, 300}) spec.mutable_checkpoints()->add_steps(k);
+  const v1::Job job = Create(spec);
   constexpr int kClients = 20;
   constexpr int kCallsPerClient = 30;  // bounded: the test never waits on the job itself
   std::atomic<int> errors{0};
   std::atomic<int> calls{0};
   std::vector<double> worst(kClients, 0.0);
+  std::mutex kind_mu;
+  double worst_kind[4] = {0, 0, 0, 0};
   std::vector<std::thread> threads;
   for (int i = 0; i < kClients; ++i) {
     threads.emplace_back([&, i] {
@@ -732,6 +750,10 @@ TEST_F(ServiceTest, TwentyConcurrentClientsWhileAJobRuns) {
         const double dt =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         worst[i] = std::max(worst[i], dt);
+        {
+          std::lock_guard<std::mutex> lock(kind_mu);
+          worst_kind[(i + k) % 4] = std::max(worst_kind[(i + k) % 4], dt);
+        }
         ++calls;
         if (!s.ok()) {
           ++errors;
@@ -742,13 +764,21 @@ TEST_F(ServiceTest, TwentyConcurrentClientsWhileAJobRuns) {
     });
   }
   for (auto& t : threads) t.join();
+  // The job ran the whole time (else the test measured an idle server).
+  absl::StatusOr<v1::Job> during = client_->GetJob(job.name());
+  ASSERT_TRUE(during.ok());
+  EXPECT_EQ(during->state(), v1::Job::RUNNING);
+  EXPECT_GT(during->progress().trials_done(), 0);
   EXPECT_EQ(errors.load(), 0);
   EXPECT_EQ(calls.load(), kClients * kCallsPerClient);
   const double max_latency = *std::max_element(worst.begin(), worst.end());
-  // Generous for a 2-core machine shared with builds; a starved gRPC thread pool would take
-  // tens of seconds (the whole job) instead.
-  EXPECT_LT(max_latency, 5.0);
-  std::printf("20 clients x %d calls: worst latency %.3f s\n", kCallsPerClient, max_latency);
+  // Generous for a 2-core machine shared with compilers (typically 0.05-0.2 s here); a gRPC
+  // thread pool starved by the trial threads would take as long as the job (tens of seconds).
+  EXPECT_LT(max_latency, 2.0);
+  std::printf("20 clients x %d calls: worst latency %.3f s (GetJob %.3f, ListTrials %.3f, "
+              "GetCurves %.3f, ListJobs %.3f)\n",
+              kCallsPerClient, max_latency, worst_kind[0], worst_kind[1], worst_kind[2],
+              worst_kind[3]);
   ASSERT_TRUE(client_->CancelJob(job.name()).ok());
 }
 

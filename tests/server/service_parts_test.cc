@@ -132,6 +132,8 @@ TEST(ErrorsTest, FieldFromMessage) {
   EXPECT_EQ(FieldFromMessage("job job-1: not found"), "");
   EXPECT_EQ(FieldFromMessage(": x"), "");
   EXPECT_EQ(FieldFromMessage("nothing"), "");
+  EXPECT_EQ(FieldFromMessage("JSON: number overflow"), "");
+  EXPECT_EQ(FieldFromMessage("system.A: expected 3x3"), "system.A");
 }
 
 TEST(ConfigTest, ParsesEveryKeyAndRejectsUnknownOnes) {
