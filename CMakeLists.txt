@@ -7,7 +7,7 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 # ccache, when installed, shares compiled objects between build trees (developers' machines).
 find_program(ALICEBENCH_CCACHE ccache)
-if(ALICEBENCH_CCACHE)
+if(ALICEBENCH_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${ALICEBENCH_CCACHE})
   set(CMAKE_C_COMPILER_LAUNCHER ${ALICEBENCH_CCACHE})
 endif()
