@@ -20,6 +20,9 @@
 #include "worker/runner.h"
 #include "worker/spec_io.h"
 
+#include <fstream>
+#include <google/protobuf/util/json_util.h>
+
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -59,6 +62,20 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "%s\n", std::string(spec.status().message()).c_str());
     return 1;
   }
+  // The target is for the paper's pair, alice and optimal (the preset also carries the Dean set).
+  {
+    alicebench::v1::ExperimentSpec pair = *spec;
+    pair.clear_algorithms();
+    for (const auto& a : spec->algorithms())
+      if (a.has_alice() || a.has_optimal()) *pair.add_algorithms() = a;
+    *spec = pair;
+  }
+  const std::string pair_path = "/tmp/engine_bench_alice_exp1_pair.json";
+  {
+    std::string json;
+    if (!google::protobuf::util::MessageToJsonString(*spec, &json).ok()) return 1;
+    std::ofstream(pair_path) << json;
+  }
   auto exp = alicebench::Experiment::Create(*spec);
   // The reference: the same experiment with `optimal` alone.
   alicebench::v1::ExperimentSpec ref_spec = *spec;
@@ -68,7 +85,7 @@ int main(int argc, char** argv) {
   auto ref = alicebench::Experiment::Create(ref_spec);
   if (!exp.ok() || !ref.ok()) return 1;
 
-  const std::string cli = std::string(ALICEBENCH_CLI) + " run " + preset +
+  const std::string cli = std::string(ALICEBENCH_CLI) + " run " + pair_path +
                           " -q --threads 2 > /dev/null";
   std::vector<double> t1, t2, tr, tp;
   TimeRun(**exp, 2);  // warm-up: page in, TBB pool start
