@@ -1,6 +1,7 @@
 #include "server/job_manager.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <chrono>
 #include <cinttypes>
@@ -36,6 +37,8 @@ constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
 constexpr size_t kMaxRequestIdLength = 64;
 constexpr int kMaxLabels = 32;
 constexpr size_t kMaxLabelKeyLength = 63;
+
+std::atomic<JobManager::RunningWriteHook> g_running_write_hook{nullptr};
 
 int64_t NowMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -555,6 +558,10 @@ absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequ
   return resp;
 }
 
+void JobManager::SetRunningWriteHookForTesting(RunningWriteHook hook) {
+  g_running_write_hook.store(hook);
+}
+
 absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
   absl::StatusOr<std::string> id = JobIdFromName(name, "name");
   if (!id.ok()) return id.status();
@@ -625,7 +632,18 @@ void JobManager::RunTask(const Task& task) {
     }
   }
   if (mark_running) {
-    if (absl::Status s = store_->SetJobState(task.job_id, kJobRunning); !s.ok()) {
+    if (RunningWriteHook hook = g_running_write_hook.load()) hook(task.job_id);
+    // Under create_mu_, which CancelJob holds while it stores CANCELLED: a RUNNING stored after
+    // that would leave a cancelled job RUNNING in the store (WaitJob would never see it end, and
+    // a restart would resume it).
+    std::lock_guard<std::mutex> create_lock(create_mu_);
+    bool cancelled;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      cancelled = a->cancel_requested;
+    }
+    absl::Status s = cancelled ? absl::OkStatus() : store_->SetJobState(task.job_id, kJobRunning);
+    if (!s.ok()) {
       std::lock_guard<std::mutex> lock(mu_);
       if (a->failure.ok()) a->failure = s;
       a->stop.store(true);
@@ -802,10 +820,16 @@ absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Durat
   const auto deadline =
       std::chrono::steady_clock::now() + absl::ToChronoMilliseconds(timeout);
   for (;;) {
+    // The version is taken before the state is read: a change between the two then wakes the
+    // wait below at once (taken after, it was lost and the wait ran to the deadline).
+    uint64_t seen;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      seen = version_;
+    }
     absl::StatusOr<v1::Job> job = GetJob(name, v1::BASIC);
     if (!job.ok() || IsTerminal(job->state())) return job;
     std::unique_lock<std::mutex> lock(mu_);
-    const uint64_t seen = version_;
     while (version_ == seen && !shutting_down_) {
       const auto now = std::chrono::steady_clock::now();
       if (now >= deadline || (abandoned && abandoned())) break;
@@ -831,6 +855,13 @@ absl::Status JobManager::WatchJob(const std::string& name,
   const auto interval = std::chrono::milliseconds(config_.watch_interval_ms);
   std::string last;
   for (;;) {
+    // Taken before the state is read, as in WaitJob: a change in between is not lost (a job
+    // that ended there would otherwise leave the stream waiting for a change that never comes).
+    uint64_t seen;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      seen = version_;
+    }
     absl::StatusOr<v1::Job> job = GetJob(name, v1::BASIC);
     if (!job.ok()) return job.status();
     v1::JobProgress p = job->progress();
@@ -850,7 +881,6 @@ absl::Status JobManager::WatchJob(const std::string& name,
     if (terminal) return absl::OkStatus();
     const auto next = std::chrono::steady_clock::now() + interval;
     std::unique_lock<std::mutex> lock(mu_);
-    const uint64_t seen = version_;
     // Wait for a change, but send no more often than `interval`.
     for (;;) {
       if (shutting_down_) {

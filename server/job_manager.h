@@ -78,6 +78,12 @@ class JobManager {
   void BeginShutdown();
   void Shutdown();
 
+  // Testing only (fault injection): called with the job id by the task that is about to store
+  // a job's RUNNING state, at the point where a concurrent CancelJob used to be lost. Null (the
+  // default) disables it.
+  using RunningWriteHook = void (*)(const std::string& job_id);
+  static void SetRunningWriteHookForTesting(RunningWriteHook hook);
+
   // For tests and benchmarks: jobs currently tracked in memory, tasks pending.
   int64_t ActiveJobs();
   int64_t PendingTasks() { return queue_->Pending(); }

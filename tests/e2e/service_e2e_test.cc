@@ -18,6 +18,7 @@
 #include "absl/strings/str_format.h"
 #include "client/service_client.h"
 #include "gtest/gtest.h"
+#include "server/job_manager.h"
 #include "server/server.h"
 #include "tests/e2e/e2e_util.h"
 #include "worker/experiment.h"
@@ -650,6 +651,47 @@ TEST_F(ServiceTest, QueuedJobsLimit) {
   EXPECT_TRUE(client_->CreateJob(req).ok()) << "room again once they ended";
 }
 
+// A cancel that arrives while the job's first task is storing RUNNING: the task used to store
+// RUNNING after CancelJob had stored CANCELLED, so the job stayed RUNNING in the store for ever
+// (WaitJob never saw it end, a restart resumed it; QueuedJobsLimit hung on it now and then).
+// The fault-injection hook holds the task at that point while the cancel goes through.
+std::atomic<int> g_hook_calls{0};
+std::atomic<bool> g_hook_armed{false};
+void HoldRunningWrite(const std::string&) {
+  g_hook_calls.fetch_add(1);
+  if (!g_hook_armed.load()) return;
+  // Long enough for the test's CancelJob to store CANCELLED on a loaded machine; the cancel
+  // waits for the task (the fix) or not (the bug), the test passes or fails on the state.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+}
+
+TEST_F(ServiceTest, CancelWhileTheFirstTaskStoresRunningStaysCancelled) {
+  ServerConfig c;
+  c.threads = 1;
+  Start(c);
+  g_hook_calls = 0;
+  JobManager::SetRunningWriteHookForTesting(&HoldRunningWrite);
+  g_hook_armed = true;
+  const v1::Job j = Create(SmallSpec(400, 300, 201));
+  ASSERT_FALSE(j.name().empty());
+  for (int i = 0; i < 2000 && g_hook_calls.load() == 0; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  ASSERT_EQ(g_hook_calls.load(), 1) << "the task never reached the RUNNING write";
+  ASSERT_TRUE(client_->CancelJob(j.name()).ok());
+  absl::StatusOr<v1::Job> end = client_->WaitJob(j.name(), absl::Seconds(10));
+  g_hook_armed = false;
+  ASSERT_TRUE(end.ok()) << end.status();
+  EXPECT_EQ(end->state(), v1::Job::CANCELLED);
+  // What the store holds survives a restart: the job does not resume.
+  Stop();
+  JobManager::SetRunningWriteHookForTesting(nullptr);
+  Start(c);
+  absl::StatusOr<v1::Job> after = client_->GetJob(j.name());
+  ASSERT_TRUE(after.ok()) << after.status();
+  EXPECT_EQ(after->state(), v1::Job::CANCELLED);
+  EXPECT_LT(after->progress().trials_done(), after->progress().trials_total());
+}
+
 // Graceful shutdown with a job running, then a restart that resumes it to exactly the trials
 // an uninterrupted run has.
 TEST_F(ServiceTest, ShutdownWhileRunningThenResumeGivesTheUninterruptedTrials) {
@@ -658,7 +700,7 @@ TEST_F(ServiceTest, ShutdownWhileRunningThenResumeGivesTheUninterruptedTrials) {
   c.block_size = 2;
   Start(c);
   EXPECT_EQ(HealthStatus(server_->address()), 1);
-  const v1::ExperimentSpec spec = SmallSpec(400, 300);
+  const v1::ExperimentSpec spec = SmallSpec(1500, 300);
   const v1::Job job = Create(spec);
   for (int i = 0; i < 600; ++i) {
     absl::StatusOr<v1::Job> j = client_->GetJob(job.name());
@@ -687,7 +729,7 @@ TEST_F(ServiceTest, ShutdownWhileRunningThenResumeGivesTheUninterruptedTrials) {
   const v1::Job done = WaitDone(job.name());
   ASSERT_EQ(done.state(), v1::Job::SUCCEEDED);
   const std::vector<v1::TrialSummary> trials = AllTrials(job.name(), 1000);
-  ASSERT_EQ(trials.size(), 800u);
+  ASSERT_EQ(trials.size(), 3000u);
   absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
   ASSERT_TRUE(exp.ok());
   RunOptions opts;
@@ -695,7 +737,7 @@ TEST_F(ServiceTest, ShutdownWhileRunningThenResumeGivesTheUninterruptedTrials) {
   const std::vector<TrialResult> ref = RunExperiment(**exp, opts);
   std::map<std::pair<std::string, int64_t>, std::string> stored;
   for (const auto& t : trials) stored[{t.algorithm(), t.trial()}] = t.digest();
-  ASSERT_EQ(stored.size(), 800u);
+  ASSERT_EQ(stored.size(), 3000u);
   for (const TrialResult& r : ref) {
     const auto key = std::make_pair((*exp)->algorithms()[r.algorithm].label, r.trial);
     EXPECT_EQ(stored[key], absl::StrFormat("%016x", r.digest));
