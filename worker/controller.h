@@ -5,6 +5,8 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "worker/experiment.h"
@@ -32,6 +34,14 @@ class Controller {
   virtual void Observe(int64_t t, const Vec& x_next) = 0;
   // True once the algorithm cannot go on (the trial ends ALGORITHM_FAILED).
   virtual bool failed() const { return false; }
+  // One row per design (solver call) of the current trial, for algorithms that solve a program
+  // per epoch: the solver's status of every solve (alicebench run --dump-trial writes it as CSV).
+  // Empty columns: the algorithm keeps no such log.
+  struct DesignLog {
+    std::vector<std::string> columns;
+    std::vector<std::vector<std::string>> rows;
+  };
+  virtual DesignLog design_log() const { return {}; }
 
   const Counters& counters() const { return counters_; }
 

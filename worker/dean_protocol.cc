@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
 #include <utility>
 
@@ -198,6 +199,18 @@ absl::StatusOr<ErrorOracle> MakeErrorOracle(const Experiment& e, int algorithm,
                "A_t varies); use BOOTSTRAP"));
   }
   return ErrorOracle(d.A(0), e.B());
+}
+
+absl::StatusOr<ErrorBoundSource> MakeErrorBoundSource(const Experiment& e, int algorithm,
+                                                      const v1::ErrorBoundParams& p,
+                                                      const std::string& field) {
+  std::optional<ErrorOracle> oracle;
+  if (IsOracle(p)) {
+    absl::StatusOr<ErrorOracle> o = MakeErrorOracle(e, algorithm, field);
+    if (!o.ok()) return o.status();
+    oracle = *std::move(o);
+  }
+  return ErrorBoundSource::Create(p, absl::StrCat(field, ".error_bound"), std::move(oracle));
 }
 
 v1::InformationContract DeanContract(bool oracle_error) {

@@ -96,6 +96,11 @@ absl::Status RequirePrime(const Experiment& e, const std::string& field);
 // when its A_t varies (the true error of one estimate is then not defined).
 absl::StatusOr<ErrorOracle> MakeErrorOracle(const Experiment& e, int algorithm,
                                             const std::string& field);
+// The error-bound source of a Dean baseline from its `error_bound` parameters (`field` is the
+// algorithm's parameter message, e.g. "algorithms[2].ofu"): the oracle above for ORACLE.
+absl::StatusOr<ErrorBoundSource> MakeErrorBoundSource(const Experiment& e, int algorithm,
+                                                      const v1::ErrorBoundParams& p,
+                                                      const std::string& field);
 // The information contract of a Dean baseline: it estimates A and B (knows neither), knows the
 // cost, and gets the prime's data, which a stabilising K_init designed on the true system made
 // (knows_K_init). With ORACLE error bounds it knows the true error.

@@ -334,14 +334,8 @@ absl::StatusOr<std::unique_ptr<Controller>> MakeOfuController(const Experiment& 
   const v1::OfuParams& p = e.algorithms()[algorithm].spec.ofu();
   absl::StatusOr<OfuConfig> c = MakeOfuConfig(p, field);
   if (!c.ok()) return c.status();
-  std::optional<ErrorOracle> oracle;
-  if (IsOracle(p.error_bound())) {
-    absl::StatusOr<ErrorOracle> o = MakeErrorOracle(e, algorithm, field);
-    if (!o.ok()) return o.status();
-    oracle = *std::move(o);
-  }
   absl::StatusOr<ErrorBoundSource> bounds =
-      ErrorBoundSource::Create(p.error_bound(), absl::StrCat(field, ".error_bound"), std::move(oracle));
+      MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
   if (!bounds.ok()) return bounds.status();
   if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
   return std::unique_ptr<Controller>(

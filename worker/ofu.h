@@ -29,7 +29,9 @@ namespace alicebench {
 //   tr D_U = 2 tr(A_c' P U [I; K] L),  L = A_c L A_c' + I,
 // so the whole gradient is 2 P A_c L [I, K'] from one Lyapunov solve.
 absl::StatusOr<Mat> TracePGradient(const Mat& A, const Mat& B, const DareSolution& s);
-// The same by one Lyapunov solve per entry, literally as theirs (the reference in tests).
+// The same by one Lyapunov solve per entry, as theirs (the cross-check in tests).
+// TracePGradient solves its Lyapunov equation as the n^2 x n^2 Kronecker system for n <= 8
+// (ofu.cc); this route uses riccati.h's SolveDlyap, so the two also cross-check the solvers.
 absl::StatusOr<Mat> TracePGradientPerEntry(const Mat& A, const Mat& B, const DareSolution& s);
 
 // Euclidean (Frobenius) projection onto C = { theta : tr((theta - c) V (theta - c)') <= eps }.
@@ -37,7 +39,8 @@ absl::StatusOr<Mat> TracePGradientPerEntry(const Mat& A, const Mat& B, const Dar
 //   g(lambda) = sum_k w_k t_k / (1 + lambda w_k)^2 = eps,   V = Q diag(w) Q',  t = col norms^2 of
 //   (M - c) Q,
 // found by a safeguarded Newton iteration on 1/sqrt(g) - 1/sqrt(eps) inside a doubling bracket
-// (their utils.project_weighted_ball uses brentq on g).
+// (their utils.project_weighted_ball uses brentq on g), then pulled in radially by the last-bit
+// rounding so that tr((theta - c) V (theta - c)') <= eps holds as Distance2 computes it.
 class WeightedBallProjector {
  public:
   // REQUIRES: V symmetric PD (n+m) x (n+m), c n x (n+m), eps >= 0.

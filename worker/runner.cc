@@ -162,9 +162,11 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
 }  // namespace
 
 TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
-                     std::vector<StepRecord>* record) {
+                     std::vector<StepRecord>* record, Controller::DesignLog* designs) {
   std::unique_ptr<Controller> ctrl = *MakeController(e, algorithm);  // checked by Create
-  return Simulate(e, algorithm, trial, *ctrl, record);
+  TrialResult r = Simulate(e, algorithm, trial, *ctrl, record);
+  if (designs != nullptr) *designs = ctrl->design_log();
+  return r;
 }
 
 std::vector<TrialResult> RunBlock(const Experiment& e, int algorithm, int64_t first,

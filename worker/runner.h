@@ -8,6 +8,7 @@
 #include <functional>
 #include <vector>
 
+#include "worker/controller.h"
 #include "worker/experiment.h"
 #include "worker/trial.h"
 
@@ -16,8 +17,11 @@ namespace alicebench {
 // One trial of one algorithm (with its comparator run on the same x_0 and w). When `record` is
 // given, every step is appended to it (alicebench run --dump-trial).
 // REQUIRES: 0 <= algorithm < e.algorithms().size(), 0 <= trial < e.trials().
+// When `designs` is given, it receives the controller's design log of the trial
+// (Controller::design_log: empty for algorithms without one).
 TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
-                     std::vector<StepRecord>* record = nullptr);
+                     std::vector<StepRecord>* record = nullptr,
+                     Controller::DesignLog* designs = nullptr);
 
 // Trials [first, first + count) of one algorithm, in order, with one controller reused. Stops
 // between trials when *cancel becomes true (the trials done so far are returned).

@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "worker/riccati.h"
 
 namespace alicebench {
@@ -718,18 +719,6 @@ absl::Status OpenUnit(double v, const std::string& name) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<ErrorBoundSource> MakeBounds(const Experiment& e, int algorithm,
-                                            const v1::ErrorBoundParams& p,
-                                            const std::string& field) {
-  std::optional<ErrorOracle> oracle;
-  if (IsOracle(p)) {
-    absl::StatusOr<ErrorOracle> o = MakeErrorOracle(e, algorithm, field);
-    if (!o.ok()) return o.status();
-    oracle = *std::move(o);
-  }
-  return ErrorBoundSource::Create(p, absl::StrCat(field, ".error_bound"), std::move(oracle));
-}
-
 // The record of one attempt, and the counters it moves.
 void Record(const absl::StatusOr<DesignOutcome>& outcome, int64_t step, int64_t epoch,
             const ErrorBounds& eb, Counters* counters, std::vector<DesignRecord>* log) {
@@ -755,6 +744,24 @@ absl::Status NotUsable(const char* name, const DesignOutcome& o) {
 }
 
 }  // namespace
+
+Controller::DesignLog DesignLogOf(const std::vector<DesignRecord>& records) {
+  Controller::DesignLog log;
+  log.columns = {"step",        "epoch", "eps_A",      "eps_B",   "status",        "library_status",
+                 "path",        "usable", "iterations", "seconds", "num_variables", "error"};
+  for (const DesignRecord& r : records) {
+    const DesignOutcome& o = r.outcome;
+    log.rows.push_back({absl::StrCat(r.step), absl::StrCat(r.epoch),
+                        absl::StrFormat("%.17g", r.eps_A), absl::StrFormat("%.17g", r.eps_B),
+                        r.call_failed ? "CALL_FAILED" : SdpStatusName(o.status),
+                        r.call_failed ? "" : o.library_status, r.call_failed ? "" : o.path,
+                        (!r.call_failed && o.usable) ? "1" : "0",
+                        absl::StrCat(r.call_failed ? 0 : o.iterations),
+                        absl::StrFormat("%.6g", r.call_failed ? 0.0 : o.seconds),
+                        absl::StrCat(r.call_failed ? 0 : o.num_variables), r.error});
+  }
+  return log;
+}
 
 absl::StatusOr<SlsFirConfig> MakeSlsFirConfig(const v1::SlsFirParams& p, const std::string& field) {
   SlsFirConfig c;
@@ -814,7 +821,7 @@ absl::StatusOr<std::unique_ptr<Controller>> MakeSlsFirController(const Experimen
   if (e.R().rows() != e.m() || e.Q().rows() != e.n()) {
     return absl::InvalidArgumentError(absl::StrCat(field, ": cost Q, R do not match n, m"));
   }
-  absl::StatusOr<ErrorBoundSource> bounds = MakeBounds(e, algorithm, p.error_bound(), field);
+  absl::StatusOr<ErrorBoundSource> bounds = MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
   if (!bounds.ok()) return bounds.status();
   if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
   return std::unique_ptr<Controller>(
@@ -827,7 +834,7 @@ absl::StatusOr<std::unique_ptr<Controller>> MakeSlsClController(const Experiment
   const v1::SlsClParams& p = e.algorithms()[algorithm].spec.sls_cl();
   absl::StatusOr<SlsClConfig> c = MakeSlsClConfig(p, field);
   if (!c.ok()) return c.status();
-  absl::StatusOr<ErrorBoundSource> bounds = MakeBounds(e, algorithm, p.error_bound(), field);
+  absl::StatusOr<ErrorBoundSource> bounds = MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
   if (!bounds.ok()) return bounds.status();
   if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
   return std::unique_ptr<Controller>(
@@ -870,6 +877,10 @@ absl::StatusOr<Mat> SlsFirController::Design(const RandomStream& rs, uint64_t st
 }
 
 void SlsFirController::Feedback(int64_t, const Vec& x_t, Vec* u_t) {
+  if (controller_.D_k.size() == 0) {  // no design yet (failed(): the runner ends the trial)
+    u_t->setZero(m_);
+    return;
+  }
   u_t->noalias() = controller_.C_k * psi_;
   u_t->noalias() += controller_.D_k * x_t;
   psi_next_.noalias() = controller_.A_k * psi_;

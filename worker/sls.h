@@ -182,6 +182,10 @@ struct DesignRecord {
   DesignOutcome outcome;
 };
 
+// The records as a Controller::DesignLog: step, epoch, eps_A, eps_B, status (SdpStatusName, or
+// CALL_FAILED), library_status, path, usable, iterations, seconds, num_variables, error.
+Controller::DesignLog DesignLogOf(const std::vector<DesignRecord>& records);
+
 struct SlsFirConfig {
   NominalConfig schedule;  // reg, sigma_explore, epoch_multiplier, epoch schedule
   SlsFirOptions synthesis;
@@ -206,6 +210,7 @@ class SlsFirController final : public DeanAdaptiveController {
   void Reset(const RandomStream& own) override;
 
   const std::vector<DesignRecord>& designs() const { return designs_; }
+  DesignLog design_log() const override { return DesignLogOf(designs_); }
   // The controller being played (meaningful once failed() is false).
   const DynamicController& controller() const { return controller_; }
 
@@ -231,6 +236,7 @@ class SlsClController final : public DeanAdaptiveController {
   void Reset(const RandomStream& own) override;
 
   const std::vector<DesignRecord>& designs() const { return designs_; }
+  DesignLog design_log() const override { return DesignLogOf(designs_); }
 
  protected:
   absl::StatusOr<Mat> Design(const RandomStream& rs, uint64_t step) override;

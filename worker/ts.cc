@@ -134,14 +134,8 @@ absl::StatusOr<std::unique_ptr<Controller>> MakeTsController(const Experiment& e
   const v1::TsParams& p = e.algorithms()[algorithm].spec.ts();
   absl::StatusOr<TsConfig> c = MakeTsConfig(p, field);
   if (!c.ok()) return c.status();
-  std::optional<ErrorOracle> oracle;
-  if (IsOracle(p.error_bound())) {
-    absl::StatusOr<ErrorOracle> o = MakeErrorOracle(e, algorithm, field);
-    if (!o.ok()) return o.status();
-    oracle = *std::move(o);
-  }
   absl::StatusOr<ErrorBoundSource> bounds =
-      ErrorBoundSource::Create(p.error_bound(), absl::StrCat(field, ".error_bound"), std::move(oracle));
+      MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
   if (!bounds.ok()) return bounds.status();
   if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
   return std::unique_ptr<Controller>(

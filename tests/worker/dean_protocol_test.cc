@@ -76,7 +76,9 @@ TEST(DeanProtocolTest, PrimeFollowsTheDynamicsFromItsOwnStream) {
     const Vec x = d.X.row(s).transpose(), u = d.U.row(s).transpose();
     EXPECT_LT((u - p.K_init(0) * x - g).norm(), 1e-13) << s;                // excitation 1
     EXPECT_LT((d.X_next.row(s).transpose() - A * x - u - h).norm(), 1e-12) << s;  // sigma = 1
-    if (s > 0) EXPECT_EQ(d.X.row(s), d.X_next.row(s - 1));
+    if (s > 0) {
+      EXPECT_EQ(d.X.row(s), d.X_next.row(s - 1));
+    }
   }
   EXPECT_EQ(d.design_step, 100u);
 }
@@ -266,8 +268,9 @@ TEST(DeanProtocolTest, InformationContracts) {
     EXPECT_FALSE(c.knows_noise_scale()) << a.label();
     EXPECT_TRUE(c.knows_cost()) << a.label();
     EXPECT_TRUE(c.knows_k_init()) << a.label();
-    // ofu and ts in the preset size their confidence sets by the true error: oracle-informed.
-    EXPECT_EQ(c.knows_true_error(), a.label() == "ofu" || a.label() == "ts") << a.label();
+    // Every learner but nominal sizes its confidence set (ofu, ts) or its robustness margin
+    // (sls_fir, sls_cl) by the true error in the preset, as their code does: oracle-informed.
+    EXPECT_EQ(c.knows_true_error(), a.label() != "nominal") << a.label();
   }
   v1::AlgorithmSpec honest = s.algorithms(2);
   honest.mutable_ofu()->mutable_error_bound()->set_mode(v1::ErrorBoundParams::BOOTSTRAP);
@@ -317,7 +320,9 @@ TEST(DeanSuiteTest, DeterministicAcrossThreadsAndBlocks) {
   EXPECT_EQ(distinct.size(), r1.size());  // no two trials alike: the streams are live
   // Every learner redesigned at least once in 60 steps.
   for (const TrialResult& r : r1)
-    if (e->algorithms()[r.algorithm].label != "optimal") EXPECT_GE(r.counters.back().epochs, 1);
+    if (e->algorithms()[r.algorithm].label != "optimal") {
+      EXPECT_GE(r.counters.back().epochs, 1);
+    }
 }
 
 }  // namespace

@@ -4,11 +4,13 @@
 // libraries on an instance where the H-infinity bound is active, and the fallbacks.
 #include "worker/sls.h"
 
+#include <algorithm>
 #include <fstream>
 #include <set>
 #include <string>
 #include <vector>
 
+#include "absl/strings/match.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
@@ -387,6 +389,11 @@ TEST(SlsControllers, InfeasiblePrimeDesignFailsTheTrial) {
   ASSERT_EQ(c.designs().size(), 1u);
   EXPECT_EQ(c.designs()[0].outcome.status, SdpStatus::kInfeasible);
   EXPECT_EQ(c.counters().fallbacks, 1);
+  // The runner still calls Act once before it reads failed(): a well-formed action, no crash.
+  Vec u(3);
+  c.Act(0, Vec::Ones(3), &u);
+  EXPECT_EQ(u.size(), 3);
+  EXPECT_TRUE(u.allFinite());
 }
 
 // The FIR controller plays its dynamic realisation: with exploration off, u_t equals the
@@ -492,6 +499,65 @@ TEST(SlsSuite, DeterministicAcrossThreadsWithContracts) {
   }
   // The screened and the SDP design are the same optimum, but not bit for bit.
   EXPECT_EQ(distinct.size(), r1.size());
+
+  // The status of every solve reaches the design log (--dump-trial's *_designs.csv): one row
+  // per solver call, in order (the prime's design at step -1, then the epoch ends), the SDP
+  // path where the screen is off and a status the counters agree with.
+  for (int alg = 0; alg < 4; ++alg) {
+    Controller::DesignLog log;
+    const TrialResult r = RunTrial(**e, alg, 1, nullptr, &log);
+    EXPECT_EQ(r.digest, r1[static_cast<size_t>(alg) * 2 + 1].digest) << alg;
+    ASSERT_FALSE(log.columns.empty()) << alg;
+    ASSERT_EQ(static_cast<int64_t>(log.rows.size()), r.counters.back().solver_calls) << alg;
+    const auto col = [&](const std::string& name) {
+      return std::find(log.columns.begin(), log.columns.end(), name) - log.columns.begin();
+    };
+    const size_t step = col("step"), status = col("status"), path = col("path");
+    ASSERT_LT(path, log.columns.size());
+    EXPECT_EQ(log.rows[0][step], "-1") << alg;
+    int64_t infeasible = 0;
+    for (const auto& row : log.rows) {
+      ASSERT_EQ(row.size(), log.columns.size());
+      EXPECT_NE(row[status], "CALL_FAILED") << alg;
+      if (row[status] == "INFEASIBLE") ++infeasible;
+      if (alg == 1) EXPECT_TRUE(absl::StartsWith(row[path], "sdp_")) << row[path];
+    }
+    EXPECT_EQ(infeasible, r.counters.back().infeasible_steps) << alg;
+  }
+  // Algorithms without designs keep no log.
+  Controller::DesignLog none;
+  v1::ExperimentSpec s2 = s;
+  s2.clear_algorithms();
+  s2.add_algorithms()->set_label("optimal");
+  s2.mutable_algorithms(0)->mutable_optimal();
+  absl::StatusOr<std::shared_ptr<const Experiment>> e2 = Experiment::Create(s2);
+  ASSERT_TRUE(e2.ok()) << e2.status();
+  RunTrial(**e2, 0, 0, nullptr, &none);
+  EXPECT_TRUE(none.columns.empty());
+  EXPECT_TRUE(none.rows.empty());
+}
+
+// Through the runner: when the prime's design is infeasible, every trial ends
+// ALGORITHM_FAILED at its first step (and counts as worst-ranked from there).
+TEST(SlsSuite, InfeasiblePrimeEndsTheTrialAlgorithmFailed) {
+  absl::StatusOr<v1::ExperimentSpec> spec =
+      ParseSpecFile(std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml");
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  v1::ExperimentSpec s = *spec;
+  s.clear_algorithms();
+  s.set_trials(2);
+  s.set_horizon(20);
+  s.clear_checkpoints();
+  v1::AlgorithmSpec a;
+  a.set_label("sls_fir_hopeless");
+  a.mutable_sls_fir()->mutable_error_bound()->set_multiplier(1e3);
+  *s.add_algorithms() = a;
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(s);
+  ASSERT_TRUE(e.ok()) << e.status();
+  for (const TrialResult& r : RunExperiment(**e)) {
+    EXPECT_EQ(r.outcome, Outcome::kAlgorithmFailed);
+    EXPECT_EQ(r.failure_step, 1);
+  }
 }
 
 }  // namespace

@@ -429,7 +429,10 @@ TEST(PresetTest, Experiment1) {
   EXPECT_THAT(s.disturbance().sigma(), ElementsAre(1.0, 1.0, 1.0));
   EXPECT_THAT(s.x0().value(), ElementsAre(0.0, 0.0, 0.0));
   // The paper's two, then the Dean et al. set added for issue 3 (SPEC section 5).
-  EXPECT_THAT(Labels(s), ElementsAre("alice", "optimal", "nominal", "ofu", "ts"));
+  EXPECT_THAT(Labels(s),
+              ElementsAre("alice", "optimal", "nominal", "ofu", "ts", "sls_fir", "sls_cl"));
+  EXPECT_TRUE(s.algorithms(5).has_sls_fir());
+  EXPECT_TRUE(s.algorithms(6).has_sls_cl());
   EXPECT_TRUE(s.algorithms(1).has_optimal());
 }
 
@@ -460,6 +463,20 @@ TEST(PresetTest, Experiment3) {
   // A_t[0,0] = 1.01 + 0.1 t: D = 0.1 e1 e1'.
   EXPECT_THAT(Data(s.system().schedule().d()), ElementsAre(0.1, 0, 0, 0, 0, 0, 0, 0, 0));
   EXPECT_THAT(Labels(s), ElementsAre("alice"));
+}
+
+TEST(PresetTest, Dean2018) {
+  // Not Preset(): that checks the paper's ALICE-convention settings; dean2018 is in DEAN's.
+  absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpecFile(kExperiments + "dean2018.toml");
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  ASSERT_TRUE(ValidateSpec(*parsed).ok()) << ValidateSpec(*parsed);
+  const v1::ExperimentSpec& s = *parsed;
+  EXPECT_EQ(s.horizon(), 200);
+  EXPECT_EQ(s.cost().convention(), v1::Cost::DEAN);
+  EXPECT_TRUE(s.has_protocol());
+  EXPECT_THAT(Labels(s), ElementsAre("optimal", "nominal", "ofu", "ts", "sls_fir", "sls_cl"));
+  EXPECT_EQ(s.algorithms(4).sls_fir().fir_length(), 12);
+  EXPECT_EQ(s.algorithms(4).sls_fir().error_bound().mode(), v1::ErrorBoundParams::ORACLE);
 }
 
 }  // namespace
