@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/errors.h"
+#include "server/trial_codec.h"
 #include "worker/stats.h"
 
 namespace alicebench {
@@ -75,6 +76,33 @@ void SetCounters(const Counters& c, v1::Counters* out) {
 
 std::string Hex(uint64_t v) { return absl::StrFormat("%016x", v); }
 
+// The stored series a metric reads (server/trial_codec.h's TrialField bits): decoding only
+// those is most of the saving on a large job.
+uint32_t FieldsOf(Metric m) {
+  switch (m) {
+    case Metric::kRegretPath: return kFieldCumCost | kFieldCumComparatorCost;
+    case Metric::kRegretAvg:
+    case Metric::kCumCost: return kFieldCumCost;
+    case Metric::kStateNorm2: return kFieldXNorm2;
+    case Metric::kStateNormInf: return kFieldXNormInf;
+    case Metric::kInputNorm2: return kFieldUNorm2;
+  }
+  return kAllTrialFields;
+}
+
+// The length of the series `m` reads.
+size_t SeriesLength(const TrialResult& r, Metric m) {
+  switch (m) {
+    case Metric::kRegretPath: return std::min(r.cum_cost.size(), r.cum_comparator_cost.size());
+    case Metric::kRegretAvg:
+    case Metric::kCumCost: return r.cum_cost.size();
+    case Metric::kStateNorm2: return r.x_norm2.size();
+    case Metric::kStateNormInf: return r.x_norminf.size();
+    case Metric::kInputNorm2: return r.u_norm2.size();
+  }
+  return 0;
+}
+
 }  // namespace
 
 Metric MetricFromProto(v1::Metric m) {
@@ -138,13 +166,14 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   if (!state.ok()) return state.status();
   // Read the state before the results: a job that is SUCCEEDED here has all of them stored.
   std::vector<TrialResult> results;
+  const uint32_t fields = FieldsOf(creq.metric);
   if (wanted.empty()) {
-    absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id);
+    absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, -1, fields);
     if (!r.ok()) return NotFound(r.status());
     results = std::move(*r);
   } else {
     for (int a : wanted) {
-      absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, a);
+      absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, a, fields);
       if (!r.ok()) return NotFound(r.status());
       for (TrialResult& t : *r) results.push_back(std::move(t));
     }
@@ -304,13 +333,13 @@ absl::StatusOr<v1::CompareResponse> ResultQueries::Compare(const v1::CompareRequ
   }
   const uint64_t seed = req.bootstrap_seed() == 0 ? 1 : req.bootstrap_seed();
 
-  absl::StatusOr<std::vector<TrialResult>> ra = store_->LoadResults(*id, *a);
+  absl::StatusOr<std::vector<TrialResult>> ra = store_->LoadResults(*id, *a, FieldsOf(metric));
   if (!ra.ok()) return NotFound(ra.status());
-  absl::StatusOr<std::vector<TrialResult>> rb = store_->LoadResults(*id, *b);
+  absl::StatusOr<std::vector<TrialResult>> rb = store_->LoadResults(*id, *b, FieldsOf(metric));
   if (!rb.ok()) return NotFound(rb.status());
   // The value a trial contributes; NaN (only from a non-finite state) ranks with the failures.
   auto value = [&](const TrialResult& r) {
-    if (r.cum_cost.size() != grid.size()) return kInf;
+    if (SeriesLength(r, metric) != grid.size()) return kInf;
     const double v = MetricValue(e, r, metric, column);
     return std::isnan(v) ? kInf : v;
   };
