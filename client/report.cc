@@ -504,7 +504,9 @@ absl::Status RenderFigure(const Experiment& e, const std::vector<MetricCurves>& 
 
   // The panels: the regret metric, then ||x||_2, each when present with a median.
   std::vector<const MetricCurves*> panels;
-  for (Metric want : {options.regret, Metric::kStateNorm2}) {
+  std::vector<Metric> wanted = {options.regret};
+  if (options.regret != Metric::kStateNorm2) wanted.push_back(Metric::kStateNorm2);  // not twice
+  for (Metric want : wanted) {
     for (const MetricCurves& mc : curves) {
       if (mc.request.metric == want && QuantileIndex(mc.request, 0.5) >= 0) {
         panels.push_back(&mc);
@@ -689,6 +691,27 @@ void WriteTrialCsv(std::ostream& os, const std::vector<StepRecord>& steps) {
     for (size_t i = 0; i < m; ++i) os << ',' << (i < r.u.size() ? Full(r.u[i]) : "");
     for (size_t i = 0; i < nw; ++i) os << ',' << (i < r.w.size() ? Full(r.w[i]) : "");
     os << ',' << Full(r.cost) << ',' << Full(r.comparator_cost) << '\n';
+  }
+}
+
+namespace {
+std::string CsvCell(const std::string& s) {
+  if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+}  // namespace
+
+void WriteDesignLogCsv(std::ostream& os, const Controller::DesignLog& log) {
+  for (size_t i = 0; i < log.columns.size(); ++i) os << (i ? "," : "") << CsvCell(log.columns[i]);
+  os << '\n';
+  for (const std::vector<std::string>& row : log.rows) {
+    for (size_t i = 0; i < row.size(); ++i) os << (i ? "," : "") << CsvCell(row[i]);
+    os << '\n';
   }
 }
 

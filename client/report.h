@@ -12,6 +12,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "worker/controller.h"
 #include "worker/curves.h"
 #include "worker/experiment.h"
 #include "worker/trial.h"
@@ -86,6 +87,9 @@ absl::Status RenderFigure(const Experiment& e, const std::vector<MetricCurves>& 
 // t, x_1..x_n, u_1..u_m, w_1..w_n, cost, comparator_cost: one line per step, header first,
 // full precision (alicebench run --dump-trial).
 void WriteTrialCsv(std::ostream& os, const std::vector<StepRecord>& steps);
+// A controller's design log (one row per solve, with the solver's status) as CSV (RFC 4180:
+// cells with a comma, quote or line break are quoted, quotes doubled).
+void WriteDesignLogCsv(std::ostream& os, const Controller::DesignLog& log);
 
 }  // namespace alicebench
 

@@ -11,6 +11,7 @@
 
 #include "client/progress.h"
 #include "client/report.h"
+#include "client/service_commands.h"
 #include "worker/experiment.h"
 #include "worker/runner.h"
 #include "worker/spec_io.h"
@@ -27,6 +28,11 @@ struct RunFlags {
   int64_t dump_trial = -1;
   bool log_x = false;
   bool quiet = false;
+  // Through the service (client/service_commands.h): a running server, or one started in this
+  // process on a loopback port with `db`. --local runs the engine directly instead.
+  std::string server;
+  std::string db;
+  bool local = false;
 };
 
 int Fail(const std::string& what) {
@@ -44,22 +50,42 @@ int Run(const RunFlags& f) {
   if (!exp.ok()) return Fail(f.spec + ": " + std::string(exp.status().message()));
   const Experiment& e = **exp;
 
-  ProgressPrinter printer("trials");
-  std::mutex mu;
-  RunOptions opts;
-  opts.threads = f.threads;
-  if (!f.quiet) {
-    opts.progress = [&](const Progress& p) {
-      std::lock_guard<std::mutex> lock(mu);
-      printer.Update(p.done, p.total);
-    };
+  std::vector<TrialResult> results;
+  std::unique_ptr<ServiceRun> service;
+  if (f.local) {
+    ProgressPrinter printer("trials");
+    std::mutex mu;
+    RunOptions opts;
+    opts.threads = f.threads;
+    if (!f.quiet) {
+      opts.progress = [&](const Progress& p) {
+        std::lock_guard<std::mutex> lock(mu);
+        printer.Update(p.done, p.total);
+      };
+    }
+    results = RunExperiment(e, opts);
+    if (!f.quiet) printer.Finish(static_cast<int64_t>(results.size()), static_cast<int64_t>(results.size()));
+  } else {
+    ServiceRunOptions so;
+    so.server = f.server;
+    so.db = f.db;
+    so.threads = f.threads;
+    so.quiet = f.quiet;
+    absl::StatusOr<std::unique_ptr<ServiceRun>> r = ServiceRun::Start(*spec, so);
+    if (!r.ok()) return ReportRpcError("run", r.status());
+    service = std::move(*r);
   }
-  const std::vector<TrialResult> results = RunExperiment(e, opts);
-  if (!f.quiet) printer.Finish(static_cast<int64_t>(results.size()), static_cast<int64_t>(results.size()));
+  // The same curves either way: the server's GetCurves runs ComputeCurves on the stored trials.
+  auto report_curves = [&](const std::vector<Metric>& ms, const std::vector<int64_t>& at)
+      -> absl::StatusOr<std::vector<MetricCurves>> {
+    if (service) return service->Curves(ms, at);
+    return ComputeReportCurves(e, results, ms, at);
+  };
+  const size_t trials_run = service ? static_cast<size_t>(service->trials_done()) : results.size();
 
   const std::vector<Metric> metrics = ReportMetrics(e);
   absl::StatusOr<std::vector<MetricCurves>> table =
-      ComputeReportCurves(e, results, metrics, SummarySteps(e));
+      report_curves(metrics, SummarySteps(e));
   if (!table.ok()) return Fail(std::string(table.status().message()));
   PrintSummaryTable(std::cout, e, *table);
   std::cout.flush();
@@ -70,7 +96,7 @@ int Run(const RunFlags& f) {
     std::filesystem::create_directories(dir, ec);
     if (ec) return Fail("--out " + dir.string() + ": " + ec.message());
     if (!f.out.empty()) {
-      absl::StatusOr<std::vector<MetricCurves>> curves = ComputeReportCurves(e, results, metrics);
+      absl::StatusOr<std::vector<MetricCurves>> curves = report_curves(metrics, {});
       if (!curves.ok()) return Fail(std::string(curves.status().message()));
       std::ofstream csv(dir / "curves.csv");
       if (absl::Status st = WriteCurvesCsv(csv, e, *curves); !st.ok() || !csv)
@@ -92,20 +118,30 @@ int Run(const RunFlags& f) {
                     std::to_string(e.trials()) + ")");
       for (int a = 0; a < static_cast<int>(e.algorithms().size()); ++a) {
         std::vector<StepRecord> steps;
-        RunTrial(e, a, f.dump_trial, &steps);
-        const std::filesystem::path p =
-            dir / ("trial_" + std::to_string(f.dump_trial) + "_" + e.algorithms()[a].label + ".csv");
+        Controller::DesignLog designs;
+        RunTrial(e, a, f.dump_trial, &steps, &designs);
+        const std::string stem =
+            "trial_" + std::to_string(f.dump_trial) + "_" + e.algorithms()[a].label;
+        const std::filesystem::path p = dir / (stem + ".csv");
         std::ofstream os(p);
         WriteTrialCsv(os, steps);
         if (!os) return Fail(p.string() + ": could not write");
         std::cerr << "wrote " << p.string() << "\n";
+        if (!designs.columns.empty()) {
+          // Every design of the trial with its solver status (sls_fir, sls_cl).
+          const std::filesystem::path dp = dir / (stem + "_designs.csv");
+          std::ofstream ds(dp);
+          WriteDesignLogCsv(ds, designs);
+          if (!ds) return Fail(dp.string() + ": could not write");
+          std::cerr << "wrote " << dp.string() << "\n";
+        }
       }
     }
   }
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!f.quiet)
-    std::fprintf(stderr, "%zu trials x %lld steps in %.3f s\n", results.size(),
+    std::fprintf(stderr, "%zu trials x %lld steps in %.3f s\n", trials_run,
                  static_cast<long long>(e.horizon()), secs);
   return kExitOk;
 }
@@ -129,6 +165,18 @@ void RegisterRunCommand(CLI::App& app, int* exit_code) {
       ->check(CLI::NonNegativeNumber);
   run->add_flag("--logx", flags->log_x, "Logarithmic time axis in the figure");
   run->add_flag("-q,--quiet", flags->quiet, "No progress on stderr");
+  CLI::Option* server =
+      run->add_option("--server", flags->server,
+                      "Run on this server (HOST:PORT); default: one started in this process");
+  CLI::Option* db = run->add_option("--db", flags->db,
+                                    "Database of the in-process server (default $ALICEBENCH_DB "
+                                    "or ~/.local/share/alicebench/alicebench.db)");
+  CLI::Option* local =
+      run->add_flag("--local", flags->local, "Run the engine directly, without the service");
+  // Each names a different place for the run: two at once would silently ignore one.
+  server->excludes(db);
+  local->excludes(server);
+  local->excludes(db);
   run->callback([flags, exit_code] { *exit_code = Run(*flags); });
 }
 

@@ -22,6 +22,7 @@
 #include "absl/time/time.h"
 #include "client/progress.h"
 #include "client/run_command.h"
+#include "server/server.h"
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/time_util.h"
 #include "worker/spec_io.h"
@@ -54,12 +55,7 @@ int InputError(const std::string& cmd, const std::string& what) {
   return kExitInput;
 }
 
-int RpcError(const std::string& cmd, const absl::Status& s) {
-  std::cerr << "alicebench " << cmd << ": " << DescribeRpcError(s) << "\n";
-  const std::string field = ErrorField(s);
-  if (!field.empty()) std::cerr << "  field: " << field << "\n";
-  return kExitRpc;
-}
+int RpcError(const std::string& cmd, const absl::Status& s) { return ReportRpcError(cmd, s); }
 
 absl::StatusOr<std::unique_ptr<ServiceClient>> Connect(const Common& c) {
   if (c.server.empty()) {
@@ -561,18 +557,6 @@ struct PlotFlags {
   std::string gnuplot = "gnuplot";
 };
 
-std::string ShellQuote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) {
-    if (c == '\'') {
-      out += "'\\''";
-    } else {
-      out.push_back(c);
-    }
-  }
-  return out + "'";
-}
-
 int Plot(const PlotFlags& f) {
   Metric metric;
   if (!ParseMetric(f.metric, &metric)) {
@@ -598,31 +582,10 @@ int Plot(const PlotFlags& f) {
   opts.output = f.output;
   opts.regret = metric;
   opts.log_x = f.log_x;
+  opts.log_y = f.log_y;  // per panel: one with values <= 0 (regret can be negative) stays linear
   opts.gnuplot = f.gnuplot;
   if (absl::Status s = RenderFigure(**e, *curves, opts); !s.ok()) {
     return InputError("plot", std::string(s.message()));
-  }
-  if (f.log_y) {
-    // report.h's FigureOptions has no log-y switch: add it to the script RenderFigure wrote
-    // (next to the figure) and run gnuplot once more.
-    std::filesystem::path stem(f.output);
-    stem.replace_extension();
-    const std::string script = stem.string() + ".gp";
-    std::ifstream in(script);
-    std::stringstream text;
-    text << in.rdbuf();
-    std::string gp = text.str();
-    const std::string anchor = "set xlabel 'step k'\n";
-    const size_t pos = gp.find(anchor);
-    if (pos == std::string::npos) return InputError("plot", "--logy: unexpected figure script");
-    gp.insert(pos + anchor.size(), "set logscale y\n");
-    std::ofstream(script) << gp;
-    const std::string cmd = absl::StrCat(ShellQuote(f.gnuplot), " ", ShellQuote(script),
-                                         " 2>", ShellQuote(stem.string() + ".gnuplot.log"));
-    if (std::system(cmd.c_str()) != 0) {
-      return InputError("plot", absl::StrCat("gnuplot failed on ", script, " (see ",
-                                             stem.string(), ".gnuplot.log)"));
-    }
   }
   std::cerr << "wrote " << f.output << "\n";
   return kExitOk;
@@ -661,6 +624,83 @@ int AdminCheck(const AdminFlags& f) {
 }
 
 }  // namespace
+
+int ReportRpcError(const std::string& cmd, const absl::Status& s) {
+  std::cerr << "alicebench " << cmd << ": " << DescribeRpcError(s) << "\n";
+  const std::string field = ErrorField(s);
+  if (!field.empty()) std::cerr << "  field: " << field << "\n";
+  return kExitRpc;
+}
+
+std::string DefaultRunDatabase() {
+  if (const char* db = std::getenv("ALICEBENCH_DB"); db != nullptr && *db != '\0') return db;
+  std::filesystem::path dir;
+  if (const char* xdg = std::getenv("XDG_DATA_HOME"); xdg != nullptr && *xdg != '\0') {
+    dir = xdg;
+  } else if (const char* home = std::getenv("HOME"); home != nullptr && *home != '\0') {
+    dir = std::filesystem::path(home) / ".local" / "share";
+  } else {
+    return "alicebench.db";
+  }
+  return (dir / "alicebench" / "alicebench.db").string();
+}
+
+absl::StatusOr<std::unique_ptr<ServiceRun>> ServiceRun::Start(const v1::ExperimentSpec& spec,
+                                                              const ServiceRunOptions& o) {
+  std::unique_ptr<ServiceRun> run(new ServiceRun());
+  if (o.server.empty()) {
+    ServerConfig c;
+    c.listen = "127.0.0.1:0";
+    c.db = o.db.empty() ? DefaultRunDatabase() : o.db;
+    const std::filesystem::path parent = std::filesystem::path(c.db).parent_path();
+    if (!parent.empty()) {
+      std::error_code ec;
+      std::filesystem::create_directories(parent, ec);
+      if (ec) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("database directory ", parent.string(), ": ", ec.message()));
+      }
+    }
+    // `run` uses every core by default, as the engine alone does (nothing else is served).
+    c.threads = o.threads > 0 ? o.threads
+                              : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+    absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
+    if (!server.ok()) return server.status();
+    run->server_ = std::move(*server);
+    run->address_ = run->server_->address();
+  } else {
+    run->address_ = o.server;
+  }
+  run->client_ = ServiceClient::Connect(run->address_, o.deadline);
+  v1::CreateJobRequest req;
+  *req.mutable_spec() = spec;
+  req.set_request_id(NewRequestId());
+  (*req.mutable_labels())["via"] = "run";
+  absl::StatusOr<v1::Job> job = run->client_->CreateJob(req);
+  if (!job.ok()) return job.status();
+  run->job_ = job->name();
+  if (!o.quiet) std::cerr << "alicebench run: " << run->job_ << " on " << run->address_ << "\n";
+  absl::StatusOr<v1::JobProgress> last = WatchWithProgress(*run->client_, run->job_, o.quiet);
+  if (!last.ok()) return last.status();
+  if (last->state() != v1::Job::SUCCEEDED) {
+    absl::StatusOr<v1::Job> j = run->client_->GetJob(run->job_);
+    return absl::AbortedError(absl::StrCat(
+        run->job_, " ended ", StateName(last->state()),
+        j.ok() && j->has_error() ? absl::StrCat(": ", j->error().message()) : std::string()));
+  }
+  run->trials_done_ = last->trials_done();
+  return run;
+}
+
+ServiceRun::~ServiceRun() {
+  client_.reset();
+  if (server_) server_->Shutdown(absl::Seconds(5));
+}
+
+absl::StatusOr<std::vector<MetricCurves>> ServiceRun::Curves(const std::vector<Metric>& metrics,
+                                                             const std::vector<int64_t>& at) {
+  return FetchCurves(*client_, job_, metrics, {0.25, 0.5, 0.75}, at, 0.95);
+}
 
 v1::Metric MetricProto(Metric m) {
   switch (m) {

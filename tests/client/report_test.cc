@@ -427,5 +427,23 @@ TEST(TrialCsvTest, HeaderAndNumbersRoundTrip) {
   EXPECT_FALSE(std::getline(in, line));
 }
 
+TEST(DesignLogCsvTest, QuotesCellsThatNeedIt) {
+  Controller::DesignLog log;
+  log.columns = {"step", "status", "error"};
+  log.rows = {{"-1", "OPTIMAL", ""},
+              {"10", "CALL_FAILED", "estimate: singular, \"V\" not PD"},
+              {"30", "INFEASIBLE", "line one\nline two"}};
+  std::ostringstream os;
+  WriteDesignLogCsv(os, log);
+  EXPECT_EQ(os.str(),
+            "step,status,error\n"
+            "-1,OPTIMAL,\n"
+            "10,CALL_FAILED,\"estimate: singular, \"\"V\"\" not PD\"\n"
+            "30,INFEASIBLE,\"line one\nline two\"\n");
+  std::ostringstream none;
+  WriteDesignLogCsv(none, Controller::DesignLog{});
+  EXPECT_EQ(none.str(), "\n");
+}
+
 }  // namespace
 }  // namespace alicebench

@@ -1,0 +1,229 @@
+// The `alicebench` binary's service commands against a server on loopback with a real SQLite
+// file: what goes to stdout, to stderr, and the documented exit codes (docs/cli.md). And
+// `alicebench run` through the in-process server prints exactly what the engine alone prints.
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
+#include "gtest/gtest.h"
+#include "nlohmann/json.hpp"
+#include "server/server.h"
+#include "tests/e2e/e2e_util.h"
+
+#ifndef ALICEBENCH_CLI_BIN
+#error "ALICEBENCH_CLI_BIN must name the alicebench binary"
+#endif
+
+namespace alicebench {
+namespace {
+
+using testing::ReadFile;
+using testing::SmallSpecToml;
+using testing::TempDir;
+
+struct Result {
+  int code = -1;
+  std::string out, err;
+};
+
+class CliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ServerConfig c;
+    c.listen = "127.0.0.1:0";
+    c.db = dir_.File("cli.db");
+    c.threads = 2;
+    absl::StatusOr<std::unique_ptr<ServiceServer>> s = ServiceServer::Start(c);
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = std::move(*s);
+    spec_ = dir_.File("spec.toml");
+    std::ofstream(spec_) << SmallSpecToml(12, 60);
+  }
+
+  // Runs `alicebench ARGS` with --server appended unless `no_server`.
+  Result Cli(const std::string& args, bool no_server = false) {
+    const std::string out = dir_.File("stdout.txt"), err = dir_.File("stderr.txt");
+    const std::string cmd =
+        absl::StrCat("env -u ALICEBENCH_SERVER -u ALICEBENCH_DB ", ALICEBENCH_CLI_BIN, " ", args,
+                     no_server ? "" : absl::StrCat(" --server ", server_->address()), " >", out,
+                     " 2>", err);
+    const int rc = std::system(cmd.c_str());
+    Result r;
+    r.code = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+    r.out = ReadFile(out);
+    r.err = ReadFile(err);
+    return r;
+  }
+
+  TempDir dir_;
+  std::unique_ptr<ServiceServer> server_;
+  std::string spec_;
+};
+
+TEST_F(CliTest, SubmitWatchAndQueryCommands) {
+  Result r = Cli(absl::StrCat("submit ", spec_, " --watch --label team=cli"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  // stdout: the job name only (scripts capture it); progress went to stderr.
+  const std::string job(absl::StripAsciiWhitespace(r.out));
+  EXPECT_TRUE(absl::StartsWith(job, "jobs/job-")) << r.out;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1);
+  EXPECT_TRUE(absl::StrContains(r.err, "SUCCEEDED")) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.err, "trials")) << r.err;
+
+  r = Cli("jobs list -o json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  nlohmann::json list = nlohmann::json::parse(r.out);
+  ASSERT_EQ(list["jobs"].size(), 1u);
+  EXPECT_EQ(list["jobs"][0]["name"], job);
+  EXPECT_EQ(list["jobs"][0]["state"], "SUCCEEDED");
+  EXPECT_EQ(list["jobs"][0]["labels"]["team"], "cli");
+  r = Cli("jobs list --label team=cli --state SUCCEEDED");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.out, job)) << r.out;
+  r = Cli("jobs list --label team=other");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_FALSE(absl::StrContains(r.out, job)) << r.out;
+
+  r = Cli(absl::StrCat("jobs get ", job));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.out, "state:         SUCCEEDED")) << r.out;
+  EXPECT_TRUE(absl::StrContains(r.out, "24/24 trials")) << r.out;
+  r = Cli(absl::StrCat("jobs get ", job, " --spec -o json"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["spec"]["trials"], "12");  // int64 is a JSON string
+
+  r = Cli(absl::StrCat("jobs watch ", job));  // already finished: one line, exit 0
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.out, "SUCCEEDED 24/24")) << r.out;
+  r = Cli(absl::StrCat("jobs wait ", job, " --timeout 5"));
+  EXPECT_EQ(r.code, 0) << r.err;
+
+  // Curves: CSV has a header and one row per (algorithm, step); JSON parses; the table names
+  // the convention and the contract.
+  r = Cli(absl::StrCat("curves ", job, " -o csv --quantiles 0.1,0.5,0.9 --at 10,60"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::vector<std::string> lines = absl::StrSplit(r.out, '\n', absl::SkipEmpty());
+  ASSERT_EQ(lines.size(), 1u + 2 * 2) << r.out;
+  EXPECT_TRUE(absl::StartsWith(lines[0], "algorithm,metric,step")) << lines[0];
+  r = Cli(absl::StrCat("curves ", job, " -o json --metric state_norm2"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NO_THROW((void)nlohmann::json::parse(r.out)) << r.out;
+  r = Cli(absl::StrCat("curves ", job));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.out, "ALICE cost")) << r.out;
+  EXPECT_TRUE(absl::StrContains(r.out, "ORACLE")) << r.out;
+
+  r = Cli(absl::StrCat("compare ", job, " alice optimal -o json"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  nlohmann::json cmp = nlohmann::json::parse(r.out);
+  EXPECT_EQ(cmp["pairs"], "12");
+  EXPECT_TRUE(cmp.contains("p_value"));
+
+  r = Cli(absl::StrCat("trials ", job, " -o csv --page-size 5"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  lines = absl::StrSplit(r.out, '\n', absl::SkipEmpty());
+  EXPECT_EQ(lines.size(), 1u + 24) << "header + every trial, across pages";
+
+  // Admin.
+  r = Cli(absl::StrCat("admin backup ", dir_.File("copy.db")));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("copy.db")));
+  r = Cli("admin check");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(absl::StartsWith(r.out, "ok")) << r.out;
+
+  // A figure (gnuplot from Debian).
+  if (std::system("command -v gnuplot >/dev/null 2>&1") == 0) {
+    r = Cli(absl::StrCat("plot ", job, " -o ", dir_.File("fig.svg"), " --logx --logy --band 0.1,0.9"));
+    ASSERT_EQ(r.code, 0) << r.err;
+    const std::string svg = ReadFile(dir_.File("fig.svg"));
+    EXPECT_TRUE(absl::StrContains(svg, "<svg")) << "not an SVG";
+    EXPECT_TRUE(absl::StrContains(svg, job)) << "the title names the job";
+    // --logy acts per panel: ||x|| (all > 0) gets a log axis; the script is not patched
+    // after the fact (one figure, no second gnuplot run and its log file).
+    const std::string gp = ReadFile(dir_.File("fig.gp"));
+    EXPECT_TRUE(absl::StrContains(gp, "set logscale y")) << gp;
+    EXPECT_FALSE(std::filesystem::exists(dir_.File("fig.gnuplot.log")));
+    // With ||x||_2 as the chosen metric it is drawn once, not in two identical panels.
+    r = Cli(absl::StrCat("plot ", job, " -o ", dir_.File("xfig.svg"), " --metric state_norm2"));
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_FALSE(absl::StrContains(ReadFile(dir_.File("xfig.gp")), "multiplot"));
+  }
+}
+
+TEST_F(CliTest, ExitCodesAndErrors) {
+  // 2: an RPC error, with the code and the reason on stderr.
+  Result r = Cli("jobs get jobs/job-0000000000000000");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(absl::StrContains(r.err, "NOT_FOUND")) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.err, "JOB_NOT_FOUND")) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  r = Cli("curves jobs/job-0000000000000000");
+  EXPECT_EQ(r.code, 2);
+  // A server that is not there: UNAVAILABLE within the deadline.
+  r = Cli("jobs list --server 127.0.0.1:1 --deadline 2", /*no_server=*/true);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(absl::StrContains(r.err, "UNAVAILABLE") ||
+              absl::StrContains(r.err, "DEADLINE_EXCEEDED"))
+      << r.err;
+  // 1: a bad local file or flag.
+  std::ofstream(dir_.File("bad.toml")) << "horizon = [\n";
+  r = Cli(absl::StrCat("submit ", dir_.File("bad.toml")));
+  EXPECT_EQ(r.code, 1);
+  r = Cli("submit /nonexistent.toml");
+  EXPECT_EQ(r.code, 1);
+  r = Cli("curves jobs/x --metric nonsense");
+  EXPECT_EQ(r.code, 1);
+  r = Cli("jobs list", /*no_server=*/true);  // no --server and no ALICEBENCH_SERVER
+  EXPECT_EQ(r.code, 1) << r.err;
+  // 3: a watched job that ends CANCELLED.
+  std::ofstream(dir_.File("long.toml")) << SmallSpecToml(20000, 300);
+  r = Cli(absl::StrCat("submit ", dir_.File("long.toml")));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string job(absl::StripAsciiWhitespace(r.out));
+  Result cancel = Cli(absl::StrCat("jobs cancel ", job));
+  EXPECT_EQ(cancel.code, 0) << cancel.err;
+  r = Cli(absl::StrCat("jobs watch ", job));
+  EXPECT_EQ(r.code, 3) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.out, "CANCELLED")) << r.out;
+}
+
+TEST_F(CliTest, RunThroughTheServiceEqualsTheEngineAlone) {
+  const std::string db = dir_.File("run.db");
+  Result local = Cli(absl::StrCat("run ", spec_, " --local --out ", dir_.File("local")), true);
+  ASSERT_EQ(local.code, 0) << local.err;
+  Result service = Cli(absl::StrCat("run ", spec_, " --db ", db, " --out ", dir_.File("svc")), true);
+  ASSERT_EQ(service.code, 0) << service.err;
+  EXPECT_EQ(local.out, service.out) << "the table differs";
+  EXPECT_FALSE(local.out.empty());
+  EXPECT_TRUE(absl::StrContains(service.err, "jobs/job-")) << service.err;
+  for (const char* f : {"curves.csv", "curves.json"}) {
+    EXPECT_EQ(ReadFile(dir_.File(absl::StrCat("local/", f))),
+              ReadFile(dir_.File(absl::StrCat("svc/", f))))
+        << f;
+  }
+  EXPECT_TRUE(std::filesystem::exists(db)) << "the in-process server kept its database";
+  // And through the running server.
+  Result remote = Cli(absl::StrCat("run ", spec_));
+  ASSERT_EQ(remote.code, 0) << remote.err;
+  EXPECT_EQ(local.out, remote.out);
+  // Two places for one run are refused, not one of them silently ignored.
+  for (const std::string& both : {absl::StrCat(" --local --db ", db), std::string(" --local"),
+                                  absl::StrCat(" --db ", db)}) {
+    Result r = Cli(absl::StrCat("run ", spec_, both));  // Cli appends --server
+    EXPECT_NE(r.code, 0) << both;
+    EXPECT_TRUE(absl::StrContains(r.err, "excludes")) << both << ": " << r.err;
+  }
+}
+
+}  // namespace
+}  // namespace alicebench
