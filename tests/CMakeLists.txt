@@ -61,3 +61,30 @@ ab_gtest(dean_schedule_test worker/dean_schedule_test.cc)
 target_link_libraries(dean_schedule_test PRIVATE nlohmann_json::nlohmann_json)
 ab_gtest(dean_protocol_test worker/dean_protocol_test.cc)
 target_link_libraries(dean_protocol_test PRIVATE nlohmann_json::nlohmann_json)
+ab_gtest(cli_test e2e/cli_test.cc)
+target_link_libraries(cli_test PRIVATE alicebench_service nlohmann_json::nlohmann_json)
+target_compile_definitions(cli_test PRIVATE ALICEBENCH_CLI_BIN="$<TARGET_FILE:alicebench>")
+add_dependencies(cli_test alicebench)
+# Fuzzing the spec parser and validator (tests/fuzz/spec_fuzz.cc). The corpus driver runs the
+# fuzz entry point over the seed corpus and the bad-input corpus in every build; the libFuzzer
+# binary needs clang and a tree configured for it (docs/cli.md, "Fuzzing"):
+#   CC=clang CXX=clang++ cmake -B build-fuzz -G Ninja -DALICEBENCH_FUZZ=ON \
+#     -DCMAKE_CXX_FLAGS=-fsanitize=fuzzer-no-link,address,undefined -DALICEBENCH_BUILD_BENCH=OFF
+add_executable(spec_fuzz_corpus fuzz/spec_fuzz.cc fuzz/corpus_driver.cc)
+target_link_libraries(spec_fuzz_corpus PRIVATE alicebench_service)
+add_test(NAME spec_fuzz_corpus COMMAND spec_fuzz_corpus ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus ${PROJECT_SOURCE_DIR}/tests/data/bad_specs)
+option(ALICEBENCH_FUZZ "Build the libFuzzer target spec_fuzz (clang only)" OFF)
+if(ALICEBENCH_FUZZ)
+  add_executable(spec_fuzz fuzz/spec_fuzz.cc)
+  target_link_libraries(spec_fuzz PRIVATE alicebench_service)
+  target_link_options(spec_fuzz PRIVATE -fsanitize=fuzzer)
+  # Bounded: 60 s of fuzzing from the seed corpus; each input gets 10 s and 2 GB at most.
+  # libFuzzer writes new inputs to its first corpus directory: the build tree's, not the
+  # source tree's seed corpus (listed second, read only).
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz_corpus)
+  add_test(NAME spec_fuzz_run COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=0
+           $<TARGET_FILE:spec_fuzz> -max_total_time=60 -timeout=10 -rss_limit_mb=2048
+           -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/ ${CMAKE_CURRENT_BINARY_DIR}/fuzz_corpus
+           ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
+  set_tests_properties(spec_fuzz_run PROPERTIES TIMEOUT 300)
+endif()
