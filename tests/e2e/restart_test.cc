@@ -139,7 +139,8 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   std::mt19937_64 rng(seed);
   std::uniform_int_distribution<int> delay(kMinDelayMs, kMaxDelayMs);
 
-  const v1::ExperimentSpec spec = SmallSpec(/*trials=*/240, /*horizon=*/400, /*seed=*/31);
+  // Long enough (a few seconds on 2 threads) that every kill lands while the job runs.
+  const v1::ExperimentSpec spec = SmallSpec(/*trials=*/2500, /*horizon=*/400, /*seed=*/31);
   const int64_t total = 2 * spec.trials();
   Child server = StartServer(config);
   ASSERT_FALSE(server.address.empty());
@@ -155,6 +156,7 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   }
 
   int64_t durable = 0;  // trials the server reported as stored before a kill
+  int kills_while_running = 0;
   for (int k = 0; k < kKills; ++k) {
     const int ms = delay(rng);
     std::this_thread::sleep_for(std::chrono::milliseconds(ms));
@@ -162,6 +164,7 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
       auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
       const int64_t d = Done(*client, job);
       if (d >= 0) durable = std::max(durable, d);
+      if (d >= 0 && d < total) ++kills_while_running;
     }
     Kill9(server);
     const std::string check = IntegrityCheck(db);
@@ -182,6 +185,7 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
                 static_cast<long long>(durable), static_cast<long long>(after));
   }
 
+  EXPECT_GE(kills_while_running, 2) << "the job ended before the kills: make it longer";
   auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
   v1::Job final_job;
   for (int i = 0; i < 20; ++i) {
