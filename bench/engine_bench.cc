@@ -85,16 +85,25 @@ int main(int argc, char** argv) {
   auto ref = alicebench::Experiment::Create(ref_spec);
   if (!exp.ok() || !ref.ok()) return 1;
 
+  // The whole process both ways: through the in-process server (the default; a fresh database
+  // file each time, removed after) and with --local (the engine alone, no server, no SQLite).
+  const std::string db = "/tmp/engine_bench_run.db";
+  const std::string rm_db = "rm -f " + db + " " + db + "-wal " + db + "-shm";
   const std::string cli = std::string(ALICEBENCH_CLI) + " run " + pair_path +
-                          " -q --threads 2 > /dev/null";
-  std::vector<double> t1, t2, tr, tp;
+                          " -q --threads 2 --db " + db + " > /dev/null";
+  const std::string cli_local = std::string(ALICEBENCH_CLI) + " run " + pair_path +
+                                " -q --threads 2 --local > /dev/null";
+  std::vector<double> t1, t2, tr, tp, tl;
   TimeRun(**exp, 2);  // warm-up: page in, TBB pool start
   for (int r = 0; r < reps; ++r) {
     t1.push_back(TimeRun(**exp, 1));
     t2.push_back(TimeRun(**exp, 2));
     tr.push_back(TimeRun(**ref, 1));
+    if (std::system(rm_db.c_str()) != 0) return 1;
     tp.push_back(TimeProcess(cli));
+    tl.push_back(TimeProcess(cli_local));
   }
+  if (std::system(rm_db.c_str()) != 0) return 1;
   const double trials = static_cast<double>((*exp)->trials() * (*exp)->algorithms().size());
   const double m1 = Median(t1), m2 = Median(t2), mr = Median(tr), mp = Median(tp);
   std::printf("alice_exp1 (%lld trials x %lld algorithms x T = %lld), medians of %d\n",
@@ -104,7 +113,10 @@ int main(int argc, char** argv) {
   std::printf("  engine, 1 thread        %8.3f s  %9.0f trials/s\n", m1, trials / m1);
   std::printf("  engine, 2 threads       %8.3f s  %9.0f trials/s\n", m2, trials / m2);
   std::printf("  speedup 2/1 threads     %8.2f x  (target >= 1.7)\n", m1 / m2);
-  std::printf("  alicebench run, 2 thr.  %8.3f s  (whole process, no --out; target <= 0.3 s)\n", mp);
+  std::printf("  alicebench run, 2 thr.  %8.3f s  (whole process through the in-process server, "
+              "no --out; target <= 0.3 s)\n", mp);
+  std::printf("  alicebench run --local  %8.3f s  (the engine alone in the process); service / "
+              "local = %.2f\n", Median(tl), mp / Median(tl));
   std::printf("  reference (optimal only, 1 thread) %8.3f s; engine 1 thread / reference = %.2f\n",
               mr, m1 / mr);
   return 0;

@@ -1,0 +1,204 @@
+// The cost of the service path, measured against the engine alone in the same run.
+//
+//  1. Overhead: an experiment (default experiments/alice_exp1.toml) through the in-process
+//     server, as `alicebench run` does it (server start on a fresh SQLite file, CreateJob,
+//     WatchJob to the end, the summary table's GetCurves), versus RunExperiment alone with the
+//     same thread count. Alternating repetitions (engine, service, engine, ...); medians and
+//     the median of the per-repetition ratios. Target: ratio <= 1.25.
+//  2. GetCurves of the finished job, every checkpoint, quartiles and median CI, over gRPC and
+//     in process (alice_exp1: 500 trials x 1000 checkpoints x 2 algorithms). Target: < 100 ms.
+//  3. The database size per job and per stored trial-checkpoint.
+//
+//   service_bench [--spec FILE] [--threads N] [--reps R] [--trials N] [--horizon T]
+//                 [--algorithms LABEL,LABEL]   (keep only these algorithms of the spec)
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <unistd.h>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "client/report.h"
+#include "client/service_client.h"
+#include "client/service_commands.h"
+#include "server/results.h"
+#include "server/server.h"
+#include "worker/experiment.h"
+#include "worker/runner.h"
+#include "worker/spec_io.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+double Median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+int64_t FileBytes(const std::string& path) {
+  std::error_code ec;
+  const auto n = std::filesystem::file_size(path, ec);
+  return ec ? 0 : static_cast<int64_t>(n);
+}
+
+int Fail(const std::string& what) {
+  std::fprintf(stderr, "service_bench: %s\n", what.c_str());
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace alicebench;
+  std::string spec_path = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/alice_exp1.toml";
+  int threads = 2, reps = 3;
+  int64_t trials = 0, horizon = 0;
+  std::string keep;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--spec") spec_path = argv[i + 1];
+    else if (a == "--threads") threads = std::atoi(argv[i + 1]);
+    else if (a == "--reps") reps = std::atoi(argv[i + 1]);
+    else if (a == "--trials") trials = std::atoll(argv[i + 1]);
+    else if (a == "--horizon") horizon = std::atoll(argv[i + 1]);
+    else if (a == "--algorithms") keep = argv[i + 1];
+    else return Fail("unknown flag " + a);
+  }
+  absl::StatusOr<v1::ExperimentSpec> spec = ParseSpecFile(spec_path);
+  if (!spec.ok()) return Fail(std::string(spec.status().message()));
+  if (trials > 0) spec->set_trials(trials);
+  if (horizon > 0) spec->set_horizon(horizon);
+  if (!keep.empty()) {
+    const std::vector<std::string> labels = absl::StrSplit(keep, ',');
+    google::protobuf::RepeatedPtrField<v1::AlgorithmSpec> kept;
+    for (const auto& a : spec->algorithms()) {
+      if (std::find(labels.begin(), labels.end(), a.label()) != labels.end()) *kept.Add() = a;
+    }
+    *spec->mutable_algorithms() = kept;
+  }
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(*spec);
+  if (!exp.ok()) return Fail(std::string(exp.status().message()));
+  const Experiment& e = **exp;
+  const int64_t total = e.trials() * static_cast<int64_t>(e.algorithms().size());
+  std::printf("%s: %lld trials x %lld steps x %zu algorithms, %zu checkpoints, %d threads\n",
+              spec_path.c_str(), static_cast<long long>(e.trials()),
+              static_cast<long long>(e.horizon()), e.algorithms().size(), e.checkpoints().size(),
+              threads);
+
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / absl::StrCat("alicebench-service-bench-", getpid());
+  std::filesystem::create_directories(dir);
+  std::vector<double> engine_s, service_s, ratios;
+  std::unique_ptr<ServiceServer> last_server;
+  std::string last_job, last_db;
+  for (int r = 0; r < reps; ++r) {
+    // The engine alone.
+    RunOptions opts;
+    opts.threads = threads;
+    const auto t0 = Clock::now();
+    const std::vector<TrialResult> results = RunExperiment(e, opts);
+    const auto t1 = Clock::now();
+    if (static_cast<int64_t>(results.size()) != total) return Fail("engine: wrong trial count");
+    engine_s.push_back(Seconds(t0, t1));
+
+    // The service path, from a cold start on a fresh database.
+    last_server.reset();
+    const std::string db = (dir / absl::StrCat("rep", r, ".db")).string();
+    const auto s0 = Clock::now();
+    ServerConfig c;
+    c.listen = "127.0.0.1:0";
+    c.db = db;
+    c.threads = threads;
+    absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
+    if (!server.ok()) return Fail(std::string(server.status().message()));
+    auto client = ServiceClient::Connect((*server)->address(), absl::Seconds(120));
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = *spec;
+    absl::StatusOr<v1::Job> job = client->CreateJob(req);
+    if (!job.ok()) return Fail(std::string(job.status().message()));
+    const auto s_created = Clock::now();
+    absl::StatusOr<v1::JobProgress> done = client->WatchJob(job->name(), nullptr);
+    if (!done.ok() || done->state() != v1::Job::SUCCEEDED) return Fail("service: job failed");
+    const auto s_done = Clock::now();
+    std::string per_metric;
+    for (Metric m : ReportMetrics(e)) {
+      const auto m0 = Clock::now();
+      absl::StatusOr<std::vector<MetricCurves>> table =
+          FetchCurves(*client, job->name(), {m}, {0.25, 0.5, 0.75}, SummarySteps(e), 0.95);
+      if (!table.ok()) return Fail(std::string(table.status().message()));
+      absl::StrAppend(&per_metric, per_metric.empty() ? "" : " ", MetricName(m), " ",
+                      absl::StrFormat("%.0f ms", Seconds(m0, Clock::now()) * 1e3));
+    }
+    const auto s1 = Clock::now();
+    service_s.push_back(Seconds(s0, s1));
+    ratios.push_back(service_s.back() / engine_s.back());
+    std::printf("rep %d: engine %.3f s, service %.3f s (start %.3f, job %.3f, table %.3f: %s), "
+                "ratio %.3f\n",
+                r + 1, engine_s.back(), service_s.back(), Seconds(s0, s_created),
+                Seconds(s_created, s_done), Seconds(s_done, s1), per_metric.c_str(),
+                ratios.back());
+    std::fflush(stdout);
+    last_server = std::move(*server);
+    last_job = job->name();
+    last_db = db;
+  }
+  std::printf("overhead: engine median %.3f s, service median %.3f s; ratio of medians %.3f, "
+              "median ratio %.3f (target <= 1.25)\n",
+              Median(engine_s), Median(service_s), Median(service_s) / Median(engine_s),
+              Median(ratios));
+
+  // GetCurves of the last job: every checkpoint.
+  auto client = ServiceClient::Connect(last_server->address(), absl::Seconds(120));
+  v1::GetCurvesRequest creq;
+  creq.set_job(last_job);
+  for (double q : {0.25, 0.5, 0.75}) creq.add_quantiles(q);
+  std::vector<double> wire, inproc;
+  double cold_ms = 0.0;
+  size_t steps = 0;
+  // In process: the same query without gRPC (what the store read and the statistics cost).
+  ResultQueries queries(last_server->store(), last_server->jobs());
+  for (int i = 0; i < 11; ++i) {
+    const auto t0 = Clock::now();
+    absl::StatusOr<v1::GetCurvesResponse> resp = client->GetCurves(creq);
+    const auto t1 = Clock::now();
+    if (!resp.ok()) return Fail(std::string(resp.status().message()));
+    steps = static_cast<size_t>(resp->curves(0).steps_size());
+    absl::StatusOr<v1::GetCurvesResponse> local = queries.GetCurves(creq);
+    const auto t2 = Clock::now();
+    if (!local.ok()) return Fail(std::string(local.status().message()));
+    if (i == 0) {
+      cold_ms = Seconds(t0, t1) * 1e3;  // the first query after the run
+    } else {
+      wire.push_back(Seconds(t0, t1) * 1e3);
+      inproc.push_back(Seconds(t1, t2) * 1e3);
+    }
+  }
+  std::printf("GetCurves (%lld trials x %zu checkpoints x %zu algorithms, 3 quantiles + CI, "
+              "every call reads and decodes the stored series): over gRPC first call %.1f ms, "
+              "then median %.1f ms; in process median %.1f ms (target < 100 ms)\n",
+              static_cast<long long>(e.trials()), steps, e.algorithms().size(), cold_ms,
+              Median(wire), Median(inproc));
+
+  // Database size: flush, let the WAL checkpoint at close, then measure the file.
+  last_server.reset();
+  const int64_t bytes = FileBytes(last_db) + FileBytes(last_db + "-wal");
+  const double per_tc = static_cast<double>(bytes) /
+                        (static_cast<double>(total) * static_cast<double>(e.checkpoints().size()));
+  std::printf("database: %lld bytes for one job (%.2f MB), %.2f bytes per stored "
+              "trial-checkpoint (5 series + counters; 40+ bytes raw)\n",
+              static_cast<long long>(bytes), static_cast<double>(bytes) / 1e6, per_tc);
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+  return 0;
+}
