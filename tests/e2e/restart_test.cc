@@ -234,5 +234,79 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   EXPECT_EQ(IntegrityCheck(db), "ok");
 }
 
+// SIGTERM while a job runs: health turns NOT_SERVING (or the port closes) and never back to
+// SERVING, the process exits 0 within the grace period plus one trial, the file is sound, and
+// the restarted server finishes the job with every trial once.
+TEST(RestartTest, SigtermShutsDownGracefullyAndTheJobResumes) {
+  TempDir dir;
+  const std::string db = dir.File("term.db");
+  const std::string config = dir.File("server.toml");
+  {
+    std::FILE* f = std::fopen(config.c_str(), "w");
+    ASSERT_NE(f, nullptr);
+    std::fprintf(f,
+                 "[server]\nlisten = \"127.0.0.1:0\"\ndb = \"%s\"\nthreads = 1\nblock_size = 4\n"
+                 "shutdown_grace_ms = 2000\n",
+                 db.c_str());
+    std::fclose(f);
+  }
+  const v1::ExperimentSpec spec = SmallSpec(/*trials=*/2000, /*horizon=*/400, /*seed=*/37);
+  const int64_t total = 2 * spec.trials();
+  Child server = StartServer(config);
+  ASSERT_FALSE(server.address.empty());
+  std::string job;
+  {
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+    v1::CreateJobRequest req;
+    *req.mutable_spec() = spec;
+    absl::StatusOr<v1::Job> j = client->CreateJob(req);
+    ASSERT_TRUE(j.ok()) << j.status();
+    job = j->name();
+    for (int i = 0; i < 2000 && Done(*client, job) < 20; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    ASSERT_GE(Done(*client, job), 20);
+    ASSERT_LT(Done(*client, job), total) << "the job ended before the signal";
+  }
+  EXPECT_EQ(testing::HealthStatus(server.address), 1);
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(kill(server.pid, SIGTERM), 0);
+  // Health after the signal: SERVING may still answer for a moment; once it has said
+  // NOT_SERVING (2) or stopped answering (-1) it never says SERVING again.
+  bool left_serving = false, served_again = false;
+  int status = 0;
+  pid_t done = 0;
+  while ((done = waitpid(server.pid, &status, WNOHANG)) == 0) {
+    const int h = testing::HealthStatus(server.address);
+    if (h != 1) left_serving = true;
+    if (h == 1 && left_serving) served_again = true;
+    ASSERT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(30)) << "no exit";
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  ASSERT_EQ(done, server.pid);
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "status " << status;
+  EXPECT_FALSE(served_again);
+  EXPECT_LT(secs, 10.0) << "grace 2 s plus one trial";
+  std::printf("SIGTERM to exit: %.3f s (left SERVING: %d)\n", secs, left_serving ? 1 : 0);
+  EXPECT_EQ(IntegrityCheck(db), "ok");
+
+  server = StartServer(config);
+  ASSERT_FALSE(server.address.empty());
+  auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
+  v1::Job final_job;
+  for (int i = 0; i < 20; ++i) {
+    absl::StatusOr<v1::Job> j = client->WaitJob(job, absl::Seconds(30));
+    ASSERT_TRUE(j.ok()) << j.status();
+    final_job = *j;
+    if (j->state() == v1::Job::SUCCEEDED || j->state() == v1::Job::FAILED) break;
+  }
+  ASSERT_EQ(final_job.state(), v1::Job::SUCCEEDED) << final_job.error().message();
+  EXPECT_EQ(final_job.progress().trials_done(), total);
+  ASSERT_EQ(kill(server.pid, SIGTERM), 0);
+  ASSERT_EQ(waitpid(server.pid, &status, 0), server.pid);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "status " << status;
+}
+
 }  // namespace
 }  // namespace alicebench
