@@ -694,23 +694,11 @@ void WriteTrialCsv(std::ostream& os, const std::vector<StepRecord>& steps) {
   }
 }
 
-namespace {
-std::string CsvCell(const std::string& s) {
-  if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
-  std::string out = "\"";
-  for (char c : s) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
-}  // namespace
-
 void WriteDesignLogCsv(std::ostream& os, const Controller::DesignLog& log) {
-  for (size_t i = 0; i < log.columns.size(); ++i) os << (i ? "," : "") << CsvCell(log.columns[i]);
+  for (size_t i = 0; i < log.columns.size(); ++i) os << (i ? "," : "") << CsvField(log.columns[i]);
   os << '\n';
   for (const std::vector<std::string>& row : log.rows) {
-    for (size_t i = 0; i < row.size(); ++i) os << (i ? "," : "") << CsvCell(row[i]);
+    for (size_t i = 0; i < row.size(); ++i) os << (i ? "," : "") << CsvField(row[i]);
     os << '\n';
   }
 }

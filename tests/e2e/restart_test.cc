@@ -36,11 +36,14 @@ namespace {
 using testing::SmallSpec;
 using testing::TempDir;
 
-// The number of kills and the window they fall in: enough to hit a commit, a task start and an
-// idle moment with high probability, bounded so the test stays well under a minute.
+// The number of kills and where they fall: each after a random part of the trials still to be
+// stored plus a random few ms, so at arbitrary moments of the commits and task starts while the
+// job runs (at least 0.6^3 of the job is left after the last target); bounded so the test
+// stays well under a minute.
 constexpr int kKills = 3;
-constexpr int kMinDelayMs = 80;
-constexpr int kMaxDelayMs = 700;
+constexpr double kMinProgressPart = 0.1;  // of the trials not yet stored
+constexpr double kMaxProgressPart = 0.4;
+constexpr int kMaxExtraDelayMs = 30;
 constexpr int kStartTimeoutMs = 20'000;
 
 struct Child {
@@ -122,6 +125,19 @@ int64_t Done(ServiceClient& client, const std::string& job) {
   return j.ok() ? j->progress().trials_done() : -1;
 }
 
+// Waits (bounded: 20 waits of 30 s) until the job succeeded or failed; the job as last seen.
+v1::Job WaitForEnd(ServiceClient& client, const std::string& job) {
+  v1::Job last;
+  for (int i = 0; i < 20; ++i) {
+    absl::StatusOr<v1::Job> j = client.WaitJob(job, absl::Seconds(30));
+    EXPECT_TRUE(j.ok()) << j.status();
+    if (!j.ok()) break;
+    last = *j;
+    if (j->state() == v1::Job::SUCCEEDED || j->state() == v1::Job::FAILED) break;
+  }
+  return last;
+}
+
 TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   TempDir dir;
   const std::string db = dir.File("restart.db");
@@ -137,9 +153,12 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   const uint64_t seed = std::random_device{}();
   std::printf("kill schedule seed %llu\n", static_cast<unsigned long long>(seed));
   std::mt19937_64 rng(seed);
-  std::uniform_int_distribution<int> delay(kMinDelayMs, kMaxDelayMs);
+  std::uniform_int_distribution<int> delay(0, kMaxExtraDelayMs);
+  std::uniform_real_distribution<double> part(kMinProgressPart, kMaxProgressPart);
 
-  // Long enough (a few seconds on 2 threads) that every kill lands while the job runs.
+  // Every kill waits for a random part of what is left to be stored and then a random few ms
+  // more, so it lands while the job runs (at a random moment of its commits) on a fast machine
+  // as on a slow one.
   const v1::ExperimentSpec spec = SmallSpec(/*trials=*/2500, /*horizon=*/400, /*seed=*/31);
   const int64_t total = 2 * spec.trials();
   Child server = StartServer(config);
@@ -158,10 +177,15 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   int64_t durable = 0;  // trials the server reported as stored before a kill
   int kills_while_running = 0;
   for (int k = 0; k < kKills; ++k) {
+    const int64_t target =
+        durable + static_cast<int64_t>(part(rng) * static_cast<double>(total - durable));
     const int ms = delay(rng);
-    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
     {
       auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+      const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+      while (Done(*client, job) < target && std::chrono::steady_clock::now() < give_up)
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      std::this_thread::sleep_for(std::chrono::milliseconds(ms));
       const int64_t d = Done(*client, job);
       if (d >= 0) durable = std::max(durable, d);
       if (d >= 0 && d < total) ++kills_while_running;
@@ -181,19 +205,14 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
     EXPECT_EQ(again->name(), job);
     const int64_t after = Done(*client, job);
     EXPECT_GE(after, durable) << "trials reported stored were lost by kill " << k + 1;
-    std::printf("kill %d after %d ms: %lld stored before, %lld after restart\n", k + 1, ms,
-                static_cast<long long>(durable), static_cast<long long>(after));
+    std::printf("kill %d at %lld stored + %d ms: %lld stored before, %lld after restart\n",
+                k + 1, static_cast<long long>(target), ms, static_cast<long long>(durable),
+                static_cast<long long>(after));
   }
 
-  EXPECT_GE(kills_while_running, 2) << "the job ended before the kills: make it longer";
+  EXPECT_EQ(kills_while_running, kKills) << "a kill came after the job had ended";
   auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
-  v1::Job final_job;
-  for (int i = 0; i < 20; ++i) {
-    absl::StatusOr<v1::Job> j = client->WaitJob(job, absl::Seconds(30));
-    ASSERT_TRUE(j.ok()) << j.status();
-    final_job = *j;
-    if (j->state() == v1::Job::SUCCEEDED || j->state() == v1::Job::FAILED) break;
-  }
+  const v1::Job final_job = WaitForEnd(*client, job);
   ASSERT_EQ(final_job.state(), v1::Job::SUCCEEDED) << final_job.error().message();
   EXPECT_EQ(final_job.progress().trials_done(), total);
   EXPECT_FALSE(final_job.nondeterministic());
@@ -294,13 +313,7 @@ TEST(RestartTest, SigtermShutsDownGracefullyAndTheJobResumes) {
   server = StartServer(config);
   ASSERT_FALSE(server.address.empty());
   auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
-  v1::Job final_job;
-  for (int i = 0; i < 20; ++i) {
-    absl::StatusOr<v1::Job> j = client->WaitJob(job, absl::Seconds(30));
-    ASSERT_TRUE(j.ok()) << j.status();
-    final_job = *j;
-    if (j->state() == v1::Job::SUCCEEDED || j->state() == v1::Job::FAILED) break;
-  }
+  const v1::Job final_job = WaitForEnd(*client, job);
   ASSERT_EQ(final_job.state(), v1::Job::SUCCEEDED) << final_job.error().message();
   EXPECT_EQ(final_job.progress().trials_done(), total);
   ASSERT_EQ(kill(server.pid, SIGTERM), 0);

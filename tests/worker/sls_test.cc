@@ -451,18 +451,27 @@ TEST(SlsControllers, ConfigErrorsNameTheField) {
   EXPECT_EQ(dc->synthesis.tau, 0.999);
 }
 
+// experiments/dean2018.toml (its protocol and prime) without its algorithms, at a reduced size
+// and the default checkpoints; an empty spec (horizon 0) after a failure reported here.
+v1::ExperimentSpec ReducedDean(int64_t trials, int64_t horizon) {
+  absl::StatusOr<v1::ExperimentSpec> spec =
+      ParseSpecFile(std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml");
+  EXPECT_TRUE(spec.ok()) << spec.status();
+  if (!spec.ok()) return {};
+  spec->clear_algorithms();
+  spec->set_trials(trials);
+  spec->set_horizon(horizon);
+  spec->clear_checkpoints();
+  return *spec;
+}
+
 // dean2018 at reduced size with sls_fir (screen on and off, so that SDPs run inside trials),
 // sls_fir with bootstrap error bounds, and sls_cl, through the engine's registry: every trial
 // bit-identical for 1 and 2 threads, contracts declared, no trial failed.
 TEST(SlsSuite, DeterministicAcrossThreadsWithContracts) {
-  absl::StatusOr<v1::ExperimentSpec> spec =
-      ParseSpecFile(std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml");
-  ASSERT_TRUE(spec.ok()) << spec.status();
-  v1::ExperimentSpec s = *spec;
-  s.clear_algorithms();
-  s.set_trials(2);
-  s.set_horizon(40);  // epochs end at 10 and 30: two redesigns after the prime's
-  s.clear_checkpoints();
+  // Epochs end at 10 and 30: two redesigns after the prime's.
+  v1::ExperimentSpec s = ReducedDean(/*trials=*/2, /*horizon=*/40);
+  ASSERT_GT(s.horizon(), 0);
   v1::AlgorithmSpec a;
   a.set_label("sls_fir");
   a.mutable_sls_fir();
@@ -540,14 +549,8 @@ TEST(SlsSuite, DeterministicAcrossThreadsWithContracts) {
 // Through the runner: when the prime's design is infeasible, every trial ends
 // ALGORITHM_FAILED at its first step (and counts as worst-ranked from there).
 TEST(SlsSuite, InfeasiblePrimeEndsTheTrialAlgorithmFailed) {
-  absl::StatusOr<v1::ExperimentSpec> spec =
-      ParseSpecFile(std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml");
-  ASSERT_TRUE(spec.ok()) << spec.status();
-  v1::ExperimentSpec s = *spec;
-  s.clear_algorithms();
-  s.set_trials(2);
-  s.set_horizon(20);
-  s.clear_checkpoints();
+  v1::ExperimentSpec s = ReducedDean(/*trials=*/2, /*horizon=*/20);
+  ASSERT_GT(s.horizon(), 0);
   v1::AlgorithmSpec a;
   a.set_label("sls_fir_hopeless");
   a.mutable_sls_fir()->mutable_error_bound()->set_multiplier(1e3);
