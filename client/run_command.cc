@@ -49,6 +49,10 @@ int Run(const RunFlags& f) {
   absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(*spec);
   if (!exp.ok()) return Fail(f.spec + ": " + std::string(exp.status().message()));
   const Experiment& e = **exp;
+  // Checked before the run, not after minutes of it.
+  if (f.dump_trial >= e.trials())
+    return Fail("--dump-trial: trial " + std::to_string(f.dump_trial) + " out of range [0, " +
+                std::to_string(e.trials()) + ")");
 
   std::vector<TrialResult> results;
   std::unique_ptr<ServiceRun> service;
@@ -113,9 +117,6 @@ int Run(const RunFlags& f) {
                 << (dir / "curves.json").string() << ", " << fig.output << "\n";
     }
     if (f.dump_trial >= 0) {
-      if (f.dump_trial >= e.trials())
-        return Fail("--dump-trial: trial " + std::to_string(f.dump_trial) + " out of range [0, " +
-                    std::to_string(e.trials()) + ")");
       for (int a = 0; a < static_cast<int>(e.algorithms().size()); ++a) {
         std::vector<StepRecord> steps;
         Controller::DesignLog designs;

@@ -225,5 +225,34 @@ TEST_F(CliTest, RunThroughTheServiceEqualsTheEngineAlone) {
   }
 }
 
+TEST_F(CliTest, DumpTrialWritesStepsAndTheDesignLog) {
+  const std::string dean = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml";
+  const std::string out = dir_.File("dump");
+  Result r = Cli(absl::StrCat("run ", dean, " --local -q --trials 2 --horizon 30 --dump-trial 1",
+                              " --out ", out),
+                 /*no_server=*/true);
+  ASSERT_EQ(r.code, 0) << r.err;
+  // One row per step after the header, for every algorithm.
+  const std::string steps = ReadFile(out + "/trial_1_sls_fir.csv");
+  EXPECT_TRUE(absl::StartsWith(steps, "t,x_1,x_2,x_3,u_1,u_2,u_3,")) << steps.substr(0, 80);
+  EXPECT_EQ(std::count(steps.begin(), steps.end(), '\n'), 31);
+  // The design log: the prime's design (step -1) and the epoch ends after steps 9 and 29
+  // (epochs of 10 (i + 1) steps; the last one comes after the final step).
+  const std::string designs = ReadFile(out + "/trial_1_sls_fir_designs.csv");
+  EXPECT_TRUE(absl::StartsWith(designs, "step,epoch,eps_A,eps_B,status,")) << designs;
+  EXPECT_EQ(std::count(designs.begin(), designs.end(), '\n'), 4) << designs;
+  EXPECT_TRUE(absl::StrContains(designs, "\n-1,0,")) << designs;
+  EXPECT_TRUE(absl::StrContains(designs, "\n9,1,")) << designs;
+  EXPECT_TRUE(absl::StrContains(designs, "\n29,2,")) << designs;
+  EXPECT_TRUE(std::filesystem::exists(out + "/trial_1_sls_cl_designs.csv"));
+  EXPECT_FALSE(std::filesystem::exists(out + "/trial_1_optimal_designs.csv"));
+  // An index past the trials is refused before anything runs.
+  r = Cli(absl::StrCat("run ", dean, " --local -q --trials 2 --dump-trial 2 --out ", out),
+          /*no_server=*/true);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_TRUE(absl::StrContains(r.err, "--dump-trial: trial 2 out of range [0, 2)")) << r.err;
+  EXPECT_TRUE(r.out.empty()) << "no table: nothing ran";
+}
+
 }  // namespace
 }  // namespace alicebench
