@@ -68,7 +68,8 @@ int Run(const RunFlags& f) {
       };
     }
     results = RunExperiment(e, opts);
-    if (!f.quiet) printer.Finish(static_cast<int64_t>(results.size()), static_cast<int64_t>(results.size()));
+    const int64_t n = static_cast<int64_t>(results.size());
+    if (!f.quiet) printer.Finish(n, n);
   } else {
     ServiceRunOptions so;
     so.server = f.server;

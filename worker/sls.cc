@@ -821,7 +821,8 @@ absl::StatusOr<std::unique_ptr<Controller>> MakeSlsFirController(const Experimen
   if (e.R().rows() != e.m() || e.Q().rows() != e.n()) {
     return absl::InvalidArgumentError(absl::StrCat(field, ": cost Q, R do not match n, m"));
   }
-  absl::StatusOr<ErrorBoundSource> bounds = MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
+  absl::StatusOr<ErrorBoundSource> bounds =
+      MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
   if (!bounds.ok()) return bounds.status();
   if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
   return std::unique_ptr<Controller>(
@@ -834,7 +835,8 @@ absl::StatusOr<std::unique_ptr<Controller>> MakeSlsClController(const Experiment
   const v1::SlsClParams& p = e.algorithms()[algorithm].spec.sls_cl();
   absl::StatusOr<SlsClConfig> c = MakeSlsClConfig(p, field);
   if (!c.ok()) return c.status();
-  absl::StatusOr<ErrorBoundSource> bounds = MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
+  absl::StatusOr<ErrorBoundSource> bounds =
+      MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
   if (!bounds.ok()) return bounds.status();
   if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
   return std::unique_ptr<Controller>(
