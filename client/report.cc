@@ -377,7 +377,6 @@ void PrintSummaryTable(std::ostream& os, const Experiment& e,
 
 absl::Status WriteCurvesCsv(std::ostream& os, const Experiment& e,
                             const std::vector<MetricCurves>& curves) {
-  (void)e;
   // One column per distinct quantile over all metrics, ascending.
   std::vector<double> ps;
   for (const MetricCurves& mc : curves) ps.insert(ps.end(), mc.request.quantiles.begin(),
@@ -386,7 +385,11 @@ absl::Status WriteCurvesCsv(std::ostream& os, const Experiment& e,
   ps.erase(std::unique(ps.begin(), ps.end()), ps.end());
   os << "algorithm,metric,step,trials";
   for (double p : ps) os << ',' << QuantileColumn(p);
-  os << ",median_lo,median_hi,ci_level\n";
+  // Every row says its cost convention and whether the algorithm was told the true A or the
+  // true estimation error, so an oracle-informed baseline cannot pass for an honest one even
+  // in a file cut down to a few rows (the JSON and the table give the whole contract).
+  os << ",median_lo,median_hi,ci_level,convention,oracle_informed\n";
+  const char* convention = ConventionName(e.convention());
   for (const MetricCurves& mc : curves) {
     std::vector<int> index;
     for (double p : ps) index.push_back(QuantileIndex(mc.request, p));
@@ -396,7 +399,8 @@ absl::Status WriteCurvesCsv(std::ostream& os, const Experiment& e,
            << ',' << c.trials;
         for (int q : index) os << ',' << (q < 0 ? "" : Full(c.quantiles[q][s]));
         os << ',' << Full(c.median_lo[s]) << ',' << Full(c.median_hi[s]) << ','
-           << Full(mc.request.ci_level) << '\n';
+           << Full(mc.request.ci_level) << ',' << convention << ','
+           << (OracleInformed(c.contract) ? 1 : 0) << '\n';
       }
     }
   }

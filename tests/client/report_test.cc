@@ -226,18 +226,27 @@ TEST_F(ReportTest, SummaryTableShowsConventionContractsOutcomesAndQuartiles) {
 }
 
 TEST_F(ReportTest, CsvParsesBackToTheCurves) {
+  // Both fixture algorithms are `optimal` (told the true A); give the first an honest contract
+  // so both values of oracle_informed are written and checked.
+  std::vector<MetricCurves> curves = curves_;
+  for (MetricCurves& mc : curves) {
+    ASSERT_FALSE(mc.curves.empty());
+    mc.curves[0].contract = v1::InformationContract();
+    mc.curves[0].contract.set_knows_b(true);
+  }
   std::ostringstream os;
-  ASSERT_TRUE(WriteCurvesCsv(os, *e_, curves_).ok());
+  ASSERT_TRUE(WriteCurvesCsv(os, *e_, curves).ok());
   std::istringstream in(os.str());
   std::string line;
   ASSERT_TRUE(std::getline(in, line));
   const std::vector<std::string> header = SplitCsvLine(line);
   EXPECT_EQ(header, (std::vector<std::string>{"algorithm", "metric", "step", "trials", "q25",
                                               "median", "q75", "median_lo", "median_hi",
-                                              "ci_level"}));
+                                              "ci_level", "convention", "oracle_informed"}));
   size_t rows = 0, infinities = 0;
+  std::map<std::string, size_t> oracle_rows;
   std::map<std::string, const AlgorithmCurve*> by_key;
-  for (const MetricCurves& mc : curves_)
+  for (const MetricCurves& mc : curves)
     for (const AlgorithmCurve& c : mc.curves)
       by_key[c.label + "|" + MetricName(mc.request.metric)] = &c;
   std::map<std::string, size_t> next_step;
@@ -258,11 +267,15 @@ TEST_F(ReportTest, CsvParsesBackToTheCurves) {
     EXPECT_EQ(ParseNum(f[7]), c.median_lo[s]);
     EXPECT_EQ(ParseNum(f[8]), c.median_hi[s]);
     EXPECT_EQ(ParseNum(f[9]), 0.95);
+    EXPECT_EQ(f[10], "ALICE");
+    EXPECT_EQ(f[11], f[0] == "lqr_a" ? "0" : "1") << line;
+    ++oracle_rows[f[11]];
     ++rows;
   }
   EXPECT_EQ(rows, 3 * 2 * e_->checkpoints().size());
   EXPECT_EQ(next_step.size(), 6u);  // every (algorithm, metric)
   EXPECT_GT(infinities, 0u);        // "lqr.b" from k = 300: inf survives the round trip
+  EXPECT_EQ(oracle_rows.size(), 2u) << "the fixture has an honest and an oracle-informed one";
 }
 
 TEST_F(ReportTest, JsonParsesWithContractsOutcomesAndCurves) {
