@@ -3,6 +3,9 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <string>
+
+#include "absl/strings/str_format.h"
 
 namespace alicebench {
 namespace {
@@ -30,6 +33,16 @@ void ProgressPrinter::Update(int64_t done, int64_t total) {
 
 void ProgressPrinter::Finish(int64_t done, int64_t total) { Print(done, total, true); }
 
+namespace {
+// "in 1.2 s" at the end, "ETA 3.4 s" while running, "ETA -" before any trial has finished (no
+// rate yet: an estimate of 0 s would be a lie).
+std::string When(bool final, double elapsed, double eta, double rate) {
+  if (final) return absl::StrFormat("in %.1f s", elapsed);
+  if (!(rate > 0)) return "ETA -";
+  return absl::StrFormat("ETA %.1f s", eta);
+}
+}  // namespace
+
 void ProgressPrinter::Print(int64_t done, int64_t total, bool final) {
   const double elapsed =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
@@ -40,14 +53,14 @@ void ProgressPrinter::Print(int64_t done, int64_t total, bool final) {
     const int filled = static_cast<int>(frac * kBarWidth);
     std::string bar(filled, '#');
     bar.resize(kBarWidth, '.');
-    std::fprintf(stderr, "\r%s [%s] %lld/%lld %3.0f%%  %.0f/s  %s %.1f s\x1b[K", what_.c_str(),
+    std::fprintf(stderr, "\r%s [%s] %lld/%lld %3.0f%%  %.0f/s  %s\x1b[K", what_.c_str(),
                  bar.c_str(), static_cast<long long>(done), static_cast<long long>(total),
-                 100 * frac, rate, final ? "in" : "ETA", final ? elapsed : eta);
+                 100 * frac, rate, When(final, elapsed, eta, rate).c_str());
     if (final) std::fputc('\n', stderr);
   } else {
-    std::fprintf(stderr, "%s: %lld/%lld (%.0f%%) %.0f/s, %s %.1f s\n", what_.c_str(),
+    std::fprintf(stderr, "%s: %lld/%lld (%.0f%%) %.0f/s, %s\n", what_.c_str(),
                  static_cast<long long>(done), static_cast<long long>(total), 100 * frac, rate,
-                 final ? "done in" : "ETA", final ? elapsed : eta);
+                 ((final ? "done " : "") + When(final, elapsed, eta, rate)).c_str());
   }
   std::fflush(stderr);
 }

@@ -648,10 +648,12 @@ std::string DefaultRunDatabase() {
 absl::StatusOr<std::unique_ptr<ServiceRun>> ServiceRun::Start(const v1::ExperimentSpec& spec,
                                                               const ServiceRunOptions& o) {
   std::unique_ptr<ServiceRun> run(new ServiceRun());
+  std::string db_path;  // the in-process server's database; empty for a remote server
   if (o.server.empty()) {
     ServerConfig c;
     c.listen = "127.0.0.1:0";
     c.db = o.db.empty() ? DefaultRunDatabase() : o.db;
+    db_path = c.db;
     const std::filesystem::path parent = std::filesystem::path(c.db).parent_path();
     if (!parent.empty()) {
       std::error_code ec;
@@ -679,7 +681,13 @@ absl::StatusOr<std::unique_ptr<ServiceRun>> ServiceRun::Start(const v1::Experime
   absl::StatusOr<v1::Job> job = run->client_->CreateJob(req);
   if (!job.ok()) return job.status();
   run->job_ = job->name();
-  if (!o.quiet) std::cerr << "alicebench run: " << run->job_ << " on " << run->address_ << "\n";
+  if (!o.quiet) {
+    // Where the job is kept: an in-process run's database grows by every run (about 40 bytes
+    // per trial-checkpoint), and `alicebench-server --db` on it serves the job later.
+    std::cerr << "alicebench run: " << run->job_ << " on " << run->address_;
+    if (!db_path.empty()) std::cerr << " (stored in " << db_path << ")";
+    std::cerr << "\n";
+  }
   absl::StatusOr<v1::JobProgress> last = WatchWithProgress(*run->client_, run->job_, o.quiet);
   if (!last.ok()) return last.status();
   if (last->state() != v1::Job::SUCCEEDED) {
