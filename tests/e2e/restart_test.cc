@@ -138,18 +138,32 @@ v1::Job WaitForEnd(ServiceClient& client, const std::string& job) {
   return last;
 }
 
+// Writes the server's config file `path`: loopback on a free port, the database `db`, and the
+// further [server] keys in `extra` (TOML lines).
+void WriteConfig(const std::string& path, const std::string& db, const std::string& extra) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  ASSERT_NE(f, nullptr);
+  std::fprintf(f, "[server]\nlisten = \"127.0.0.1:0\"\ndb = \"%s\"\n%s", db.c_str(),
+               extra.c_str());
+  std::fclose(f);
+}
+
+// CreateJob on the server at `address` (with `request_id` unless empty): the job as created.
+absl::StatusOr<v1::Job> Submit(const std::string& address, const v1::ExperimentSpec& spec,
+                               const std::string& request_id) {
+  auto client = ServiceClient::Connect(address, absl::Seconds(20));
+  v1::CreateJobRequest req;
+  *req.mutable_spec() = spec;
+  req.set_request_id(request_id);
+  return client->CreateJob(req);
+}
+
 TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   TempDir dir;
   const std::string db = dir.File("restart.db");
   const std::string config = dir.File("server.toml");
-  {
-    // Small blocks: many commits, so a kill is likely to land inside one.
-    std::FILE* f = std::fopen(config.c_str(), "w");
-    ASSERT_NE(f, nullptr);
-    std::fprintf(f, "[server]\nlisten = \"127.0.0.1:0\"\ndb = \"%s\"\nthreads = 2\nblock_size = 3\n",
-                 db.c_str());
-    std::fclose(f);
-  }
+  // Small blocks: many commits, so a kill is likely to land inside one.
+  WriteConfig(config, db, "threads = 2\nblock_size = 3\n");
   const uint64_t seed = std::random_device{}();
   std::printf("kill schedule seed %llu\n", static_cast<unsigned long long>(seed));
   std::mt19937_64 rng(seed);
@@ -163,16 +177,9 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
   const int64_t total = 2 * spec.trials();
   Child server = StartServer(config);
   ASSERT_FALSE(server.address.empty());
-  std::string job;
-  {
-    auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
-    v1::CreateJobRequest req;
-    *req.mutable_spec() = spec;
-    req.set_request_id("restart-test");
-    absl::StatusOr<v1::Job> j = client->CreateJob(req);
-    ASSERT_TRUE(j.ok()) << j.status();
-    job = j->name();
-  }
+  absl::StatusOr<v1::Job> created = Submit(server.address, spec, "restart-test");
+  ASSERT_TRUE(created.ok()) << created.status();
+  const std::string job = created->name();
 
   int64_t durable = 0;  // trials the server reported as stored before a kill
   int kills_while_running = 0;
@@ -197,10 +204,7 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
     ASSERT_FALSE(server.address.empty());
     auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
     // The same request_id still names the same job after the crash.
-    v1::CreateJobRequest req;
-    *req.mutable_spec() = spec;
-    req.set_request_id("restart-test");
-    absl::StatusOr<v1::Job> again = client->CreateJob(req);
+    absl::StatusOr<v1::Job> again = Submit(server.address, spec, "restart-test");
     ASSERT_TRUE(again.ok()) << again.status();
     EXPECT_EQ(again->name(), job);
     const int64_t after = Done(*client, job);
@@ -260,27 +264,16 @@ TEST(RestartTest, SigtermShutsDownGracefullyAndTheJobResumes) {
   TempDir dir;
   const std::string db = dir.File("term.db");
   const std::string config = dir.File("server.toml");
-  {
-    std::FILE* f = std::fopen(config.c_str(), "w");
-    ASSERT_NE(f, nullptr);
-    std::fprintf(f,
-                 "[server]\nlisten = \"127.0.0.1:0\"\ndb = \"%s\"\nthreads = 1\nblock_size = 4\n"
-                 "shutdown_grace_ms = 2000\n",
-                 db.c_str());
-    std::fclose(f);
-  }
+  WriteConfig(config, db, "threads = 1\nblock_size = 4\nshutdown_grace_ms = 2000\n");
   const v1::ExperimentSpec spec = SmallSpec(/*trials=*/2000, /*horizon=*/400, /*seed=*/37);
   const int64_t total = 2 * spec.trials();
   Child server = StartServer(config);
   ASSERT_FALSE(server.address.empty());
-  std::string job;
+  absl::StatusOr<v1::Job> created = Submit(server.address, spec, "");
+  ASSERT_TRUE(created.ok()) << created.status();
+  const std::string job = created->name();
   {
     auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
-    v1::CreateJobRequest req;
-    *req.mutable_spec() = spec;
-    absl::StatusOr<v1::Job> j = client->CreateJob(req);
-    ASSERT_TRUE(j.ok()) << j.status();
-    job = j->name();
     for (int i = 0; i < 2000 && Done(*client, job) < 20; ++i)
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     ASSERT_GE(Done(*client, job), 20);
