@@ -55,9 +55,17 @@ std::vector<double> AverageRanks(std::span<const double> v, double* tie_term) {
   return rank;
 }
 
+// log Gamma(x) for x > 0 without std::lgamma, which writes the global `signgam` and so races
+// when two server threads compute curves at once (found by TSan). lgamma_r returns the sign
+// through its argument instead.
+double LogGamma(double x) {
+  int sign = 0;
+  return lgamma_r(x, &sign);
+}
+
 // log C(n, k).
 double LogBinomial(double n, double k) {
-  return std::lgamma(n + 1.0) - std::lgamma(k + 1.0) - std::lgamma(n - k + 1.0);
+  return LogGamma(n + 1.0) - LogGamma(k + 1.0) - LogGamma(n - k + 1.0);
 }
 
 // Number of (a, b) interleavings with U = k for sample sizes m <= N: the coefficients of the
