@@ -183,11 +183,14 @@ std::string OutcomeText(const OutcomeCounts& o) {
                       " ALGORITHM_FAILED");
 }
 
-// The key entry: the label, and how many trials failed when any did.
+// The key entry: the label, "[oracle]" when the algorithm was told the true A or the true
+// estimation error (so it cannot pass for an honest one in a figure either), and how many
+// trials failed when any did.
 std::string KeyTitle(const AlgorithmCurve& c) {
   const int64_t failed = c.outcomes.diverged + c.outcomes.algorithm_failed;
-  if (failed == 0) return c.label;
-  return absl::StrCat(c.label, " (", failed, " of ", c.trials, " failed)");
+  const std::string label = OracleInformed(c.contract) ? c.label + " [oracle]" : c.label;
+  if (failed == 0) return label;
+  return absl::StrCat(label, " (", failed, " of ", c.trials, " failed)");
 }
 
 absl::Status ReadAll(const std::string& path, std::string* out) {

@@ -1,8 +1,8 @@
 // Report writers for the CLI: the summary table, curves as CSV and JSON, the two-panel figure
-// (through gnuplot), and the per-step dump of one trial. The table, the JSON and the figure
-// state the cost convention and each algorithm's information contract, and every CSV row its
-// convention and whether the algorithm is oracle-informed, so a number never travels without
-// what it means (SPEC section 2).
+// (through gnuplot), and the per-step dump of one trial. The table and the JSON state the cost
+// convention and each algorithm's information contract; every CSV row and the figure (title
+// and key) state the convention and which algorithms are oracle-informed. So a number never
+// travels without what it means (SPEC section 2).
 #ifndef ALICEBENCH_CLIENT_REPORT_H_
 #define ALICEBENCH_CLIENT_REPORT_H_
 
@@ -57,8 +57,9 @@ void PrintSummaryTable(std::ostream& os, const Experiment& e,
 // Tidy long format, one row per (algorithm, metric, step), a header line first:
 // algorithm,metric,step,trials,<one column per quantile: q25,median,q75,...>,median_lo,
 // median_hi,ci_level,convention (ALICE or DEAN),oracle_informed (1 when the contract includes
-// the true A or the true estimation error, else 0). Full precision (%.17g); +inf is "inf", undefined is "nan"; labels are
-// quoted per RFC 4180 when they need it. A metric that lacks a quantile leaves its cell empty.
+// the true A or the true estimation error, else 0). Full precision (%.17g); +inf is "inf",
+// undefined is "nan"; labels are quoted per RFC 4180 when they need it. A metric that lacks a
+// quantile leaves its cell empty.
 absl::Status WriteCurvesCsv(std::ostream& os, const Experiment& e,
                             const std::vector<MetricCurves>& curves);
 

@@ -370,6 +370,9 @@ TEST_F(ReportTest, FigureIsAValidPngAndSvg) {
   EXPECT_THAT(gp, HasSubstr("set logscale y\nset ylabel '||x_k||_2'"));
   EXPECT_THAT(gp, Not(HasSubstr("set logscale x")));
   EXPECT_THAT(all, HasSubstr("lqr.b"));  // the key names each algorithm
+  // Both fixture algorithms are `optimal`, told the true A: the key says so.
+  EXPECT_THAT(gp, HasSubstr("title 'lqr.b [oracle] (3 of 9 failed)'"));
+  EXPECT_THAT(gp, HasSubstr("title 'lqr_a [oracle]'"));
   EXPECT_THAT(all, HasSubstr("9 trials"));
   EXPECT_THAT(all, HasSubstr("Bob's"));  // the title survived gnuplot's quoting
 }
