@@ -57,6 +57,7 @@ ab_gtest(sdp_test worker/sdp_test.cc)
 ab_gtest(sls_test worker/sls_test.cc)
 target_link_libraries(sls_test PRIVATE nlohmann_json::nlohmann_json)
 ab_gtest(dean_ts_test worker/dean_ts_test.cc)
+target_link_libraries(dean_ts_test PRIVATE nlohmann_json::nlohmann_json)  # dean_test_util.h
 ab_gtest(dean_schedule_test worker/dean_schedule_test.cc)
 target_link_libraries(dean_schedule_test PRIVATE nlohmann_json::nlohmann_json)
 ab_gtest(dean_protocol_test worker/dean_protocol_test.cc)

@@ -16,6 +16,7 @@ namespace alicebench {
 namespace {
 
 using dean_test::FromJson;
+using dean_test::RandomPd;
 using dean_test::ToJson;
 
 // Central differences with h = 1e-6 on tr P ~ 30 have truncation error ~h^2 |f'''| ~ 1e-11 and
@@ -25,18 +26,6 @@ constexpr double kFdStep = 1e-6;
 constexpr double kFdRelTol = 1e-6;
 // The closed form and the per-entry route are the same algebra in another order.
 constexpr double kSameAlgebraRelTol = 1e-10;
-
-Mat RandomPd(int d, double cond, std::mt19937_64& gen) {
-  std::normal_distribution<double> g;
-  Mat G(d, d);
-  for (int i = 0; i < d; ++i)
-    for (int j = 0; j < d; ++j) G(i, j) = g(gen);
-  Eigen::HouseholderQR<Mat> qr(G);
-  const Mat U = qr.householderQ();
-  Vec w(d);
-  for (int i = 0; i < d; ++i) w(i) = std::pow(cond, static_cast<double>(i) / (d - 1));
-  return U * w.asDiagonal() * U.transpose();
-}
 
 struct GradCase {
   Mat A, B, Q, R;

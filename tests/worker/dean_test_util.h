@@ -4,10 +4,12 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <random>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -18,6 +20,20 @@
 #include "worker/spec_io.h"
 
 namespace alicebench::dean_test {
+
+// A random symmetric PD d x d matrix with condition number `cond`: U diag(cond^(i/(d-1))) U'
+// for a Haar-ish orthogonal U (QR of a Gaussian matrix drawn from `gen`).
+inline Mat RandomPd(int d, double cond, std::mt19937_64& gen) {
+  std::normal_distribution<double> g;
+  Mat G(d, d);
+  for (int i = 0; i < d; ++i)
+    for (int j = 0; j < d; ++j) G(i, j) = g(gen);
+  Eigen::HouseholderQR<Mat> qr(G);
+  const Mat U = qr.householderQ();
+  Vec w(d);
+  for (int i = 0; i < d; ++i) w(i) = std::pow(cond, static_cast<double>(i) / (d - 1));
+  return U * w.asDiagonal() * U.transpose();
+}
 
 inline nlohmann::json ToJson(const Mat& M) {
   nlohmann::json rows = nlohmann::json::array();

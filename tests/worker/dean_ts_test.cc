@@ -9,25 +9,16 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/worker/dean_test_util.h"
+
 namespace alicebench {
 namespace {
+
+using dean_test::RandomPd;
 
 constexpr int kDraws = 4000;
 // Kolmogorov-Smirnov: P(sqrt(N) D_N > 1.949) = 0.001 under the null, for large N.
 constexpr double kKsCritical = 1.949;
-
-Mat RandomPd(int d, double cond, uint64_t seed) {
-  std::mt19937_64 gen(seed);
-  std::normal_distribution<double> g;
-  Mat G(d, d);
-  for (int i = 0; i < d; ++i)
-    for (int j = 0; j < d; ++j) G(i, j) = g(gen);
-  Eigen::HouseholderQR<Mat> qr(G);
-  const Mat U = qr.householderQ();
-  Vec w(d);
-  for (int i = 0; i < d; ++i) w(i) = std::pow(cond, static_cast<double>(i) / (d - 1));
-  return U * w.asDiagonal() * U.transpose();
-}
 
 // sqrt(N) times the KS distance of `u` from Uniform(0, 1).
 double KsStatistic(std::vector<double> u) {
@@ -48,7 +39,8 @@ struct Sample {
 Sample Draw(double eps, int count) {
   Mat c(2, 3);
   c << 1.0, -0.5, 0.2, 0.3, 2.0, -1.0;
-  const Mat V = RandomPd(3, 50.0, 9);
+  std::mt19937_64 pd_gen(9);
+  const Mat V = RandomPd(3, 50.0, pd_gen);
   const EllipsoidSampler sampler(c, V, eps);
   EXPECT_TRUE(sampler.ok());
   Eigen::SelfAdjointEigenSolver<Mat> es(V);
