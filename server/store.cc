@@ -105,6 +105,19 @@ constexpr int kNewFilePageSize = 16384;
 // The WAL is truncated back to this size after a checkpoint, so one large batch does not leave a
 // large file behind.
 constexpr int64_t kJournalSizeLimit = int64_t{64} << 20;
+// Checkpoints run on their own thread and connection (StoreOptions::checkpoint_frames), not in
+// the writer's commits: a checkpoint ends in two fsyncs (WAL, then database), 20-30 ms each on
+// the build machine's disk, which in a commit stalled the writer and so the whole job
+// (store_bench: a 1000-trial write took 194 ms with them in the writer, 97 ms without).
+//
+// A PASSIVE checkpoint never waits for the writer, so under a steady stream of commits the WAL
+// may never be fully copied back, and then it never restarts from its beginning. Past
+// checkpoint_frames_limit the writer pauses after its commit until a pass that started after
+// the pause has finished; with no commit in between, that pass copies every frame and the next
+// commit restarts the WAL. The pause is bounded: a reader holding an old snapshot can keep a
+// pass from copying everything, and results must keep flowing; the writer then carries on and
+// tries again after its next commit.
+constexpr auto kCheckpointPauseLimit = std::chrono::seconds(2);
 
 constexpr char kJobColumns[] =
     "id, request_id, name, labels, spec, spec_hash, code_version, state, error, "
@@ -412,6 +425,7 @@ struct EncodedResult {
 // (neither).
 struct WriteOp {
   std::function<absl::Status(Conn&)> fn;
+  bool fn_full_sync = true;  // fn's commit gets synchronous=FULL (Store::Durability)
   std::string job_id;
   std::vector<EncodedResult> results;
   int64_t bytes = 0;
@@ -439,11 +453,18 @@ class Store::Impl {
   void CompletionLoop();
   void Submit(const std::string& job_id, std::vector<TrialResult> results,
               std::function<void(absl::Status)> done, bool deferred);
-  absl::Status RunWrite(std::function<absl::Status(Conn&)> fn);
+  absl::Status RunWrite(std::function<absl::Status(Conn&)> fn, bool full_sync = true);
   void WriterLoop();
   void RunBatch(std::vector<WriteOp>& batch);
   absl::Status ApplyResults(Conn& c, const WriteOp& op);
   absl::StatusOr<int64_t> WriterJobSeq(Conn& c, const std::string& job_id);
+
+  // ---- checkpointer (StoreOptions::checkpoint_frames)
+  // sqlite3_wal_hook on the writer connection: runs in the writer thread after each commit.
+  static int WalHook(void* self, sqlite3* db, const char* schema, int frames);
+  void CheckpointLoop();
+  // Writer thread, after a commit: past checkpoint_frames_limit, waits for a full pass.
+  void PauseForCheckpoint();
 
   // ---- reader side
   class Lease {
@@ -493,6 +514,17 @@ class Store::Impl {
   std::deque<std::pair<std::function<void(absl::Status)>, absl::Status>> completions_;
   bool c_stop_ = false;
   std::thread completer_;
+
+  std::unique_ptr<Conn> checkpoint_conn_;  // the checkpointer thread's only
+  std::mutex ck_mu_;
+  std::condition_variable ck_cv_;       // a checkpoint is wanted / stop
+  std::condition_variable ck_done_cv_;  // a pass finished
+  int wal_frames_ = 0;                  // frames in the WAL after the writer's last commit
+  bool ck_wanted_ = false;
+  bool ck_stop_ = false;
+  int64_t ck_started_ = 0;  // passes started
+  int64_t ck_passes_ = 0;   // passes finished
+  std::thread checkpointer_;
 
   // Writer thread only.
   std::unordered_map<std::string, int64_t> job_seq_cache_;
@@ -549,6 +581,9 @@ absl::Status Store::Impl::Init() {
   }
   STORE_RETURN_IF_ERROR(w.Exec("PRAGMA synchronous = NORMAL"));
   STORE_RETURN_IF_ERROR(w.Exec("PRAGMA foreign_keys = ON"));
+  // Statement journals (one per SAVEPOINT'd operation) and sorts stay in memory instead of
+  // spilling to a temp file in /var/tmp (strace of alicebench run showed etilqs_* files).
+  STORE_RETURN_IF_ERROR(w.Exec("PRAGMA temp_store = MEMORY"));
   STORE_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA journal_size_limit = ", kJournalSizeLimit)));
 
   for (int64_t v = *version; v < kSchemaVersion; ++v) {
@@ -574,9 +609,65 @@ absl::Status Store::Impl::Init() {
     pool_.push_back(r.get());
     readers_.push_back(std::move(r));
   }
+  STORE_ASSIGN_OR_RETURN(checkpoint_conn_,
+                         Conn::Open(path_, SQLITE_OPEN_READWRITE, opts_.busy_timeout_ms));
+  STORE_RETURN_IF_ERROR(checkpoint_conn_->Exec("PRAGMA synchronous = NORMAL"));
+  STORE_RETURN_IF_ERROR(
+      checkpoint_conn_->Exec(absl::StrCat("PRAGMA journal_size_limit = ", kJournalSizeLimit)));
+  // Replaces the writer's autocheckpoint (SQLite implements that with the same hook).
+  sqlite3_wal_hook(w.db(), &Impl::WalHook, this);
+  checkpointer_ = std::thread([this] { CheckpointLoop(); });
   completer_ = std::thread([this] { CompletionLoop(); });
   writer_ = std::thread([this] { WriterLoop(); });
   return absl::OkStatus();
+}
+
+int Store::Impl::WalHook(void* self, sqlite3* /*db*/, const char* /*schema*/, int frames) {
+  auto* impl = static_cast<Impl*>(self);
+  bool wake = false;
+  {
+    std::lock_guard lk(impl->ck_mu_);
+    impl->wal_frames_ = frames;
+    if (frames >= std::max(1, impl->opts_.checkpoint_frames) && !impl->ck_wanted_) {
+      wake = impl->ck_wanted_ = true;
+    }
+  }
+  if (wake) impl->ck_cv_.notify_one();
+  return SQLITE_OK;
+}
+
+void Store::Impl::CheckpointLoop() {
+  std::unique_lock lk(ck_mu_);
+  for (;;) {
+    ck_cv_.wait(lk, [this] { return ck_stop_ || ck_wanted_; });
+    if (ck_stop_) return;
+    ck_wanted_ = false;
+    ++ck_started_;
+    lk.unlock();
+    int log_frames = 0, copied = 0;
+    const int rc = sqlite3_wal_checkpoint_v2(checkpoint_conn_->db(), nullptr,
+                                             SQLITE_CHECKPOINT_PASSIVE, &log_frames, &copied);
+    // Nothing is lost when a pass fails: the frames stay in the WAL. BUSY: another process
+    // (the sqlite3 shell, say) is checkpointing. Any other error means the disk is in trouble,
+    // which the next commit reports to its caller as well.
+    if (rc != SQLITE_OK && rc != SQLITE_BUSY) {
+      std::fprintf(stderr, "store %s: checkpoint: %s\n", path_.c_str(), sqlite3_errstr(rc));
+    }
+    lk.lock();
+    ++ck_passes_;
+    ck_done_cv_.notify_all();
+  }
+}
+
+void Store::Impl::PauseForCheckpoint() {
+  std::unique_lock lk(ck_mu_);
+  if (wal_frames_ < std::max(opts_.checkpoint_frames, opts_.checkpoint_frames_limit)) return;
+  // A pass already running may have started before this commit: wait for the next one to
+  // start (passes start and finish in order) and finish.
+  const int64_t next = ck_started_ + 1;
+  ck_wanted_ = true;
+  ck_cv_.notify_one();
+  ck_done_cv_.wait_for(lk, kCheckpointPauseLimit, [&] { return ck_passes_ >= next; });
 }
 
 void Store::Impl::Shutdown() {
@@ -588,6 +679,15 @@ void Store::Impl::Shutdown() {
     q_cv_.notify_all();
     writer_.join();  // the loop drains the queue before it exits
   }
+  if (checkpointer_.joinable()) {
+    {
+      std::lock_guard lk(ck_mu_);
+      ck_stop_ = true;
+    }
+    ck_cv_.notify_all();
+    checkpointer_.join();
+  }
+  checkpoint_conn_.reset();
   if (completer_.joinable()) {
     {
       std::lock_guard lk(c_mu_);
@@ -644,11 +744,12 @@ void Store::Impl::Enqueue(WriteOp op) {
   q_cv_.notify_one();
 }
 
-absl::Status Store::Impl::RunWrite(std::function<absl::Status(Conn&)> fn) {
+absl::Status Store::Impl::RunWrite(std::function<absl::Status(Conn&)> fn, bool full_sync) {
   std::promise<absl::Status> p;
   std::future<absl::Status> f = p.get_future();
   WriteOp op;
   op.fn = std::move(fn);
+  op.fn_full_sync = full_sync;
   op.done = [&p](absl::Status s) { p.set_value(std::move(s)); };
   Enqueue(std::move(op));
   return f.get();
@@ -692,15 +793,16 @@ void Store::Impl::RunBatch(std::vector<WriteOp>& batch) {
   bool has_work = false, has_job_write = false;
   for (const WriteOp& op : batch) {
     has_work = has_work || op.fn || !op.results.empty();
-    has_job_write = has_job_write || static_cast<bool>(op.fn);
+    has_job_write = has_job_write || (op.fn && op.fn_full_sync);
   }
   if (!has_work) {  // barriers only
     finish(nullptr);
     return;
   }
-  // Job rows and states always get synchronous=FULL (fsync of the WAL at commit: durable across
-  // power loss, and it also syncs every earlier results commit); results batches get NORMAL
-  // unless sync_results (docs/storage.md).
+  // Job rows and states get synchronous=FULL (fsync of the WAL at commit: durable across power
+  // loss, and it also syncs every earlier results commit) unless written with
+  // Durability::kProcessCrash; results batches get NORMAL unless sync_results
+  // (docs/storage.md).
   const bool want_full = has_job_write || opts_.sync_results;
   absl::Status s;
   if (want_full != sync_full_) {
@@ -729,6 +831,7 @@ void Store::Impl::RunBatch(std::vector<WriteOp>& batch) {
     return;
   }
   finish(nullptr);
+  PauseForCheckpoint();
 }
 
 absl::StatusOr<int64_t> Store::Impl::JobSeq(Conn& c, const std::string& job_id) {
@@ -938,7 +1041,7 @@ absl::StatusOr<JobPage> Store::ListJobs(const std::string& state, const std::str
 }
 
 absl::Status Store::SetJobState(const std::string& id, const std::string& state,
-                                const std::string& error) {
+                                const std::string& error, Durability durability) {
   if (!IsValidJobState(state)) {
     return absl::InvalidArgumentError(absl::StrCat("state: unknown state '", state, "'"));
   }
@@ -952,7 +1055,7 @@ absl::Status Store::SetJobState(const std::string& id, const std::string& state,
       return absl::NotFoundError(absl::StrCat("job ", id, ": not found"));
     }
     return absl::OkStatus();
-  });
+  }, durability == Durability::kPowerLoss);
 }
 
 absl::Status Store::SetTrialsTotal(const std::string& id, int64_t trials_total) {

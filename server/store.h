@@ -101,6 +101,13 @@ struct StoreOptions {
   // Memory-map the file for the read connections (bytes; 0 = off): it makes LoadResults of
   // large jobs much cheaper.
   int64_t mmap_size = int64_t{1} << 32;
+  // WAL checkpoints run on a thread of their own, off the writer (docs/storage.md): woken when
+  // a commit leaves at least checkpoint_frames frames in the WAL (SQLite's autocheckpoint
+  // default, 16 MiB at 16 kB pages). Past checkpoint_frames_limit frames the writer pauses
+  // after its commit (at most 2 s) until a pass has copied every frame, so the WAL restarts:
+  // this bounds the WAL file under a steady stream of commits.
+  int checkpoint_frames = 1000;
+  int checkpoint_frames_limit = 16000;
 };
 
 class Store {
@@ -134,9 +141,18 @@ class Store {
   // ...") (AIP-158).
   absl::StatusOr<JobPage> ListJobs(const std::string& state, const std::string& label,
                                    int page_size, const std::string& page_token);
+  // How a job write is committed (docs/storage.md, Durability).
+  enum class Durability {
+    // synchronous=FULL: the WAL is fsynced before the call returns; survives a power loss.
+    kPowerLoss,
+    // synchronous=NORMAL, as results: survives a crash of the process (kill -9). A power loss
+    // may roll it back, and then every later commit with it (the WAL is replayed as a prefix).
+    kProcessCrash,
+  };
   // Sets state (and error; cleared when empty) and update_time_ms. NotFound if absent.
   absl::Status SetJobState(const std::string& id, const std::string& state,
-                           const std::string& error = "");
+                           const std::string& error = "",
+                           Durability durability = Durability::kPowerLoss);
   // Sets trials_total (e.g. once the spec has been expanded). NotFound if absent.
   absl::Status SetTrialsTotal(const std::string& id, int64_t trials_total);
   // QUEUED or RUNNING jobs, oldest first: what a restarted server must resume.

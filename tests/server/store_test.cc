@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <random>
 #include <set>
 #include <string>
@@ -558,6 +559,62 @@ TEST_F(StoreTest, ReopenKeepsEverything) {
   // Idempotency survives the restart.
   EXPECT_EQ(store->CreateJob(NewJob("persist", {}, "req-p", 3))->id, id);
   EXPECT_EQ(*store->Check(), "ok");
+}
+
+// The checkpointer (StoreOptions::checkpoint_frames): with the writer's autocheckpoint replaced,
+// only it copies the WAL back while the store is open, and under a back-to-back stream of
+// commits only the writer's pause past checkpoint_frames_limit lets the WAL restart. Without
+// the checkpointer the database file stays empty until close; without the pause the WAL grows
+// to the whole stream (~20 MB here, ~1300 frames) instead of about limit + one commit.
+TEST_F(StoreTest, CheckpointsRunOffTheWriterAndBoundTheWal) {
+  StoreOptions opts;
+  opts.checkpoint_frames = 8;
+  opts.checkpoint_frames_limit = 64;
+  opts.max_batch_trials = 8;  // a commit holds at most 8 trials, about 24 frames
+  auto store = OpenOrDie(path_, opts);
+  ASSERT_NE(store, nullptr);
+  const std::string id = store->CreateJob(NewJob("wal"))->id;
+  constexpr int kLongSeries = 1000;  // 40 kB blobs: 3 overflow pages of 16 kB each
+  constexpr int kBatches = 64, kPerBatch = 8;
+  std::vector<std::future<absl::Status>> pending;
+  for (int b = 0; b < kBatches; ++b) {  // queued at once: the writer commits back to back
+    std::vector<TrialResult> batch;
+    for (int i = 0; i < kPerBatch; ++i) batch.push_back(MakeTrial(0, b * kPerBatch + i, kLongSeries));
+    pending.push_back(store->PutResults(id, std::move(batch)));
+  }
+  for (auto& f : pending) ASSERT_TRUE(f.get().ok());
+  const std::string wal = path_ + "-wal";
+  const int64_t frame = 16384 + 24;  // page and frame header
+  // limit + one commit's frames + a checkpoint pass's worth of slack, far below the stream.
+  const int64_t bound = (opts.checkpoint_frames_limit + 2 * 3 * opts.max_batch_trials) * frame;
+  EXPECT_LE(static_cast<int64_t>(fs::file_size(wal)), bound)
+      << "the WAL grew with the stream: the writer did not pause for a full checkpoint";
+  absl::StatusOr<std::vector<TrialResult>> all = store->LoadResults(id);
+  ASSERT_TRUE(all.ok()) << all.status();
+  ASSERT_EQ(all->size(), static_cast<size_t>(kBatches * kPerBatch));
+  for (const TrialResult& r : *all) EXPECT_EQ(BitDiff(r, MakeTrial(0, r.trial, kLongSeries)), "");
+  EXPECT_EQ(*store->Check(), "ok");
+}
+
+// Below the limit the writer never pauses: only the commit hook wakes the checkpointer, which
+// must then copy the WAL into the database file while the store is open (without it the file
+// would stay at its empty schema until close).
+TEST_F(StoreTest, CheckpointerCopiesTheWalWhileOpen) {
+  StoreOptions opts;
+  opts.checkpoint_frames = 8;  // checkpoint_frames_limit stays at its default, 16000
+  auto store = OpenOrDie(path_, opts);
+  ASSERT_NE(store, nullptr);
+  const std::string id = store->CreateJob(NewJob("ckpt"))->id;
+  for (int b = 0; b < 10; ++b) {  // about 30 frames, 1.6 MB of blobs
+    std::vector<TrialResult> batch;
+    for (int i = 0; i < 4; ++i) batch.push_back(MakeTrial(0, b * 4 + i, 1000));
+    ASSERT_TRUE(store->PutResults(id, std::move(batch)).get().ok());
+  }
+  constexpr uintmax_t kCopied = 1'000'000;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (fs::file_size(path_) < kCopied && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_GE(fs::file_size(path_), kCopied) << "nothing was checkpointed while the store was open";
 }
 
 void SetUserVersion(const std::string& path, int v) {
