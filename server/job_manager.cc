@@ -642,7 +642,9 @@ void JobManager::RunTask(const Task& task) {
       std::lock_guard<std::mutex> lock(mu_);
       cancelled = a->cancel_requested;
     }
-    absl::Status s = cancelled ? absl::OkStatus() : store_->SetJobState(task.job_id, kJobRunning);
+    absl::Status s = cancelled ? absl::OkStatus()
+                               : store_->SetJobState(task.job_id, kJobRunning, "",
+                                                     Store::Durability::kProcessCrash);
     if (!s.ok()) {
       std::lock_guard<std::mutex> lock(mu_);
       if (a->failure.ok()) a->failure = s;
@@ -731,7 +733,13 @@ void JobManager::Finish(const std::string& id) {
     }
   }
   absl::Status s = absl::OkStatus();
-  if (state != kJobCancelled) s = store_->SetJobState(id, state, error);
+  // kProcessCrash: an fsync here waited for every results frame the job wrote since the last
+  // checkpoint (up to 0.2 s at the end of alice_exp1). A power loss that rolls this state back
+  // rolls back no less than what came after it, so the job is RUNNING with a prefix of its
+  // trials and resumes; a kill -9 loses nothing (docs/storage.md, Durability).
+  if (state != kJobCancelled) {
+    s = store_->SetJobState(id, state, error, Store::Durability::kProcessCrash);
+  }
   std::lock_guard<std::mutex> lock(mu_);
   if (!s.ok()) {
     // The state could not be stored: the job stays unfinished in the store and resumes (and
@@ -881,7 +889,10 @@ absl::Status JobManager::WatchJob(const std::string& name,
     if (terminal) return absl::OkStatus();
     const auto next = std::chrono::steady_clock::now() + interval;
     std::unique_lock<std::mutex> lock(mu_);
-    // Wait for a change, but send no more often than `interval`.
+    // Wait for a change, but send no more often than `interval`; except the end of the job,
+    // which is sent at once (the interval held `alicebench run`'s final message back by up to
+    // 200 ms). A job that is no longer active has ended (Finish), or was never active here:
+    // either way the next look reads its stored state.
     for (;;) {
       if (shutting_down_) {
         return WithReason(absl::UnavailableError("the server is shutting down"),
@@ -889,7 +900,7 @@ absl::Status JobManager::WatchJob(const std::string& name,
       }
       if (abandoned && abandoned()) return absl::OkStatus();
       const auto now = std::chrono::steady_clock::now();
-      if (version_ != seen && now >= next) break;
+      if (version_ != seen && (now >= next || active_.find(*id) == active_.end())) break;
       changed_.wait_for(lock, version_ != seen ? std::min<std::chrono::steady_clock::duration>(
                                                      next - now, kAbandonPoll)
                                                : kAbandonPoll);

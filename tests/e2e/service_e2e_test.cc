@@ -68,7 +68,7 @@ class ServiceTest : public ::testing::Test {
     c.listen = "127.0.0.1:0";
     c.db = dir_.File("e2e.db");
     if (c.threads == 0) c.threads = 2;
-    c.watch_interval_ms = 20;
+    if (c.watch_interval_ms == ServerConfig{}.watch_interval_ms) c.watch_interval_ms = 20;
     config_ = c;
     absl::StatusOr<std::unique_ptr<ServiceServer>> s = ServiceServer::Start(c);
     ASSERT_TRUE(s.ok()) << s.status();
@@ -690,6 +690,45 @@ TEST_F(ServiceTest, CancelWhileTheFirstTaskStoresRunningStaysCancelled) {
   ASSERT_TRUE(after.ok()) << after.status();
   EXPECT_EQ(after->state(), v1::Job::CANCELLED);
   EXPECT_LT(after->progress().trials_done(), after->progress().trials_total());
+}
+
+// The end of a job reaches WatchJob's stream at once, not watch_interval_ms after the previous
+// message: the rate limit used to hold the terminal message back by up to the interval (200 ms
+// by default), the last thing `alicebench run` waits for before it prints. The first task is
+// held at its RUNNING write until the stream's first (non-terminal) message has arrived.
+std::atomic<bool> g_hold_first_task{false};
+void HoldFirstTask(const std::string&) {
+  for (int i = 0; i < 10000 && g_hold_first_task.load(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+}
+
+TEST_F(ServiceTest, WatchSendsTheEndAtOnceWhateverTheInterval) {
+  ServerConfig c;
+  c.watch_interval_ms = 20000;
+  Start(c);
+  g_hold_first_task = true;
+  JobManager::SetRunningWriteHookForTesting(&HoldFirstTask);
+  const v1::Job j = Create(SmallSpec(4, 20));
+  ASSERT_FALSE(j.name().empty());
+  int messages = 0;
+  std::chrono::steady_clock::time_point released;
+  absl::StatusOr<v1::JobProgress> last =
+      client_->WatchJob(j.name(), [&](const v1::JobProgress& p) {
+        if (messages++ == 0) {
+          EXPECT_FALSE(Terminal(p.state())) << "the job ended before the first message";
+          released = std::chrono::steady_clock::now();
+          g_hold_first_task = false;
+        }
+      });
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - released).count();
+  g_hold_first_task = false;
+  JobManager::SetRunningWriteHookForTesting(nullptr);
+  ASSERT_TRUE(last.ok()) << last.status();
+  EXPECT_EQ(last->state(), v1::Job::SUCCEEDED);
+  EXPECT_EQ(messages, 2) << "the first look, then the end";
+  // A tiny job ends in milliseconds; the bug waits the whole 20 s interval.
+  EXPECT_LT(secs, 10.0) << "the terminal message waited for watch_interval_ms";
 }
 
 // Graceful shutdown with a job running, then a restart that resumes it to exactly the trials
