@@ -30,6 +30,7 @@
 #include "server/server.h"
 #include "worker/experiment.h"
 #include "worker/runner.h"
+#include "worker/sdp.h"
 #include "worker/spec_io.h"
 
 namespace {
@@ -60,6 +61,7 @@ int Fail(const std::string& what) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/sdp.h)
   using namespace alicebench;
   std::string spec_path = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/alice_exp1.toml";
   int threads = 2, reps = 3;

@@ -29,6 +29,7 @@
 #include "worker/riccati.h"
 #include "worker/runner.h"
 #include "worker/sls.h"
+#include "worker/sdp.h"
 #include "worker/spec_io.h"
 
 namespace {
@@ -153,6 +154,7 @@ alicebench::v1::ExperimentSpec Only(const alicebench::v1::ExperimentSpec& spec,
 }  // namespace
 
 int main(int argc, char** argv) {
+  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/sdp.h)
   std::string spec_path = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml";
   int threads = 2, repeats = 5;
   int64_t trials = 500, sdp_trials = 50;

@@ -1,8 +1,11 @@
 #include "worker/sdp.h"
 
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <tuple>
 
@@ -10,6 +13,22 @@
 #include "worker/sdp_internal.h"
 
 namespace alicebench {
+
+bool LimitBlasToOneThread() {
+  if (std::getenv("OPENBLAS_NUM_THREADS") != nullptr) return false;
+  // OpenBLAS's C API (cblas.h) and its fork handler's shutdown, resolved at run time so that
+  // another BLAS behind libblas.so.3 (reference, BLIS) links and runs unchanged.
+  using SetThreads = void (*)(int);
+  using Shutdown = int (*)();
+  auto set_threads =
+      reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  auto shutdown = reinterpret_cast<Shutdown>(dlsym(RTLD_DEFAULT, "blas_thread_shutdown_"));
+  if (set_threads == nullptr) return false;
+  set_threads(1);  // no call forks work to threads from here on
+  // Joins the spinning threads; only a call that forked work again would restart them.
+  if (shutdown != nullptr) shutdown();
+  return true;
+}
 
 const char* SdpLibraryName(SdpLibrary library) {
   switch (library) {

@@ -35,6 +35,15 @@ namespace alicebench {
 enum class SdpLibrary { kSdpa, kCsdp };
 const char* SdpLibraryName(SdpLibrary library);
 
+// Makes the BLAS under the SDP libraries single-threaded and stops the threads it started, if
+// that BLAS is OpenBLAS (found with dlsym; any other BLAS is left alone). alicebench runs one
+// solve per trial thread, so BLAS threads only compete with the trials, and OpenBLAS's pthread
+// build (Debian 12's libblas.so.3) starts a thread per core at load that spins in sched_yield
+// for about 0.1 s (perf record of `alicebench run --local` on 2 cores: its system time went from
+// 106 to 54 ms, its wall time from 277 to 235 ms). Call it first thing in main(). When the user
+// sets OPENBLAS_NUM_THREADS, nothing is done. Returns true if it changed anything.
+bool LimitBlasToOneThread();
+
 // How a solve ended (the call itself worked).
 enum class SdpStatus {
   kOptimal,           // primal and dual feasible and the gap below the tolerance

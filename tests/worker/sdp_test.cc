@@ -3,8 +3,11 @@
 // (computed live by Debian's python), and concurrent calls.
 #include "worker/sdp.h"
 
+#include <dlfcn.h>
+
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -61,6 +64,39 @@ TEST_P(SdpLibraryTest, TwoByTwoWithKnownPrimalAndDual) {
   Mat Y_expected(2, 2);
   Y_expected << 1, -1, -1, 1;
   EXPECT_LT((s->dual[0] - Y_expected).norm(), 1e-3) << s->dual[0];
+}
+
+int ThreadsOfThisProcess() {
+  int n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/task")) ++n;
+  return n;
+}
+
+// LimitBlasToOneThread (worker/sdp.h): OpenBLAS's worker threads are gone and stay gone through
+// a solve with either library, and the solve is unchanged. Skipped when the BLAS is not
+// OpenBLAS or the environment already sets OPENBLAS_NUM_THREADS (the call then does nothing).
+TEST_P(SdpLibraryTest, BlasLimitedToOneThreadStopsItsThreadsAndStillSolves) {
+  using GetThreads = int (*)();
+  auto get_threads = reinterpret_cast<GetThreads>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+  if (get_threads == nullptr) GTEST_SKIP() << "the BLAS is not OpenBLAS";
+  if (std::getenv("OPENBLAS_NUM_THREADS") != nullptr) GTEST_SKIP() << "OPENBLAS_NUM_THREADS is set";
+  const int blas_threads = get_threads();  // OpenBLAS started blas_threads - 1 of its own
+  const int before = ThreadsOfThisProcess();
+  ASSERT_TRUE(LimitBlasToOneThread());
+  EXPECT_EQ(get_threads(), 1);
+  EXPECT_EQ(ThreadsOfThisProcess(), before - (blas_threads - 1));
+  LmiProblem p(2);  // min x0 + x1 s.t. [[x0, 1], [1, x1]] >= 0: 2 (as above)
+  const int b = p.AddSdpBlock(2);
+  p.AddObjective(0, 1.0);
+  p.AddObjective(1, 1.0);
+  p.AddCoefficient(0, b, 0, 0, 1.0);
+  p.AddCoefficient(1, b, 1, 1, 1.0);
+  p.AddConstant(b, 0, 1, 1.0);
+  absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_TRUE(Solved(*s)) << SdpStatusName(s->status) << " " << s->library_status;
+  EXPECT_NEAR(s->primal_objective, 2.0, kTol);
+  EXPECT_EQ(ThreadsOfThisProcess(), before - (blas_threads - 1)) << "the solve restarted them";
 }
 
 // lambda_max(M) = min t s.t. t I - M >= 0.
