@@ -7,6 +7,8 @@
 //     the median of the per-repetition ratios. Target: ratio <= 1.25.
 //  2. GetCurves of the finished job, every checkpoint, quartiles and median CI, over gRPC and
 //     in process (alice_exp1: 500 trials x 1000 checkpoints x 2 algorithms). Target: < 100 ms.
+//     Twice: on the server that ran the job (it keeps the finished job's results in memory), and
+//     on one restarted on the same file (every call reads and decodes the stored series).
 //  3. The database size per job and per stored trial-checkpoint.
 //
 //   service_bench [--spec FILE] [--threads N] [--reps R] [--trials N] [--horizon T]
@@ -160,37 +162,62 @@ int main(int argc, char** argv) {
               Median(engine_s), Median(service_s), Median(service_s) / Median(engine_s),
               Median(ratios));
 
-  // GetCurves of the last job: every checkpoint.
-  auto client = ServiceClient::Connect(last_server->address(), absl::Seconds(120));
-  v1::GetCurvesRequest creq;
-  creq.set_job(last_job);
-  for (double q : {0.25, 0.5, 0.75}) creq.add_quantiles(q);
-  std::vector<double> wire, inproc;
-  double cold_ms = 0.0;
-  size_t steps = 0;
-  // In process: the same query without gRPC (what the store read and the statistics cost).
-  ResultQueries queries(last_server->store(), last_server->jobs());
-  for (int i = 0; i < 11; ++i) {
-    const auto t0 = Clock::now();
-    absl::StatusOr<v1::GetCurvesResponse> resp = client->GetCurves(creq);
-    const auto t1 = Clock::now();
-    if (!resp.ok()) return Fail(std::string(resp.status().message()));
-    steps = static_cast<size_t>(resp->curves(0).steps_size());
-    absl::StatusOr<v1::GetCurvesResponse> local = queries.GetCurves(creq);
-    const auto t2 = Clock::now();
-    if (!local.ok()) return Fail(std::string(local.status().message()));
-    if (i == 0) {
-      cold_ms = Seconds(t0, t1) * 1e3;  // the first query after the run
-    } else {
-      wire.push_back(Seconds(t0, t1) * 1e3);
-      inproc.push_back(Seconds(t1, t2) * 1e3);
+  // GetCurves of the last job: every checkpoint. First on the server that ran it (which keeps
+  // the finished job's results in memory, ServerConfig::results_cache_mb), then on a server
+  // started afresh on the same file, which must read and decode every stored series.
+  auto curves_bench = [&](ServiceServer& server, const char* what) -> bool {
+    auto client = ServiceClient::Connect(server.address(), absl::Seconds(120));
+    v1::GetCurvesRequest creq;
+    creq.set_job(last_job);
+    for (double q : {0.25, 0.5, 0.75}) creq.add_quantiles(q);
+    std::vector<double> wire, inproc;
+    double cold_ms = 0.0;
+    size_t steps = 0;
+    // In process: the same query without gRPC (what the store read and the statistics cost).
+    ResultQueries queries(server.store(), server.jobs());
+    for (int i = 0; i < 11; ++i) {
+      const auto t0 = Clock::now();
+      absl::StatusOr<v1::GetCurvesResponse> resp = client->GetCurves(creq);
+      const auto t1 = Clock::now();
+      if (!resp.ok()) {
+        Fail(std::string(resp.status().message()));
+        return false;
+      }
+      steps = static_cast<size_t>(resp->curves(0).steps_size());
+      absl::StatusOr<v1::GetCurvesResponse> local = queries.GetCurves(creq);
+      const auto t2 = Clock::now();
+      if (!local.ok()) {
+        Fail(std::string(local.status().message()));
+        return false;
+      }
+      if (i == 0) {
+        cold_ms = Seconds(t0, t1) * 1e3;  // the first query
+      } else {
+        wire.push_back(Seconds(t0, t1) * 1e3);
+        inproc.push_back(Seconds(t1, t2) * 1e3);
+      }
     }
+    std::printf("GetCurves %s (%lld trials x %zu checkpoints x %zu algorithms, 3 quantiles + "
+                "CI): over gRPC first call %.1f ms, then median %.1f ms; in process median "
+                "%.1f ms (target < 100 ms; %lld of the queries served from memory)\n",
+                what, static_cast<long long>(e.trials()), steps, e.algorithms().size(), cold_ms,
+                Median(wire), Median(inproc),
+                static_cast<long long>(server.jobs()->finished_results_hits()));
+    return true;
+  };
+  if (!curves_bench(*last_server, "after the run (results kept in memory)")) return 1;
+  last_server.reset();
+  {
+    ServerConfig c;
+    c.listen = "127.0.0.1:0";
+    c.db = last_db;
+    c.threads = threads;
+    absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
+    if (!server.ok()) return Fail(std::string(server.status().message()));
+    last_server = std::move(*server);
   }
-  std::printf("GetCurves (%lld trials x %zu checkpoints x %zu algorithms, 3 quantiles + CI, "
-              "every call reads and decodes the stored series): over gRPC first call %.1f ms, "
-              "then median %.1f ms; in process median %.1f ms (target < 100 ms)\n",
-              static_cast<long long>(e.trials()), steps, e.algorithms().size(), cold_ms,
-              Median(wire), Median(inproc));
+  if (!curves_bench(*last_server, "after a restart (every call reads and decodes the store)"))
+    return 1;
 
   // Database size: flush, let the WAL checkpoint at close, then measure the file.
   last_server.reset();

@@ -19,6 +19,8 @@ namespace {
 constexpr int kMaxThreads = 1024;
 constexpr int64_t kMaxBlockSize = 1'000'000;
 constexpr int kMaxReadConnections = 64;
+// 1 TiB: far beyond any machine this runs on; the bound keeps MiB -> bytes from overflowing.
+constexpr int64_t kMaxResultsCacheMb = int64_t{1} << 20;
 
 using Setter = std::function<absl::Status(const toml::node&, const std::string&, ServerConfig*)>;
 
@@ -73,7 +75,8 @@ const std::map<std::string, std::map<std::string, Setter>>& Keys() {
         {"watch_interval_ms", IntSetter(&ServerConfig::watch_interval_ms)}}},
       {"store",
        {{"read_connections", IntSetter(&ServerConfig::read_connections)},
-        {"sync_results", BoolSetter(&ServerConfig::sync_results)}}},
+        {"sync_results", BoolSetter(&ServerConfig::sync_results)},
+        {"results_cache_mb", IntSetter(&ServerConfig::results_cache_mb)}}},
   };
   return *keys;
 }
@@ -109,6 +112,10 @@ absl::Status ValidateServerConfig(const ServerConfig& c) {
   if (c.read_connections < 1 || c.read_connections > kMaxReadConnections) {
     return absl::InvalidArgumentError(absl::StrCat("store.read_connections: ", c.read_connections,
                                                    " is outside [1, ", kMaxReadConnections, "]"));
+  }
+  if (c.results_cache_mb < 0 || c.results_cache_mb > kMaxResultsCacheMb) {
+    return absl::InvalidArgumentError(absl::StrCat("store.results_cache_mb: ", c.results_cache_mb,
+                                                   " is outside [0, ", kMaxResultsCacheMb, "]"));
   }
   return absl::OkStatus();
 }

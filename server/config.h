@@ -37,6 +37,11 @@ struct ServerConfig {
   // Store.
   int read_connections = 4;
   bool sync_results = false;  // synchronous=FULL for result commits too (see docs/storage.md)
+  // The results of recently finished jobs stay in memory, as their tasks computed and stored
+  // them, up to this many MiB (least recently used dropped first; 0 = off): queries on a job
+  // that just ended (alicebench run's table and figure) then skip reading and decoding every
+  // blob. A job larger than this is not kept.
+  int64_t results_cache_mb = 256;
 
   // The effective thread count (resolves 0).
   int EffectiveThreads() const;

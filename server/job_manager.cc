@@ -7,6 +7,7 @@
 #include <cinttypes>
 #include <cstdio>
 #include <random>
+#include <tuple>
 #include <utility>
 
 #include "absl/status/status.h"
@@ -192,7 +193,26 @@ struct JobManager::Active {
   std::chrono::steady_clock::time_point start_time;
   int64_t done_at_start = 0;
   bool finishing = false;  // queued for the finisher
+  // The stored results, kept for FinishedResults while keep_results: a job that started from
+  // nothing, and only while they fit in ServerConfig::results_cache_mb.
+  bool keep_results = false;
+  int64_t kept_bytes = 0;
+  std::vector<TrialResult> kept;
 };
+
+namespace {
+
+// What a kept TrialResult costs in memory.
+int64_t ResultBytes(const TrialResult& r) {
+  size_t b = sizeof(TrialResult);
+  for (const std::vector<double>* s :
+       {&r.cum_cost, &r.cum_comparator_cost, &r.x_norm2, &r.x_norminf, &r.u_norm2})
+    b += s->capacity() * sizeof(double);
+  b += r.counters.capacity() * sizeof(Counters);
+  return static_cast<int64_t>(b);
+}
+
+}  // namespace
 
 JobManager::JobManager(Store* store, const ServerConfig& config)
     : store_(store), config_(config), queue_(std::make_unique<InMemoryTaskQueue>()) {}
@@ -250,6 +270,9 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   a->trials = exp->trials();
   const int algorithms = static_cast<int>(exp->algorithms().size());
   a->done.assign(algorithms, 0);
+  int64_t done_before = 0;
+  for (const std::vector<int64_t>& d : done) done_before += static_cast<int64_t>(d.size());
+  a->keep_results = config_.results_cache_mb > 0 && done_before == 0;
   // Block b of every algorithm, then block b + 1: algorithms progress together, so a partial
   // (running or cancelled) job has comparable trial sets.
   std::vector<std::vector<Task>> per_algorithm(algorithms);
@@ -662,11 +685,14 @@ void JobManager::RunTask(const Task& task) {
   }
   const int64_t n = static_cast<int64_t>(results.size());
   const int algorithm = task.algorithm;
-  store_->PutResultsAsync(task.job_id, std::move(results),
-                          [this, a, algorithm, n](absl::Status s) {
+  // The store encodes them during the call; they stay here for FinishedResults.
+  auto stored = std::make_shared<std::vector<TrialResult>>(std::move(results));
+  store_->PutResultsAsync(task.job_id, *stored,
+                          [this, a, algorithm, n, stored](absl::Status s) {
                             std::lock_guard<std::mutex> lock(mu_);
                             if (s.ok()) {
                               a->done[algorithm] += n;
+                              KeepResults(*a, stored.get());
                             } else {
                               if (a->failure.ok()) a->failure = s;
                               a->stop.store(true);
@@ -684,6 +710,48 @@ void JobManager::TaskFinished(const std::shared_ptr<Active>& a, int64_t n) {
     to_finish_.push_back(a->id);
     changed_.notify_all();
   }
+}
+
+void JobManager::KeepResults(Active& job, std::vector<TrialResult>* stored) {
+  if (!job.keep_results) return;
+  int64_t bytes = 0;
+  for (const TrialResult& r : *stored) bytes += ResultBytes(r);
+  if (job.kept_bytes + bytes > (config_.results_cache_mb << 20)) {
+    job.keep_results = false;  // too large to keep: its queries read the store
+    std::vector<TrialResult>().swap(job.kept);
+    job.kept_bytes = 0;
+    return;
+  }
+  job.kept_bytes += bytes;
+  for (TrialResult& r : *stored) job.kept.push_back(std::move(r));
+}
+
+void JobManager::CacheResults(const std::string& job_id, std::vector<TrialResult> all) {
+  std::sort(all.begin(), all.end(), [](const TrialResult& x, const TrialResult& y) {
+    return std::tie(x.algorithm, x.trial) < std::tie(y.algorithm, y.trial);
+  });
+  int64_t bytes = 0;
+  for (const TrialResult& r : all) bytes += ResultBytes(r);
+  auto shared = std::make_shared<const std::vector<TrialResult>>(std::move(all));
+  std::lock_guard<std::mutex> lock(results_mu_);
+  results_.emplace_front(job_id, std::move(shared));
+  results_bytes_ += bytes;
+  while (results_bytes_ > (config_.results_cache_mb << 20) && results_.size() > 1) {
+    for (const TrialResult& r : *results_.back().second) results_bytes_ -= ResultBytes(r);
+    results_.pop_back();
+  }
+}
+
+std::shared_ptr<const std::vector<TrialResult>> JobManager::FinishedResults(
+    const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(results_mu_);
+  for (auto it = results_.begin(); it != results_.end(); ++it) {
+    if (it->first != job_id) continue;
+    results_.splice(results_.begin(), results_, it);  // most recently used first
+    results_hits_.fetch_add(1);
+    return results_.front().second;
+  }
+  return nullptr;
 }
 
 void JobManager::FinisherLoop() {
@@ -746,6 +814,11 @@ void JobManager::Finish(const std::string& id) {
     // finishes) at the next start; forget it here.
     std::fprintf(stderr, "alicebench-server: job %s: storing state %s failed: %s\n", id.c_str(),
                  state.c_str(), std::string(s.message()).c_str());
+  } else if (state == kJobSucceeded && a->keep_results &&
+             static_cast<int64_t>(a->kept.size()) ==
+                 a->trials * static_cast<int64_t>(a->done.size())) {
+    // Before the job leaves active_: StateOf says SUCCEEDED only once this is in place.
+    CacheResults(id, std::move(a->kept));
   }
   {
     std::lock_guard<std::mutex> cache_lock(cache_mu_);

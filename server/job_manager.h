@@ -21,6 +21,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <list>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -71,6 +72,14 @@ class JobManager {
   // The experiment of a job (validated and derived once, cached), for the result queries.
   absl::StatusOr<std::shared_ptr<const Experiment>> ExperimentOf(const std::string& job_id);
   absl::StatusOr<v1::Job::State> StateOf(const std::string& job_id);
+  // Every trial of a job that SUCCEEDED in this process, ordered by (algorithm, trial) as
+  // Store::LoadResults orders them and bit-identical to what is stored (the very results the
+  // tasks stored), or null when they are not kept: ServerConfig::results_cache_mb is 0 or
+  // smaller than the job, the job resumed after a restart or did not succeed, or it was dropped
+  // for younger jobs. Set before the job leaves the active set, so before StateOf can say
+  // SUCCEEDED.
+  std::shared_ptr<const std::vector<TrialResult>> FinishedResults(const std::string& job_id);
+  int64_t finished_results_hits() const { return results_hits_.load(); }
 
   // Refuses new jobs, interrupts running tasks between trials (their finished trials are
   // stored; the jobs stay RUNNING in the store and resume at the next start), ends every
@@ -99,6 +108,8 @@ class JobManager {
   void RunTask(const Task& task);
   void OnStored(const std::string& job_id, int algorithm, int64_t count, absl::Status status);
   void TaskFinished(const std::shared_ptr<Active>& job, int64_t n);  // mu_ held
+  void KeepResults(Active& job, std::vector<TrialResult>* stored);   // mu_ held
+  void CacheResults(const std::string& job_id, std::vector<TrialResult> all);
   void FinisherLoop();
   void Finish(const std::string& job_id);
   v1::JobProgress ProgressLocked(const Active& a) const;  // mu_ held
@@ -121,6 +132,12 @@ class JobManager {
   // Experiments of finished jobs for the result queries (bounded; see kExperimentCacheSize).
   std::mutex cache_mu_;
   std::deque<std::pair<std::string, std::shared_ptr<const Experiment>>> cache_;
+
+  // FinishedResults: most recent first, at most config_.results_cache_mb MiB in all.
+  std::mutex results_mu_;
+  std::list<std::pair<std::string, std::shared_ptr<const std::vector<TrialResult>>>> results_;
+  int64_t results_bytes_ = 0;
+  std::atomic<int64_t> results_hits_{0};
 
   std::thread finisher_;
   std::atomic<bool> stopped_{false};

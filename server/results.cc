@@ -165,9 +165,21 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   absl::StatusOr<v1::Job::State> state = jobs_->StateOf(*id);
   if (!state.ok()) return state.status();
   // Read the state before the results: a job that is SUCCEEDED here has all of them stored.
+  std::vector<const TrialResult*> view;
   std::vector<TrialResult> results;
+  std::shared_ptr<const std::vector<TrialResult>> kept;
+  if (*state == v1::Job::SUCCEEDED) kept = jobs_->FinishedResults(*id);
   const uint32_t fields = FieldsOf(creq.metric);
-  if (wanted.empty()) {
+  if (kept) {  // the same trials, in the same order, as the store would give
+    for (const TrialResult& r : *kept) {
+      if (wanted.empty()) view.push_back(&r);
+    }
+    for (int a : wanted) {
+      for (const TrialResult& r : *kept) {
+        if (r.algorithm == a) view.push_back(&r);
+      }
+    }
+  } else if (wanted.empty()) {
     absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, -1, fields);
     if (!r.ok()) return NotFound(r.status());
     results = std::move(*r);
@@ -178,7 +190,10 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
       for (TrialResult& t : *r) results.push_back(std::move(t));
     }
   }
-  absl::StatusOr<std::vector<AlgorithmCurve>> curves = ComputeCurves(e, results, creq);
+  if (!kept) {
+    for (const TrialResult& r : results) view.push_back(&r);
+  }
+  absl::StatusOr<std::vector<AlgorithmCurve>> curves = ComputeCurves(e, view, creq);
   if (!curves.ok()) return RequestError(curves.status());
 
   v1::GetCurvesResponse resp;

@@ -451,7 +451,7 @@ class Store::Impl {
   // there before it.
   void Complete(std::function<void(absl::Status)> done, absl::Status s, bool deferred);
   void CompletionLoop();
-  void Submit(const std::string& job_id, std::vector<TrialResult> results,
+  void Submit(const std::string& job_id, const std::vector<TrialResult>& results,
               std::function<void(absl::Status)> done, bool deferred);
   absl::Status RunWrite(std::function<absl::Status(Conn&)> fn, bool full_sync = true);
   void WriterLoop();
@@ -1094,7 +1094,7 @@ absl::StatusOr<std::vector<JobRecord>> Store::ListUnfinishedJobs() {
 
 // ---- Results
 
-void Store::Impl::Submit(const std::string& job_id, std::vector<TrialResult> results,
+void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResult>& results,
                          std::function<void(absl::Status)> done, bool deferred) {
   WriteOp op;
   op.job_id = job_id;
@@ -1146,9 +1146,9 @@ void Store::Impl::Submit(const std::string& job_id, std::vector<TrialResult> res
   Enqueue(std::move(op));
 }
 
-void Store::PutResultsAsync(const std::string& job_id, std::vector<TrialResult> results,
+void Store::PutResultsAsync(const std::string& job_id, const std::vector<TrialResult>& results,
                             std::function<void(absl::Status)> done) {
-  impl_->Submit(job_id, std::move(results), std::move(done), /*deferred=*/true);
+  impl_->Submit(job_id, results, std::move(done), /*deferred=*/true);
 }
 
 std::future<absl::Status> Store::PutResults(const std::string& job_id,

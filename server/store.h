@@ -102,11 +102,14 @@ struct StoreOptions {
   // large jobs much cheaper.
   int64_t mmap_size = int64_t{1} << 32;
   // WAL checkpoints run on a thread of their own, off the writer (docs/storage.md): woken when
-  // a commit leaves at least checkpoint_frames frames in the WAL (SQLite's autocheckpoint
-  // default, 16 MiB at 16 kB pages). Past checkpoint_frames_limit frames the writer pauses
-  // after its commit (at most 2 s) until a pass has copied every frame, so the WAL restarts:
-  // this bounds the WAL file under a steady stream of commits.
-  int checkpoint_frames = 1000;
+  // a commit leaves at least checkpoint_frames frames in the WAL (4 MiB at 16 kB pages). Small
+  // passes keep what the last connection's close must still copy small: `alicebench run` of
+  // alice_exp1 (41 MB of results), medians of 10 interleaved runs, took 0.375 s at 250 frames,
+  // 0.383 s at 500 and 0.397 s at 1000 (SQLite's autocheckpoint default). Past
+  // checkpoint_frames_limit frames the writer pauses after its commit (at most 2 s) until a pass
+  // has copied every frame, so the WAL restarts: this bounds the WAL file under a steady stream
+  // of commits.
+  int checkpoint_frames = 256;
   int checkpoint_frames_limit = 16000;
 };
 
@@ -173,8 +176,10 @@ class Store {
   // Same, calling `done` instead of fulfilling a future. `done` always runs on the store's
   // completion thread (never inside this call, never on the writer), one callback at a time in
   // commit order; it may take the caller's locks and call any Store method except Flush (which
-  // waits for that thread). A slow callback delays later callbacks, not commits.
-  void PutResultsAsync(const std::string& job_id, std::vector<TrialResult> results,
+  // waits for that thread). A slow callback delays later callbacks, not commits. `results` are
+  // only read, and only during the call (they are encoded before it returns): the caller keeps
+  // them.
+  void PutResultsAsync(const std::string& job_id, const std::vector<TrialResult>& results,
                        std::function<void(absl::Status)> done);
   // Waits until everything queued before this call is committed (or failed) and every
   // PutResultsAsync callback for it has returned.

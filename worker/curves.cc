@@ -83,6 +83,14 @@ double MetricValue(const Experiment& e, const TrialResult& r, Metric metric, siz
 absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(const Experiment& e,
                                                           const std::vector<TrialResult>& results,
                                                           const CurveRequest& req) {
+  std::vector<const TrialResult*> pointers;
+  pointers.reserve(results.size());
+  for (const TrialResult& r : results) pointers.push_back(&r);
+  return ComputeCurves(e, pointers, req);
+}
+
+absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(
+    const Experiment& e, const std::vector<const TrialResult*>& results, const CurveRequest& req) {
   for (size_t q = 0; q < req.quantiles.size(); ++q) {
     const double p = req.quantiles[q];
     if (!(p >= 0.0 && p <= 1.0)) {
@@ -125,7 +133,7 @@ absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(const Experiment& e,
   std::vector<std::vector<const TrialResult*>> by_algorithm(algorithms);
   std::set<std::pair<int, int64_t>> seen;
   for (size_t j = 0; j < results.size(); ++j) {
-    const TrialResult& r = results[j];
+    const TrialResult& r = *results[j];
     if (r.algorithm < 0 || r.algorithm >= algorithms) {
       return absl::InvalidArgumentError(
           absl::StrCat("results[", j, "].algorithm: ", r.algorithm, " is not an algorithm"));

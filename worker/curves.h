@@ -54,6 +54,10 @@ struct AlgorithmCurve {
 absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(const Experiment& e,
                                                           const std::vector<TrialResult>& results,
                                                           const CurveRequest& req);
+// The same over results held elsewhere (the server's cache of a finished job); messages index
+// `results` as above.
+absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(
+    const Experiment& e, const std::vector<const TrialResult*>& results, const CurveRequest& req);
 
 }  // namespace alicebench
 

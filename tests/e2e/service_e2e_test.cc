@@ -16,6 +16,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "google/protobuf/util/message_differencer.h"
 #include "client/service_client.h"
 #include "gtest/gtest.h"
 #include "server/job_manager.h"
@@ -690,6 +691,84 @@ TEST_F(ServiceTest, CancelWhileTheFirstTaskStoresRunningStaysCancelled) {
   ASSERT_TRUE(after.ok()) << after.status();
   EXPECT_EQ(after->state(), v1::Job::CANCELLED);
   EXPECT_LT(after->progress().trials_done(), after->progress().trials_total());
+}
+
+// GetCurves of a job that just SUCCEEDED is served from the results its tasks stored, kept in
+// memory (JobManager::FinishedResults); after a restart the same queries read the store. Both
+// answers must be the same message, bit for bit. SubmitWatchAndCurvesEqualTheEngine checks the
+// kept path against quantiles computed from the engine directly.
+std::vector<v1::GetCurvesRequest> CurveQueries(const std::string& job) {
+  std::vector<v1::GetCurvesRequest> out;
+  for (v1::Metric m : {v1::REGRET_PATH, v1::REGRET_AVG, v1::STATE_NORM2, v1::INPUT_NORM2}) {
+    v1::GetCurvesRequest all;  // every algorithm, every checkpoint
+    all.set_job(job);
+    all.set_metric(m);
+    for (double q : {0.1, 0.5, 0.9}) all.add_quantiles(q);
+    out.push_back(all);
+    v1::GetCurvesRequest some = all;  // the second algorithm, then the first, at three steps
+    some.add_algorithms("optimal");
+    some.add_algorithms("alice");
+    for (int64_t k : {1, 77, 150}) some.add_at(k);
+    out.push_back(some);
+  }
+  return out;
+}
+
+TEST_F(ServiceTest, CurvesOfAJobJustFinishedComeFromMemoryAndEqualTheStore) {
+  Start();
+  const v1::Job job = Create(SmallSpec(24, 150));
+  EXPECT_EQ(WaitDone(job.name()).state(), v1::Job::SUCCEEDED);
+  std::vector<v1::GetCurvesResponse> kept;
+  for (const v1::GetCurvesRequest& req : CurveQueries(job.name())) {
+    absl::StatusOr<v1::GetCurvesResponse> r = client_->GetCurves(req);
+    ASSERT_TRUE(r.ok()) << r.status();
+    kept.push_back(*r);
+  }
+  EXPECT_EQ(server_->jobs()->finished_results_hits(), static_cast<int64_t>(kept.size()));
+  // What is kept is what is stored: the same trials in the store's order, bit for bit.
+  const std::string id = job.name().substr(job.name().find('/') + 1);
+  std::shared_ptr<const std::vector<TrialResult>> mem = server_->jobs()->FinishedResults(id);
+  absl::StatusOr<std::vector<TrialResult>> stored = server_->store()->LoadResults(id);
+  ASSERT_NE(mem, nullptr);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  ASSERT_EQ(mem->size(), stored->size());
+  for (size_t t = 0; t < mem->size(); ++t) {
+    EXPECT_EQ((*mem)[t].algorithm, (*stored)[t].algorithm) << t;
+    EXPECT_EQ((*mem)[t].trial, (*stored)[t].trial) << t;
+    EXPECT_EQ(ComputeDigest((*mem)[t]), ComputeDigest((*stored)[t])) << t;  // every bit
+  }
+  Stop();
+  Start();  // a new process would start with nothing kept
+  size_t i = 0;
+  for (const v1::GetCurvesRequest& req : CurveQueries(job.name())) {
+    absl::StatusOr<v1::GetCurvesResponse> r = client_->GetCurves(req);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(kept[i], *r))
+        << "query " << i << ": kept\n" << kept[i].ShortDebugString() << "\nstore\n"
+        << r->ShortDebugString();
+    ++i;
+  }
+  EXPECT_EQ(server_->jobs()->finished_results_hits(), 0) << "read from memory after a restart";
+}
+
+// Not kept: results_cache_mb = 0, and a job larger than the cache (200 trials x 300
+// checkpoints, ~5 MB of series, against 1 MiB). Their queries read the store.
+TEST_F(ServiceTest, ResultsLargerThanTheCacheOrWithItOffAreReadFromTheStore) {
+  for (int64_t mb : {0, 1}) {
+    ServerConfig c;
+    c.results_cache_mb = mb;
+    Start(c);
+    const v1::Job job = Create(SmallSpec(100, 300, 40 + static_cast<uint64_t>(mb)));
+    EXPECT_EQ(WaitDone(job.name()).state(), v1::Job::SUCCEEDED);
+    v1::GetCurvesRequest req;
+    req.set_job(job.name());
+    absl::StatusOr<v1::GetCurvesResponse> r = client_->GetCurves(req);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(r->curves_size(), 2);
+    EXPECT_EQ(r->curves(0).trials(), 100);
+    EXPECT_EQ(server_->jobs()->finished_results_hits(), 0) << "results_cache_mb = " << mb;
+    Stop();
+  }
 }
 
 // The end of a job reaches WatchJob's stream at once, not watch_interval_ms after the previous

@@ -152,6 +152,7 @@ watch_interval_ms = 50
 [store]
 read_connections = 2
 sync_results = true
+results_cache_mb = 64
 )",
                                                      "test.toml");
   ASSERT_TRUE(c.ok()) << c.status();
@@ -166,6 +167,7 @@ sync_results = true
   EXPECT_EQ(c->watch_interval_ms, 50);
   EXPECT_EQ(c->read_connections, 2);
   EXPECT_TRUE(c->sync_results);
+  EXPECT_EQ(c->results_cache_mb, 64);
 
   struct Bad {
     const char* text;
@@ -177,6 +179,8 @@ sync_results = true
                        Bad{"[server]\nthreads = -1\n", "server.threads"},
                        Bad{"[limits]\nmax_queued_jobs = 0\n", "limits.max_queued_jobs"},
                        Bad{"[store]\nsync_results = 1\n", "store.sync_results"},
+                       Bad{"[store]\nresults_cache_mb = -1\n", "store.results_cache_mb"},
+                       Bad{"[store]\nresults_cache_mb = 1099511627776\n", "store.results_cache_mb"},
                        Bad{"[server\nthreads = 1\n", "test.toml"},
                        Bad{"threads = 1\n", "threads"}}) {
     absl::StatusOr<ServerConfig> r = ParseServerConfig(b.text, "test.toml");
