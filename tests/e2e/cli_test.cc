@@ -116,7 +116,7 @@ TEST_F(CliTest, SubmitWatchAndQueryCommands) {
   EXPECT_TRUE(absl::StartsWith(lines[0], "algorithm,metric,step")) << lines[0];
   r = Cli(absl::StrCat("curves ", job, " -o json --metric state_norm2"));
   ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_NO_THROW((void)nlohmann::json::parse(r.out)) << r.out;
+  EXPECT_TRUE(nlohmann::json::accept(r.out)) << r.out;
   r = Cli(absl::StrCat("curves ", job));
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_TRUE(absl::StrContains(r.out, "ALICE cost")) << r.out;

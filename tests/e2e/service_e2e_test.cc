@@ -132,7 +132,9 @@ class ServiceTest : public ::testing::Test {
 void ExpectError(const absl::Status& s, absl::StatusCode code, const std::string& reason,
                  const std::string& field, const std::string& what) {
   EXPECT_EQ(s.code(), code) << what << ": " << s;
-  if (!reason.empty()) EXPECT_EQ(ErrorReason(s), reason) << what << ": " << s;
+  if (!reason.empty()) {
+    EXPECT_EQ(ErrorReason(s), reason) << what << ": " << s;
+  }
   if (!field.empty()) {
     EXPECT_TRUE(absl::StartsWith(ErrorField(s), field))
         << what << ": field \"" << ErrorField(s) << "\", expected \"" << field << "...\"; " << s;
