@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstring>
 #include <limits>
 #include <mutex>
 
@@ -44,8 +45,34 @@ class StepCost {
   Vec qx_, ru_;
 };
 
+// What every algorithm of one trial shares (common random numbers, SPEC section 1): x_0 and the
+// disturbances w_1..w_T of the environment's stream, drawn once for all of them, and the
+// comparator's cumulative cost at the checkpoints, computed once per (dynamics, start state).
+// The values are the same doubles Simulate would draw and compute itself, so sharing changes
+// no bit of any result (tested against RunTrial); it saves, per trial and per algorithm after
+// the first, the draws (a third of alice_exp1's CPU: Philox, log, sincos) and the comparator.
+struct SharedTrial {
+  int64_t trial = -1;
+  Vec x0;
+  Mat W;  // column t: w_{t+1}
+  struct Comparator {
+    const Dynamics* dynamics = nullptr;
+    Vec start;                // its x_0 (after a prime that continues)
+    std::vector<double> cum;  // at every checkpoint
+  };
+  std::vector<Comparator> comparators;
+};
+
+// Sharing holds T x n doubles per trial thread; past this (32 MiB) each algorithm draws its own.
+constexpr int64_t kMaxSharedNoiseDoubles = int64_t{1} << 22;
+
+bool SameBits(const Vec& a, const Vec& b) {
+  return a.size() == b.size() &&
+         std::memcmp(a.data(), b.data(), static_cast<size_t>(a.size()) * sizeof(double)) == 0;
+}
+
 TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controller& ctrl,
-                     std::vector<StepRecord>* record) {
+                     std::vector<StepRecord>* record, SharedTrial* shared = nullptr) {
   const AlgorithmSlot& slot = e.algorithms()[algorithm];
   const Dynamics& dyn = e.dynamics_of(algorithm);
   const int n = e.n(), m = e.m();
@@ -71,7 +98,11 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
   const RandomStream own(e.seed(), static_cast<uint64_t>(trial), slot.stream_id);
   Vec x(n), x_next(n), u = Vec::Zero(m), w(n);
   Vec xc(n), xc_next(n), uc(m);
-  e.DrawInitialState(env, &x);
+  if (shared != nullptr) {
+    x = shared->x0;
+  } else {
+    e.DrawInitialState(env, &x);
+  }
   xc = x;
   ctrl.Reset(own);
   // The Dean protocol's prime rollout (SPEC section 4): before t = 0, counted in no cost; its
@@ -86,13 +117,25 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
     }
   }
   StepCost cost(e), comparator_cost(e);
+  // The comparator of this dynamics and start state, if another algorithm of the trial ran it.
+  const std::vector<double>* comparator_cum = nullptr;
+  if (shared != nullptr) {
+    for (const SharedTrial::Comparator& c : shared->comparators) {
+      if (c.dynamics == &dyn && SameBits(c.start, xc)) comparator_cum = &c.cum;
+    }
+  }
+  const Vec xc_start = xc;
 
   bool alive = true;
   double cum = 0.0, cum_c = 0.0;
   size_t ci = 0;
   for (int64_t t = 0; t < T; ++t) {
     const Mat& A = dyn.A(t);
-    e.DrawDisturbance(env, t + 1, &w);
+    if (shared != nullptr) {
+      w = shared->W.col(t);
+    } else {
+      e.DrawDisturbance(env, t + 1, &w);
+    }
     double c = 0.0;
     if (alive) {
       ctrl.Act(t, x, &u);
@@ -117,12 +160,15 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
       }
     }
     // The comparator: K* (or K*(A_t)) on the same x_0 and w (pathwise regret, SPEC section 2).
-    uc.noalias() = dyn.ComparatorGain(t).lazyProduct(xc);
-    xc_next.noalias() = A.lazyProduct(xc);
-    xc_next.noalias() += B.lazyProduct(uc);
-    xc_next += w;
-    const double cc = comparator_cost(xc, uc, xc_next);
-    cum_c += cc;
+    double cc = 0.0;
+    if (comparator_cum == nullptr) {
+      uc.noalias() = dyn.ComparatorGain(t).lazyProduct(xc);
+      xc_next.noalias() = A.lazyProduct(xc);
+      xc_next.noalias() += B.lazyProduct(uc);
+      xc_next += w;
+      cc = comparator_cost(xc, uc, xc_next);
+      cum_c += cc;
+    }
 
     if (record != nullptr) {
       StepRecord s;
@@ -135,10 +181,10 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
       record->push_back(std::move(s));
     }
     if (alive) x.swap(x_next);
-    xc.swap(xc_next);
+    if (comparator_cum == nullptr) xc.swap(xc_next);
 
     if (ci < nc && checkpoints[ci] == t + 1) {
-      r.cum_comparator_cost.push_back(cum_c);
+      r.cum_comparator_cost.push_back(comparator_cum != nullptr ? (*comparator_cum)[ci] : cum_c);
       if (alive) {
         r.cum_cost.push_back(cum);
         r.x_norm2.push_back(x.norm());
@@ -155,8 +201,29 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
       ++ci;
     }
   }
+  if (shared != nullptr && comparator_cum == nullptr) {
+    shared->comparators.push_back({&dyn, xc_start, r.cum_comparator_cost});
+  }
   r.digest = ComputeDigest(r);
   return r;
+}
+
+// Draws what every algorithm of `trial` shares; false when it is too large to hold.
+bool DrawShared(const Experiment& e, int64_t trial, SharedTrial* shared) {
+  const int64_t T = e.horizon();
+  if (T * e.n() > kMaxSharedNoiseDoubles) return false;
+  const RandomStream env(e.seed(), static_cast<uint64_t>(trial), kEnvironmentStream);
+  shared->trial = trial;
+  shared->x0.resize(e.n());
+  e.DrawInitialState(env, &shared->x0);
+  shared->W.resize(e.n(), T);
+  Vec w(e.n());
+  for (int64_t t = 0; t < T; ++t) {
+    e.DrawDisturbance(env, t + 1, &w);
+    shared->W.col(t) = w;
+  }
+  shared->comparators.clear();
+  return true;
 }
 
 }  // namespace
@@ -171,12 +238,21 @@ TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
 
 std::vector<TrialResult> RunBlock(const Experiment& e, int algorithm, int64_t first,
                                   int64_t count, const std::atomic<bool>* cancel) {
+  return RunBlock(e, std::vector<int>{algorithm}, first, count, cancel);
+}
+
+std::vector<TrialResult> RunBlock(const Experiment& e, const std::vector<int>& algorithms,
+                                  int64_t first, int64_t count, const std::atomic<bool>* cancel) {
   std::vector<TrialResult> out;
-  out.reserve(static_cast<size_t>(count));
-  std::unique_ptr<Controller> ctrl = *MakeController(e, algorithm);  // set up once per task
+  out.reserve(static_cast<size_t>(count) * algorithms.size());
+  std::vector<std::unique_ptr<Controller>> ctrls;  // set up once per task
+  for (int a : algorithms) ctrls.push_back(*MakeController(e, a));  // checked by Create
+  SharedTrial shared;
   for (int64_t i = first; i < first + count; ++i) {
     if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) break;
-    out.push_back(Simulate(e, algorithm, i, *ctrl, nullptr));
+    SharedTrial* s = DrawShared(e, i, &shared) ? &shared : nullptr;
+    for (size_t k = 0; k < algorithms.size(); ++k)
+      out.push_back(Simulate(e, algorithms[k], i, *ctrls[k], nullptr, s));
   }
   return out;
 }
@@ -185,14 +261,15 @@ std::vector<TrialResult> RunExperiment(const Experiment& e, const RunOptions& op
   const int algorithms = static_cast<int>(e.algorithms().size());
   const int64_t trials = e.trials();
   const int64_t block = std::max<int64_t>(1, opts.block_size);
+  // A task is a block of trials for every algorithm: each trial's draws and comparator are
+  // shared by its algorithms (SharedTrial).
   struct Task {
-    int algorithm;
     int64_t first, count;
   };
   std::vector<Task> tasks;
-  for (int a = 0; a < algorithms; ++a)
-    for (int64_t f = 0; f < trials; f += block)
-      tasks.push_back({a, f, std::min(block, trials - f)});
+  for (int64_t f = 0; f < trials; f += block) tasks.push_back({f, std::min(block, trials - f)});
+  std::vector<int> all(static_cast<size_t>(algorithms));
+  for (int a = 0; a < algorithms; ++a) all[static_cast<size_t>(a)] = a;
 
   std::vector<TrialResult> results(static_cast<size_t>(algorithms * trials));
   std::vector<char> present(results.size(), 0);
@@ -209,17 +286,21 @@ std::vector<TrialResult> RunExperiment(const Experiment& e, const RunOptions& op
                         for (size_t k = range.begin(); k != range.end(); ++k) {
                           const Task& task = tasks[k];
                           std::vector<TrialResult> block_results =
-                              RunBlock(e, task.algorithm, task.first, task.count, opts.cancel);
-                          const size_t done = block_results.size();
+                              RunBlock(e, all, task.first, task.count, opts.cancel);
+                          std::vector<int64_t> done(static_cast<size_t>(algorithms), 0);
                           for (TrialResult& r : block_results) {
                             const size_t slot = static_cast<size_t>(r.algorithm * trials + r.trial);
                             present[slot] = 1;
+                            ++done[static_cast<size_t>(r.algorithm)];
                             results[slot] = std::move(r);
                           }
                           if (opts.progress) {
                             std::lock_guard<std::mutex> lock(progress_mu);
-                            progress.done += static_cast<int64_t>(done);
-                            progress.done_per_algorithm[task.algorithm] += static_cast<int64_t>(done);
+                            for (int a = 0; a < algorithms; ++a) {
+                              progress.done += done[static_cast<size_t>(a)];
+                              progress.done_per_algorithm[static_cast<size_t>(a)] +=
+                                  done[static_cast<size_t>(a)];
+                            }
                             opts.progress(progress);
                           }
                         }

@@ -27,6 +27,14 @@ TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
 // between trials when *cancel becomes true (the trials done so far are returned).
 std::vector<TrialResult> RunBlock(const Experiment& e, int algorithm, int64_t first,
                                   int64_t count, const std::atomic<bool>* cancel = nullptr);
+// The same trials for several algorithms (indices, no repeats): trial by trial, each trial's
+// x_0 and disturbances drawn once and its comparator run once per dynamics for all of them
+// (common random numbers: the results are bit-identical to one RunBlock per algorithm, or to
+// RunTrial). Ordered by trial, then as `algorithms`. A cancel stops between trials, so every
+// algorithm has the same trials.
+std::vector<TrialResult> RunBlock(const Experiment& e, const std::vector<int>& algorithms,
+                                  int64_t first, int64_t count,
+                                  const std::atomic<bool>* cancel = nullptr);
 
 struct Progress {
   int64_t done = 0;

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -862,6 +863,44 @@ TEST_F(ServiceTest, ShutdownWhileRunningThenResumeGivesTheUninterruptedTrials) {
     const auto key = std::make_pair((*exp)->algorithms()[r.algorithm].label, r.trial);
     EXPECT_EQ(stored[key], absl::StrFormat("%016x", r.digest));
   }
+}
+
+// A resumed job whose algorithms miss different trials (stored by another build's tasks, or
+// with another block_size): the restart groups the algorithms that miss the same block into one
+// task and runs the others alone, and the job ends with exactly the engine's trials. Rows are
+// deleted behind the server's back, with the sqlite3 shell, to make the sets differ.
+TEST_F(ServiceTest, ResumeWithDifferentMissingTrialsPerAlgorithmGivesTheEngineTrials) {
+  ServerConfig c;
+  c.block_size = 4;
+  Start(c);
+  const v1::ExperimentSpec spec = SmallSpec(24, 100);
+  const v1::Job job = Create(spec);
+  ASSERT_EQ(WaitDone(job.name()).state(), v1::Job::SUCCEEDED);
+  Stop();
+  const std::string sql =
+      // Both miss [5, 7): one task for both. Then [20, 21) of algorithm 0 and [11, 12), [23, 24)
+      // of algorithm 1: one task each.
+      "DELETE FROM results WHERE (algorithm = 0 AND trial IN (5, 6, 20)) OR "
+      "(algorithm = 1 AND trial IN (5, 6, 11, 23)); "
+      "UPDATE jobs SET state = 'RUNNING';";
+  ASSERT_EQ(std::system(absl::StrCat("sqlite3 ", config_.db, " \"", sql, "\"").c_str()), 0);
+  Start(c);
+  ASSERT_EQ(WaitDone(job.name()).state(), v1::Job::SUCCEEDED);
+  const std::vector<v1::TrialSummary> trials = AllTrials(job.name(), 1000);
+  ASSERT_EQ(trials.size(), 48u);
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  ASSERT_TRUE(exp.ok());
+  std::map<std::pair<std::string, int64_t>, std::string> stored;
+  for (const auto& t : trials) stored[{t.algorithm(), t.trial()}] = t.digest();
+  ASSERT_EQ(stored.size(), 48u);
+  for (const TrialResult& r : RunExperiment(**exp)) {
+    const auto key = std::make_pair((*exp)->algorithms()[r.algorithm].label, r.trial);
+    EXPECT_EQ(stored[key], absl::StrFormat("%016x", r.digest)) << key.first << " " << key.second;
+  }
+  absl::StatusOr<v1::Job> j = client_->GetJob(job.name());
+  ASSERT_TRUE(j.ok());
+  EXPECT_EQ(j->progress().trials_done(), 48);
+  EXPECT_FALSE(j->nondeterministic());
 }
 
 TEST_F(ServiceTest, TwentyConcurrentClientsWhileAJobRuns) {

@@ -1,8 +1,10 @@
 // The trial engine end to end: hand-computed costs and regrets, the Eq. (18) [regA] check,
 // explicit-noise replay, determinism across threads, outcomes.
 #include <cmath>
+#include <algorithm>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -221,6 +223,43 @@ TEST(EngineTest, BitIdenticalForAnyThreadCountAndBlockSize) {
   EXPECT_EQ(digests(1, 16), one);
   // Trials differ from each other (the seeds matter).
   EXPECT_NE(one[0], one[1]);
+}
+
+// RunBlock over several algorithms draws each trial's x_0 and w once and runs each comparator
+// once per (dynamics, start state) for all of them. Every result must equal RunTrial's, which
+// shares nothing, bit for bit, whichever algorithm comes first: on every preset (the Dean
+// protocol's prime, switching and drifting A, an algorithm with its own schedule) and on the
+// rich test spec (Gaussian x_0, Student-t noise, a piecewise schedule of its own).
+TEST(EngineTest, SharedDrawsAndComparatorsAreBitIdenticalToSingleTrials) {
+  const std::string src = ALICEBENCH_SOURCE_DIR;
+  for (const std::string& path :
+       {src + "/experiments/alice_exp1.toml", src + "/experiments/alice_exp2.toml",
+        src + "/experiments/alice_exp3.toml", src + "/experiments/dean2018.toml",
+        src + "/tests/data/specs/rich.toml"}) {
+    absl::StatusOr<v1::ExperimentSpec> spec = ParseSpecFile(path);
+    ASSERT_TRUE(spec.ok()) << spec.status();
+    spec->set_trials(3);
+    spec->set_horizon(std::min<int64_t>(spec->horizon(), 120));
+    absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(*spec);
+    ASSERT_TRUE(e.ok()) << path << ": " << e.status();
+    const int algorithms = static_cast<int>((*e)->algorithms().size());
+    std::vector<int> order(static_cast<size_t>(algorithms));
+    for (int a = 0; a < algorithms; ++a) order[static_cast<size_t>(a)] = a;
+    for (int pass = 0; pass < 2; ++pass) {
+      if (pass == 1) std::reverse(order.begin(), order.end());
+      const std::vector<TrialResult> block = RunBlock(**e, order, 0, 3);
+      ASSERT_EQ(block.size(), static_cast<size_t>(3 * algorithms)) << path;
+      for (size_t k = 0; k < block.size(); ++k) {
+        const TrialResult& r = block[k];
+        EXPECT_EQ(r.trial, static_cast<int64_t>(k / algorithms)) << path;
+        EXPECT_EQ(r.algorithm, order[k % algorithms]) << path;
+        const TrialResult alone = RunTrial(**e, r.algorithm, r.trial);
+        EXPECT_EQ(r.digest, alone.digest)
+            << path << ": " << (*e)->algorithms()[r.algorithm].label << " trial " << r.trial;
+        EXPECT_EQ(r.digest, ComputeDigest(r));
+      }
+    }
+  }
 }
 
 TEST(EngineTest, CommonRandomNumbersAndZeroRegretOfOptimal) {

@@ -529,7 +529,9 @@ TEST(SlsSuite, DeterministicAcrossThreadsWithContracts) {
       ASSERT_EQ(row.size(), log.columns.size());
       EXPECT_NE(row[status], "CALL_FAILED") << alg;
       if (row[status] == "INFEASIBLE") ++infeasible;
-      if (alg == 1) EXPECT_TRUE(absl::StartsWith(row[path], "sdp_")) << row[path];
+      if (alg == 1) {
+        EXPECT_TRUE(absl::StartsWith(row[path], "sdp_")) << row[path];
+      }
     }
     EXPECT_EQ(infeasible, r.counters.back().infeasible_steps) << alg;
   }
