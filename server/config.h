@@ -19,7 +19,7 @@ struct ServerConfig {
   // Trials run on a TBB arena of this many threads; 0 = every core but one (at least one), so
   // the gRPC threads stay responsive while the pool is busy.
   int threads = 0;
-  int64_t block_size = 16;  // trials per task (algorithms, block of trial indices)
+  int64_t block_size = 16;  // trials per task (algorithm, block of trial indices)
 
   // Limits (RESOURCE_EXHAUSTED with the limit in the message).
   // trials x horizon x algorithms of one job: bounds one job's CPU and storage.

@@ -149,7 +149,7 @@ void AppendBlocks(const std::string& job_id, int algorithm, int64_t trials,
     // [t, end) is missing: up to the next stored trial.
     const int64_t end = d < done.size() ? std::min(done[d], trials) : trials;
     for (int64_t first = t; first < end; first += block_size) {
-      out->push_back(Task{job_id, {algorithm}, first, std::min(block_size, end - first)});
+      out->push_back(Task{job_id, algorithm, first, std::min(block_size, end - first)});
     }
     t = end;
   }
@@ -198,6 +198,8 @@ struct JobManager::Active {
   bool keep_results = false;
   int64_t kept_bytes = 0;
   std::vector<TrialResult> kept;
+  // The draws and comparators its algorithms share, per block (worker/runner.h).
+  std::unique_ptr<SharedBlocks> shared;
 };
 
 namespace {
@@ -266,6 +268,7 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   auto a = std::make_shared<Active>();
   a->id = rec.id;
   a->exp = exp;
+  a->shared = std::make_unique<SharedBlocks>(*exp);
   a->state = resumed ? rec.state : kJobQueued;
   a->trials = exp->trials();
   const int algorithms = static_cast<int>(exp->algorithms().size());
@@ -274,9 +277,7 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   for (const std::vector<int64_t>& d : done) done_before += static_cast<int64_t>(d.size());
   a->keep_results = config_.results_cache_mb > 0 && done_before == 0;
   // Block b of every algorithm, then block b + 1: algorithms progress together, so a partial
-  // (running or cancelled) job has comparable trial sets. The algorithms missing the same
-  // block (all of them, unless a restart found some stored) share one task, so each trial's
-  // draws and comparator are computed once for all of them.
+  // (running or cancelled) job has comparable trial sets.
   std::vector<std::vector<Task>> per_algorithm(algorithms);
   for (int alg = 0; alg < algorithms; ++alg) {
     static const std::vector<int64_t> kNone;
@@ -287,17 +288,10 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   std::vector<Task> tasks;
   for (size_t b = 0;; ++b) {
     bool any = false;
-    const size_t round = tasks.size();  // this round's tasks start here
     for (int alg = 0; alg < algorithms; ++alg) {
-      if (b >= per_algorithm[alg].size()) continue;
-      any = true;
-      const Task& t = per_algorithm[alg][b];
-      auto same = std::find_if(tasks.begin() + static_cast<std::ptrdiff_t>(round), tasks.end(),
-                               [&](const Task& o) { return o.first == t.first && o.count == t.count; });
-      if (same != tasks.end()) {
-        same->algorithms.push_back(alg);
-      } else {
-        tasks.push_back(t);
+      if (b < per_algorithm[alg].size()) {
+        tasks.push_back(per_algorithm[alg][b]);
+        any = true;
       }
     }
     if (!any) break;
@@ -685,20 +679,24 @@ void JobManager::RunTask(const Task& task) {
       return;
     }
   }
+  // Block b of every algorithm is queued side by side, so they share its SharedBlock.
+  const std::shared_ptr<const SharedBlock> shared = a->shared->Get(task.first, task.count);
   std::vector<TrialResult> results =
-      RunBlock(*a->exp, task.algorithms, task.first, task.count, &a->stop);
+      RunBlock(*a->exp, task.algorithm, task.first, task.count, &a->stop, shared.get());
   if (results.empty()) {
     std::lock_guard<std::mutex> lock(mu_);
     TaskFinished(a, 1);
     return;
   }
+  const int64_t n = static_cast<int64_t>(results.size());
+  const int algorithm = task.algorithm;
   // The store encodes them during the call; they stay here for FinishedResults.
   auto stored = std::make_shared<std::vector<TrialResult>>(std::move(results));
   store_->PutResultsAsync(task.job_id, *stored,
-                          [this, a, stored](absl::Status s) {
+                          [this, a, algorithm, n, stored](absl::Status s) {
                             std::lock_guard<std::mutex> lock(mu_);
                             if (s.ok()) {
-                              for (const TrialResult& r : *stored) ++a->done[r.algorithm];
+                              a->done[algorithm] += n;
                               KeepResults(*a, stored.get());
                             } else {
                               if (a->failure.ok()) a->failure = s;

@@ -1,4 +1,4 @@
-// Tasks and where they wait. A task is (job, algorithms, block of consecutive trial indices); the
+// Tasks and where they wait. A task is (job, algorithm, block of consecutive trial indices); the
 // queue hands them out oldest first. The in-process executor below pulls from it; remote
 // workers (a later issue) will lease from the same interface through an RPC front, so the job
 // manager never knows who ran a task.
@@ -23,8 +23,7 @@ namespace alicebench {
 
 struct Task {
   std::string job_id;
-  // Run on the same trials, which share their draws and comparators (worker/runner.h RunBlock).
-  std::vector<int> algorithms;
+  int algorithm = 0;
   int64_t first = 0;  // trial indices [first, first + count)
   int64_t count = 0;
 };

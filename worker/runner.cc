@@ -6,7 +6,6 @@
 #include <limits>
 #include <mutex>
 
-#include <tbb/blocked_range.h>
 #include <tbb/info.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
@@ -45,34 +44,47 @@ class StepCost {
   Vec qx_, ru_;
 };
 
-// What every algorithm of one trial shares (common random numbers, SPEC section 1): x_0 and the
-// disturbances w_1..w_T of the environment's stream, drawn once for all of them, and the
-// comparator's cumulative cost at the checkpoints, computed once per (dynamics, start state).
-// The values are the same doubles Simulate would draw and compute itself, so sharing changes
-// no bit of any result (tested against RunTrial); it saves, per trial and per algorithm after
-// the first, the draws (a third of alice_exp1's CPU: Philox, log, sincos) and the comparator.
-struct SharedTrial {
-  int64_t trial = -1;
-  Vec x0;
-  Mat W;  // column t: w_{t+1}
-  struct Comparator {
-    const Dynamics* dynamics = nullptr;
-    Vec start;                // its x_0 (after a prime that continues)
-    std::vector<double> cum;  // at every checkpoint
-  };
-  std::vector<Comparator> comparators;
-};
-
-// Sharing holds T x n doubles per trial thread; past this (32 MiB) each algorithm draws its own.
-constexpr int64_t kMaxSharedNoiseDoubles = int64_t{1} << 22;
-
 bool SameBits(const Vec& a, const Vec& b) {
   return a.size() == b.size() &&
          std::memcmp(a.data(), b.data(), static_cast<size_t>(a.size()) * sizeof(double)) == 0;
 }
 
+// One step of the comparator: K* (or K*(A_t)) on the same x_0 and w (pathwise regret, SPEC
+// section 2). Returns its cost; *xc becomes x_{t+1}. The one place this arithmetic is written,
+// so a shared comparator (SharedBlocks) has the bits of the one Simulate runs itself.
+double ComparatorStep(const Dynamics& dyn, const Mat& B, int64_t t, const Vec& w, StepCost& cost,
+                      Vec* xc, Vec* xc_next, Vec* uc) {
+  uc->noalias() = dyn.ComparatorGain(t).lazyProduct(*xc);
+  xc_next->noalias() = dyn.A(t).lazyProduct(*xc);
+  xc_next->noalias() += B.lazyProduct(*uc);
+  *xc_next += w;
+  const double cc = cost(*xc, *uc, *xc_next);
+  xc->swap(*xc_next);
+  return cc;
+}
+
+}  // namespace
+
+// What the algorithms of one trial share (common random numbers, SPEC section 1).
+struct SharedTrial {
+  Vec x0;
+  Mat W;  // column t: w_{t+1}
+  // Per dynamics index: the comparator's cumulative cost at every checkpoint, run from x0. Empty
+  // when a Dean prime that continues moves the start (each algorithm then runs its own).
+  std::vector<std::vector<double>> comparator_cum;
+};
+
+struct SharedBlock {
+  int64_t first = 0;
+  std::vector<SharedTrial> trials;  // trial first + i
+};
+
+namespace {
+
+// With `shared` (trial `trial`'s SharedTrial), x_0, w and the comparator come from there: the
+// same doubles this function would draw and compute.
 TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controller& ctrl,
-                     std::vector<StepRecord>* record, SharedTrial* shared = nullptr) {
+                     std::vector<StepRecord>* record, const SharedTrial* shared = nullptr) {
   const AlgorithmSlot& slot = e.algorithms()[algorithm];
   const Dynamics& dyn = e.dynamics_of(algorithm);
   const int n = e.n(), m = e.m();
@@ -117,14 +129,11 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
     }
   }
   StepCost cost(e), comparator_cost(e);
-  // The comparator of this dynamics and start state, if another algorithm of the trial ran it.
-  const std::vector<double>* comparator_cum = nullptr;
-  if (shared != nullptr) {
-    for (const SharedTrial::Comparator& c : shared->comparators) {
-      if (c.dynamics == &dyn && SameBits(c.start, xc)) comparator_cum = &c.cum;
-    }
-  }
-  const Vec xc_start = xc;
+  // The shared comparator, when it started where this one does.
+  const std::vector<double>* comparator_cum =
+      shared != nullptr && !shared->comparator_cum.empty() && SameBits(shared->x0, xc)
+          ? &shared->comparator_cum[static_cast<size_t>(slot.dynamics)]
+          : nullptr;
 
   bool alive = true;
   double cum = 0.0, cum_c = 0.0;
@@ -162,11 +171,7 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
     // The comparator: K* (or K*(A_t)) on the same x_0 and w (pathwise regret, SPEC section 2).
     double cc = 0.0;
     if (comparator_cum == nullptr) {
-      uc.noalias() = dyn.ComparatorGain(t).lazyProduct(xc);
-      xc_next.noalias() = A.lazyProduct(xc);
-      xc_next.noalias() += B.lazyProduct(uc);
-      xc_next += w;
-      cc = comparator_cost(xc, uc, xc_next);
+      cc = ComparatorStep(dyn, B, t, w, comparator_cost, &xc, &xc_next, &uc);
       cum_c += cc;
     }
 
@@ -181,7 +186,6 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
       record->push_back(std::move(s));
     }
     if (alive) x.swap(x_next);
-    if (comparator_cum == nullptr) xc.swap(xc_next);
 
     if (ci < nc && checkpoints[ci] == t + 1) {
       r.cum_comparator_cost.push_back(comparator_cum != nullptr ? (*comparator_cum)[ci] : cum_c);
@@ -201,29 +205,44 @@ TrialResult Simulate(const Experiment& e, int algorithm, int64_t trial, Controll
       ++ci;
     }
   }
-  if (shared != nullptr && comparator_cum == nullptr) {
-    shared->comparators.push_back({&dyn, xc_start, r.cum_comparator_cost});
-  }
   r.digest = ComputeDigest(r);
   return r;
 }
 
-// Draws what every algorithm of `trial` shares; false when it is too large to hold.
-bool DrawShared(const Experiment& e, int64_t trial, SharedTrial* shared) {
+// Draws what the algorithms of `trial` share.
+void DrawShared(const Experiment& e, int64_t trial, SharedTrial* shared) {
+  const int n = e.n();
   const int64_t T = e.horizon();
-  if (T * e.n() > kMaxSharedNoiseDoubles) return false;
   const RandomStream env(e.seed(), static_cast<uint64_t>(trial), kEnvironmentStream);
-  shared->trial = trial;
-  shared->x0.resize(e.n());
+  shared->x0.resize(n);
   e.DrawInitialState(env, &shared->x0);
-  shared->W.resize(e.n(), T);
-  Vec w(e.n());
+  shared->W.resize(n, T);
+  Vec w(n);
   for (int64_t t = 0; t < T; ++t) {
     e.DrawDisturbance(env, t + 1, &w);
     shared->W.col(t) = w;
   }
-  shared->comparators.clear();
-  return true;
+  shared->comparator_cum.clear();
+  if (e.prime() != nullptr && e.prime()->continues()) return;
+  const std::vector<int64_t>& checkpoints = e.checkpoints();
+  Vec xc(n), xc_next(n), uc(e.m());
+  StepCost cost(e);
+  for (int d = 0; d < e.dynamics_count(); ++d) {
+    std::vector<double> cum;
+    cum.reserve(checkpoints.size());
+    xc = shared->x0;
+    double c = 0.0;
+    size_t ci = 0;
+    for (int64_t t = 0; t < T; ++t) {
+      w = shared->W.col(t);
+      c += ComparatorStep(e.dynamics(d), e.B(), t, w, cost, &xc, &xc_next, &uc);
+      if (ci < checkpoints.size() && checkpoints[ci] == t + 1) {
+        cum.push_back(c);
+        ++ci;
+      }
+    }
+    shared->comparator_cum.push_back(std::move(cum));
+  }
 }
 
 }  // namespace
@@ -237,39 +256,75 @@ TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
 }
 
 std::vector<TrialResult> RunBlock(const Experiment& e, int algorithm, int64_t first,
-                                  int64_t count, const std::atomic<bool>* cancel) {
-  return RunBlock(e, std::vector<int>{algorithm}, first, count, cancel);
-}
-
-std::vector<TrialResult> RunBlock(const Experiment& e, const std::vector<int>& algorithms,
-                                  int64_t first, int64_t count, const std::atomic<bool>* cancel) {
+                                  int64_t count, const std::atomic<bool>* cancel,
+                                  const SharedBlock* shared) {
   std::vector<TrialResult> out;
-  out.reserve(static_cast<size_t>(count) * algorithms.size());
-  std::vector<std::unique_ptr<Controller>> ctrls;  // set up once per task
-  for (int a : algorithms) ctrls.push_back(*MakeController(e, a));  // checked by Create
-  SharedTrial shared;
+  out.reserve(static_cast<size_t>(count));
+  std::unique_ptr<Controller> ctrl = *MakeController(e, algorithm);  // set up once per task
   for (int64_t i = first; i < first + count; ++i) {
     if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) break;
-    SharedTrial* s = DrawShared(e, i, &shared) ? &shared : nullptr;
-    for (size_t k = 0; k < algorithms.size(); ++k)
-      out.push_back(Simulate(e, algorithms[k], i, *ctrls[k], nullptr, s));
+    const SharedTrial* s =
+        shared != nullptr && i >= shared->first &&
+                i - shared->first < static_cast<int64_t>(shared->trials.size())
+            ? &shared->trials[static_cast<size_t>(i - shared->first)]
+            : nullptr;
+    out.push_back(Simulate(e, algorithm, i, *ctrl, nullptr, s));
   }
   return out;
+}
+
+struct SharedBlocks::Entry {
+  std::once_flag drawn;
+  SharedBlock block;
+};
+
+SharedBlocks::SharedBlocks(const Experiment& e, size_t keep) : e_(e), keep_(std::max<size_t>(1, keep)) {}
+SharedBlocks::~SharedBlocks() = default;
+
+std::shared_ptr<const SharedBlock> SharedBlocks::Get(int64_t first, int64_t count) {
+  if (count <= 0 || e_.horizon() * e_.n() * count > kMaxSharedBlockDoubles) return nullptr;
+  std::shared_ptr<Entry> entry;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto it = lru_.begin(); it != lru_.end(); ++it) {
+      if (it->first == std::make_pair(first, count)) {
+        entry = it->second;
+        lru_.splice(lru_.begin(), lru_, it);
+        break;
+      }
+    }
+    if (entry == nullptr) {
+      entry = std::make_shared<Entry>();
+      lru_.emplace_front(std::make_pair(first, count), entry);
+      if (lru_.size() > keep_) lru_.pop_back();  // its users hold their own reference
+    }
+  }
+  // The first caller draws; the others wait here for it (a block's draws take ~1 ms).
+  std::call_once(entry->drawn, [&] {
+    entry->block.first = first;
+    entry->block.trials.resize(static_cast<size_t>(count));
+    for (int64_t i = 0; i < count; ++i)
+      DrawShared(e_, first + i, &entry->block.trials[static_cast<size_t>(i)]);
+  });
+  return std::shared_ptr<const SharedBlock>(entry, &entry->block);
 }
 
 std::vector<TrialResult> RunExperiment(const Experiment& e, const RunOptions& opts) {
   const int algorithms = static_cast<int>(e.algorithms().size());
   const int64_t trials = e.trials();
   const int64_t block = std::max<int64_t>(1, opts.block_size);
-  // A task is a block of trials for every algorithm: each trial's draws and comparator are
-  // shared by its algorithms (SharedTrial).
+  // Block b of every algorithm, then block b + 1, handed out in that order: the algorithms of a
+  // block run side by side (on different threads, different algorithms: sls_cl's solves share
+  // one lock) and share its draws and comparators (SharedBlocks).
   struct Task {
+    int algorithm;
     int64_t first, count;
   };
   std::vector<Task> tasks;
-  for (int64_t f = 0; f < trials; f += block) tasks.push_back({f, std::min(block, trials - f)});
-  std::vector<int> all(static_cast<size_t>(algorithms));
-  for (int a = 0; a < algorithms; ++a) all[static_cast<size_t>(a)] = a;
+  for (int64_t f = 0; f < trials; f += block)
+    for (int a = 0; a < algorithms; ++a) tasks.push_back({a, f, std::min(block, trials - f)});
+  SharedBlocks shared(e);
+  std::atomic<size_t> next{0};
 
   std::vector<TrialResult> results(static_cast<size_t>(algorithms * trials));
   std::vector<char> present(results.size(), 0);
@@ -281,30 +336,28 @@ std::vector<TrialResult> RunExperiment(const Experiment& e, const RunOptions& op
   const int threads = opts.threads > 0 ? opts.threads : tbb::info::default_concurrency();
   tbb::task_arena arena(threads);
   arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, tasks.size(), 1),
-                      [&](const tbb::blocked_range<size_t>& range) {
-                        for (size_t k = range.begin(); k != range.end(); ++k) {
-                          const Task& task = tasks[k];
-                          std::vector<TrialResult> block_results =
-                              RunBlock(e, all, task.first, task.count, opts.cancel);
-                          std::vector<int64_t> done(static_cast<size_t>(algorithms), 0);
-                          for (TrialResult& r : block_results) {
-                            const size_t slot = static_cast<size_t>(r.algorithm * trials + r.trial);
-                            present[slot] = 1;
-                            ++done[static_cast<size_t>(r.algorithm)];
-                            results[slot] = std::move(r);
-                          }
-                          if (opts.progress) {
-                            std::lock_guard<std::mutex> lock(progress_mu);
-                            for (int a = 0; a < algorithms; ++a) {
-                              progress.done += done[static_cast<size_t>(a)];
-                              progress.done_per_algorithm[static_cast<size_t>(a)] +=
-                                  done[static_cast<size_t>(a)];
-                            }
-                            opts.progress(progress);
-                          }
-                        }
-                      });
+    // One loop per thread, each taking the next task in order (a FIFO like the service's queue;
+    // parallel_for's range splitting would send the threads to distant blocks).
+    tbb::parallel_for(0, threads, [&](int) {
+      for (size_t k = next.fetch_add(1); k < tasks.size(); k = next.fetch_add(1)) {
+        const Task& task = tasks[k];
+        const std::shared_ptr<const SharedBlock> sb = shared.Get(task.first, task.count);
+        std::vector<TrialResult> block_results =
+            RunBlock(e, task.algorithm, task.first, task.count, opts.cancel, sb.get());
+        const size_t done = block_results.size();
+        for (TrialResult& r : block_results) {
+          const size_t slot = static_cast<size_t>(r.algorithm * trials + r.trial);
+          present[slot] = 1;
+          results[slot] = std::move(r);
+        }
+        if (opts.progress) {
+          std::lock_guard<std::mutex> lock(progress_mu);
+          progress.done += static_cast<int64_t>(done);
+          progress.done_per_algorithm[task.algorithm] += static_cast<int64_t>(done);
+          opts.progress(progress);
+        }
+      }
+    });
   });
   // A cancelled run returns only the trials it finished, still in (algorithm, trial) order.
   std::vector<TrialResult> out;

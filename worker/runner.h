@@ -6,6 +6,9 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <list>
+#include <memory>
+#include <mutex>
 #include <vector>
 
 #include "worker/controller.h"
@@ -23,18 +26,43 @@ TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
                      std::vector<StepRecord>* record = nullptr,
                      Controller::DesignLog* designs = nullptr);
 
+// The inputs the algorithms of a block of trials share under common random numbers (SPEC
+// section 1): per trial, x_0 and w_1..w_T, and the comparator's cumulative costs at the
+// checkpoints for every dynamics (when it starts from x_0: not after a Dean prime that
+// continues). Drawn once for all algorithms instead of once each: the draws were a third of
+// alice_exp1's CPU (Philox, log, sincos).
+struct SharedBlock;
+
+// The SharedBlocks of an experiment's recent blocks (thread-safe). The first task of a block
+// draws it, a task of the same block that asks meanwhile waits for it (a block's draws take
+// about a millisecond), and the `keep` most recent stay cached; a task keeps its own reference.
+class SharedBlocks {
+ public:
+  explicit SharedBlocks(const Experiment& e, size_t keep = 8);
+  ~SharedBlocks();
+  SharedBlocks(const SharedBlocks&) = delete;
+  SharedBlocks& operator=(const SharedBlocks&) = delete;
+  // Null when the block would hold more than kMaxSharedBlockDoubles (each algorithm then draws
+  // its own).
+  std::shared_ptr<const SharedBlock> Get(int64_t first, int64_t count);
+
+ private:
+  struct Entry;
+  const Experiment& e_;
+  const size_t keep_;
+  std::mutex mu_;
+  std::list<std::pair<std::pair<int64_t, int64_t>, std::shared_ptr<Entry>>> lru_;
+};
+// 4 Mi doubles (32 MiB) per block: alice_exp1's blocks of 16 trials take 384 kB.
+inline constexpr int64_t kMaxSharedBlockDoubles = int64_t{1} << 22;
+
 // Trials [first, first + count) of one algorithm, in order, with one controller reused. Stops
-// between trials when *cancel becomes true (the trials done so far are returned).
+// between trials when *cancel becomes true (the trials done so far are returned). With
+// `shared` (SharedBlocks::Get of the same or an enclosing block), x_0, w and the comparator
+// come from it: the same doubles, so the results are bit-identical to RunTrial's.
 std::vector<TrialResult> RunBlock(const Experiment& e, int algorithm, int64_t first,
-                                  int64_t count, const std::atomic<bool>* cancel = nullptr);
-// The same trials for several algorithms (indices, no repeats): trial by trial, each trial's
-// x_0 and disturbances drawn once and its comparator run once per dynamics for all of them
-// (common random numbers: the results are bit-identical to one RunBlock per algorithm, or to
-// RunTrial). Ordered by trial, then as `algorithms`. A cancel stops between trials, so every
-// algorithm has the same trials.
-std::vector<TrialResult> RunBlock(const Experiment& e, const std::vector<int>& algorithms,
-                                  int64_t first, int64_t count,
-                                  const std::atomic<bool>* cancel = nullptr);
+                                  int64_t count, const std::atomic<bool>* cancel = nullptr,
+                                  const SharedBlock* shared = nullptr);
 
 struct Progress {
   int64_t done = 0;

@@ -193,11 +193,11 @@ results_cache_mb = 64
 
 TEST(TaskQueueTest, FifoAndDropJob) {
   InMemoryTaskQueue q;
-  q.Push({{"a", {0}, 0, 4}, {"b", {0, 1}, 0, 4}, {"a", {1}, 0, 4}, {"a", {0}, 4, 4}});
+  q.Push({{"a", 0, 0, 4}, {"b", 0, 0, 4}, {"a", 1, 0, 4}, {"a", 0, 4, 4}});
   EXPECT_EQ(q.Pending(), 4);
   EXPECT_EQ(q.DropJob("a"), 3);
   EXPECT_EQ(q.Pending(), 1);
-  q.Push({{"c", {0}, 0, 1}});
+  q.Push({{"c", 0, 0, 1}});
   auto t = q.TryPop();
   ASSERT_TRUE(t.has_value());
   EXPECT_EQ(t->job_id, "b");
@@ -221,7 +221,7 @@ TEST(TaskQueueTest, ExecutorRunsEveryTaskOnAtMostItsThreads) {
       ++ran;
     });
     std::vector<Task> tasks;
-    for (int i = 0; i < 40; ++i) tasks.push_back({"j", {0}, i, 1});
+    for (int i = 0; i < 40; ++i) tasks.push_back({"j", 0, i, 1});
     q.Push(tasks);
     ex.Notify(40);
     for (int i = 0; i < 2000 && ran.load() < 40; ++i) {

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <limits>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -225,11 +226,12 @@ TEST(EngineTest, BitIdenticalForAnyThreadCountAndBlockSize) {
   EXPECT_NE(one[0], one[1]);
 }
 
-// RunBlock over several algorithms draws each trial's x_0 and w once and runs each comparator
-// once per (dynamics, start state) for all of them. Every result must equal RunTrial's, which
-// shares nothing, bit for bit, whichever algorithm comes first: on every preset (the Dean
-// protocol's prime, switching and drifting A, an algorithm with its own schedule) and on the
-// rich test spec (Gaussian x_0, Student-t noise, a piecewise schedule of its own).
+// RunBlock with a SharedBlock takes each trial's x_0 and w from it, and the comparator that it
+// ran once per dynamics. Every result must equal RunTrial's, which shares nothing, bit for bit,
+// on every preset (the Dean protocol's prime, switching and drifting A, an algorithm with its
+// own schedule) and on the rich test spec (Gaussian x_0, Student-t noise, a piecewise schedule
+// of its own); also for a block inside the shared one, and with two threads asking for the
+// same block at once (the second waits for the first's draws).
 TEST(EngineTest, SharedDrawsAndComparatorsAreBitIdenticalToSingleTrials) {
   const std::string src = ALICEBENCH_SOURCE_DIR;
   for (const std::string& path :
@@ -238,25 +240,35 @@ TEST(EngineTest, SharedDrawsAndComparatorsAreBitIdenticalToSingleTrials) {
         src + "/tests/data/specs/rich.toml"}) {
     absl::StatusOr<v1::ExperimentSpec> spec = ParseSpecFile(path);
     ASSERT_TRUE(spec.ok()) << spec.status();
-    spec->set_trials(3);
+    spec->set_trials(4);
     spec->set_horizon(std::min<int64_t>(spec->horizon(), 120));
     absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(*spec);
     ASSERT_TRUE(e.ok()) << path << ": " << e.status();
     const int algorithms = static_cast<int>((*e)->algorithms().size());
-    std::vector<int> order(static_cast<size_t>(algorithms));
-    for (int a = 0; a < algorithms; ++a) order[static_cast<size_t>(a)] = a;
-    for (int pass = 0; pass < 2; ++pass) {
-      if (pass == 1) std::reverse(order.begin(), order.end());
-      const std::vector<TrialResult> block = RunBlock(**e, order, 0, 3);
-      ASSERT_EQ(block.size(), static_cast<size_t>(3 * algorithms)) << path;
-      for (size_t k = 0; k < block.size(); ++k) {
-        const TrialResult& r = block[k];
-        EXPECT_EQ(r.trial, static_cast<int64_t>(k / algorithms)) << path;
-        EXPECT_EQ(r.algorithm, order[k % algorithms]) << path;
-        const TrialResult alone = RunTrial(**e, r.algorithm, r.trial);
-        EXPECT_EQ(r.digest, alone.digest)
-            << path << ": " << (*e)->algorithms()[r.algorithm].label << " trial " << r.trial;
+    SharedBlocks cache(**e);
+    std::vector<std::vector<TrialResult>> got(static_cast<size_t>(algorithms));
+    std::vector<std::thread> threads;
+    for (int a = 0; a < algorithms; ++a) {  // every algorithm at once on the same block
+      threads.emplace_back([&, a] {
+        const std::shared_ptr<const SharedBlock> b = cache.Get(0, 4);
+        got[static_cast<size_t>(a)] = RunBlock(**e, a, 0, 4, nullptr, b.get());
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    const std::shared_ptr<const SharedBlock> b = cache.Get(0, 4);
+    ASSERT_NE(b, nullptr);
+    for (int a = 0; a < algorithms; ++a) {
+      const std::string label = (*e)->algorithms()[a].label;
+      ASSERT_EQ(got[static_cast<size_t>(a)].size(), 4u) << path;
+      const std::vector<TrialResult> inner = RunBlock(**e, a, 1, 2, nullptr, b.get());
+      ASSERT_EQ(inner.size(), 2u);
+      for (int64_t i = 0; i < 4; ++i) {
+        const TrialResult alone = RunTrial(**e, a, i);
+        const TrialResult& r = got[static_cast<size_t>(a)][static_cast<size_t>(i)];
+        EXPECT_EQ(r.trial, i);
+        EXPECT_EQ(r.digest, alone.digest) << path << ": " << label << " trial " << i;
         EXPECT_EQ(r.digest, ComputeDigest(r));
+        if (i >= 1 && i <= 2) EXPECT_EQ(inner[static_cast<size_t>(i - 1)].digest, alone.digest);
       }
     }
   }
