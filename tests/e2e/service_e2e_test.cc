@@ -865,10 +865,10 @@ TEST_F(ServiceTest, ShutdownWhileRunningThenResumeGivesTheUninterruptedTrials) {
   }
 }
 
-// A resumed job whose algorithms miss different trials (stored by another build's tasks, or
-// with another block_size): the restart groups the algorithms that miss the same block into one
-// task and runs the others alone, and the job ends with exactly the engine's trials. Rows are
-// deleted behind the server's back, with the sqlite3 shell, to make the sets differ.
+// A resumed job whose algorithms miss different trials (a block_size changed between runs, say):
+// each algorithm's missing blocks become its tasks, the blocks that coincide share their draws
+// (SharedBlocks), and the job ends with exactly the engine's trials. Rows are deleted behind
+// the server's back, with the sqlite3 shell, to make the sets differ.
 TEST_F(ServiceTest, ResumeWithDifferentMissingTrialsPerAlgorithmGivesTheEngineTrials) {
   ServerConfig c;
   c.block_size = 4;
@@ -878,8 +878,8 @@ TEST_F(ServiceTest, ResumeWithDifferentMissingTrialsPerAlgorithmGivesTheEngineTr
   ASSERT_EQ(WaitDone(job.name()).state(), v1::Job::SUCCEEDED);
   Stop();
   const std::string sql =
-      // Both miss [5, 7): one task for both. Then [20, 21) of algorithm 0 and [11, 12), [23, 24)
-      // of algorithm 1: one task each.
+      // Both miss [5, 7): one shared block for both. Then [20, 21) of algorithm 0 and [11, 12),
+      // [23, 24) of algorithm 1: a block each.
       "DELETE FROM results WHERE (algorithm = 0 AND trial IN (5, 6, 20)) OR "
       "(algorithm = 1 AND trial IN (5, 6, 11, 23)); "
       "UPDATE jobs SET state = 'RUNNING';";
