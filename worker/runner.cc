@@ -74,9 +74,33 @@ struct SharedTrial {
   std::vector<std::vector<double>> comparator_cum;
 };
 
-struct SharedBlock {
-  int64_t first = 0;
-  std::vector<SharedTrial> trials;  // trial first + i
+namespace {
+void DrawShared(const Experiment& e, int64_t trial, SharedTrial* shared);
+}  // namespace
+
+// Each trial is drawn by its first user (std::call_once: a concurrent user of the same trial
+// waits for it, ~60 us), so the algorithms of a block that run side by side leapfrog through its
+// trials instead of one waiting for the whole block.
+class SharedBlock {
+ public:
+  SharedBlock(const Experiment& e, int64_t first, int64_t count)
+      : e_(e), first_(first), trials_(static_cast<size_t>(count)),
+        drawn_(new std::once_flag[static_cast<size_t>(count)]) {}
+  bool Holds(int64_t trial) const {
+    return trial >= first_ && trial - first_ < static_cast<int64_t>(trials_.size());
+  }
+  // REQUIRES: Holds(trial).
+  const SharedTrial& Trial(int64_t trial) const {
+    const size_t i = static_cast<size_t>(trial - first_);
+    std::call_once(drawn_[i], [&] { DrawShared(e_, trial, &trials_[i]); });
+    return trials_[i];
+  }
+
+ private:
+  const Experiment& e_;
+  const int64_t first_;
+  mutable std::vector<SharedTrial> trials_;  // trial first_ + i, once drawn_[i] has run
+  std::unique_ptr<std::once_flag[]> drawn_;
 };
 
 namespace {
@@ -264,17 +288,14 @@ std::vector<TrialResult> RunBlock(const Experiment& e, int algorithm, int64_t fi
   for (int64_t i = first; i < first + count; ++i) {
     if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) break;
     const SharedTrial* s =
-        shared != nullptr && i >= shared->first &&
-                i - shared->first < static_cast<int64_t>(shared->trials.size())
-            ? &shared->trials[static_cast<size_t>(i - shared->first)]
-            : nullptr;
+        shared != nullptr && shared->Holds(i) ? &shared->Trial(i) : nullptr;
     out.push_back(Simulate(e, algorithm, i, *ctrl, nullptr, s));
   }
   return out;
 }
 
 struct SharedBlocks::Entry {
-  std::once_flag drawn;
+  Entry(const Experiment& e, int64_t first, int64_t count) : block(e, first, count) {}
   SharedBlock block;
 };
 
@@ -294,18 +315,11 @@ std::shared_ptr<const SharedBlock> SharedBlocks::Get(int64_t first, int64_t coun
       }
     }
     if (entry == nullptr) {
-      entry = std::make_shared<Entry>();
+      entry = std::make_shared<Entry>(e_, first, count);
       lru_.emplace_front(std::make_pair(first, count), entry);
       if (lru_.size() > keep_) lru_.pop_back();  // its users hold their own reference
     }
   }
-  // The first caller draws; the others wait here for it (a block's draws take ~1 ms).
-  std::call_once(entry->drawn, [&] {
-    entry->block.first = first;
-    entry->block.trials.resize(static_cast<size_t>(count));
-    for (int64_t i = 0; i < count; ++i)
-      DrawShared(e_, first + i, &entry->block.trials[static_cast<size_t>(i)]);
-  });
   return std::shared_ptr<const SharedBlock>(entry, &entry->block);
 }
 

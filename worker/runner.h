@@ -31,11 +31,12 @@ TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
 // checkpoints for every dynamics (when it starts from x_0: not after a Dean prime that
 // continues). Drawn once for all algorithms instead of once each: the draws were a third of
 // alice_exp1's CPU (Philox, log, sincos).
-struct SharedBlock;
+class SharedBlock;
 
-// The SharedBlocks of an experiment's recent blocks (thread-safe). The first task of a block
-// draws it, a task of the same block that asks meanwhile waits for it (a block's draws take
-// about a millisecond), and the `keep` most recent stay cached; a task keeps its own reference.
+// The SharedBlocks of an experiment's recent blocks (thread-safe). Each trial of a block is drawn
+// by the first task that reaches it (a task of the same block that reaches it meanwhile waits
+// for it, ~60 us for alice_exp1), and the `keep` most recent blocks stay cached; a task keeps
+// its own reference.
 class SharedBlocks {
  public:
   explicit SharedBlocks(const Experiment& e, size_t keep = 8);
