@@ -40,7 +40,7 @@ struct ServerConfig {
   // The results of recently finished jobs stay in memory, as their tasks computed and stored
   // them, up to this many MiB (least recently used dropped first; 0 = off): queries on a job
   // that just ended (alicebench run's table and figure) then skip reading and decoding every
-  // blob. A job larger than this is not kept.
+  // blob. A job larger than this is not kept; the jobs running at once share the same budget.
   int64_t results_cache_mb = 256;
 
   // The effective thread count (resolves 0).

@@ -721,13 +721,16 @@ void JobManager::KeepResults(Active& job, std::vector<TrialResult>* stored) {
   if (!job.keep_results) return;
   int64_t bytes = 0;
   for (const TrialResult& r : *stored) bytes += ResultBytes(r);
-  if (job.kept_bytes + bytes > (config_.results_cache_mb << 20)) {
+  // One budget for every job being kept (several may run at once), as for the finished ones.
+  if (kept_bytes_ + bytes > (config_.results_cache_mb << 20)) {
     job.keep_results = false;  // too large to keep: its queries read the store
     std::vector<TrialResult>().swap(job.kept);
+    kept_bytes_ -= job.kept_bytes;
     job.kept_bytes = 0;
     return;
   }
   job.kept_bytes += bytes;
+  kept_bytes_ += bytes;
   for (TrialResult& r : *stored) job.kept.push_back(std::move(r));
 }
 
@@ -797,6 +800,7 @@ void JobManager::Finish(const std::string& id) {
       state = kJobSucceeded;
     } else if (shutting_down_) {
       // Interrupted by the shutdown: stays RUNNING in the store and resumes at the next start.
+      kept_bytes_ -= it->second->kept_bytes;
       active_.erase(it);
       Touch();
       return;
@@ -830,6 +834,7 @@ void JobManager::Finish(const std::string& id) {
     cache_.emplace_front(id, a->exp);
     if (cache_.size() > kExperimentCacheSize) cache_.pop_back();
   }
+  kept_bytes_ -= a->kept_bytes;
   active_.erase(id);
   Touch();
 }

@@ -127,6 +127,7 @@ class JobManager {
   uint64_t version_ = 0;  // bumped on every change (guarded by mu_)
   bool shutting_down_ = false;
   std::map<std::string, std::shared_ptr<Active>> active_;  // unfinished jobs, by id
+  int64_t kept_bytes_ = 0;  // Active::kept_bytes of every active job (guarded by mu_)
   std::deque<std::string> to_finish_;                      // jobs whose last task is done
 
   // Experiments of finished jobs for the result queries (bounded; see kExperimentCacheSize).

@@ -299,7 +299,8 @@ struct SharedBlocks::Entry {
   SharedBlock block;
 };
 
-SharedBlocks::SharedBlocks(const Experiment& e, size_t keep) : e_(e), keep_(std::max<size_t>(1, keep)) {}
+SharedBlocks::SharedBlocks(const Experiment& e, size_t keep)
+    : e_(e), keep_(std::max<size_t>(1, keep)) {}
 SharedBlocks::~SharedBlocks() = default;
 
 std::shared_ptr<const SharedBlock> SharedBlocks::Get(int64_t first, int64_t count) {

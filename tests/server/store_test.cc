@@ -579,7 +579,8 @@ TEST_F(StoreTest, CheckpointsRunOffTheWriterAndBoundTheWal) {
   std::vector<std::future<absl::Status>> pending;
   for (int b = 0; b < kBatches; ++b) {  // queued at once: the writer commits back to back
     std::vector<TrialResult> batch;
-    for (int i = 0; i < kPerBatch; ++i) batch.push_back(MakeTrial(0, b * kPerBatch + i, kLongSeries));
+    for (int i = 0; i < kPerBatch; ++i)
+      batch.push_back(MakeTrial(0, b * kPerBatch + i, kLongSeries));
     pending.push_back(store->PutResults(id, std::move(batch)));
   }
   for (auto& f : pending) ASSERT_TRUE(f.get().ok());
