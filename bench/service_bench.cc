@@ -60,6 +60,16 @@ int Fail(const std::string& what) {
   return 1;
 }
 
+// The in-process server `alicebench run` starts: loopback, an ephemeral port.
+absl::StatusOr<std::unique_ptr<alicebench::ServiceServer>> StartServer(const std::string& db,
+                                                                        int threads) {
+  alicebench::ServerConfig c;
+  c.listen = "127.0.0.1:0";
+  c.db = db;
+  c.threads = threads;
+  return alicebench::ServiceServer::Start(c);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -120,11 +130,7 @@ int main(int argc, char** argv) {
     last_server.reset();
     const std::string db = (dir / absl::StrCat("rep", r, ".db")).string();
     const auto s0 = Clock::now();
-    ServerConfig c;
-    c.listen = "127.0.0.1:0";
-    c.db = db;
-    c.threads = threads;
-    absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
+    absl::StatusOr<std::unique_ptr<ServiceServer>> server = StartServer(db, threads);
     if (!server.ok()) return Fail(std::string(server.status().message()));
     auto client = ServiceClient::Connect((*server)->address(), absl::Seconds(120));
     v1::CreateJobRequest req;
@@ -208,11 +214,7 @@ int main(int argc, char** argv) {
   if (!curves_bench(*last_server, "after the run (results kept in memory)")) return 1;
   last_server.reset();
   {
-    ServerConfig c;
-    c.listen = "127.0.0.1:0";
-    c.db = last_db;
-    c.threads = threads;
-    absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
+    absl::StatusOr<std::unique_ptr<ServiceServer>> server = StartServer(last_db, threads);
     if (!server.ok()) return Fail(std::string(server.status().message()));
     last_server = std::move(*server);
   }

@@ -44,7 +44,7 @@ class SdpLibraryTest : public ::testing::TestWithParam<SdpLibrary> {
 
 // min x0 + x1 s.t. [[x0, 1], [1, x1]] >= 0: optimum 2 at x = (1, 1) (x0 x1 >= 1, AM-GM), dual
 // Y = [[1, -1], [-1, 1]] (<F_i, Y> = c_i, <Y, G(x)> = 0).
-TEST_P(SdpLibraryTest, TwoByTwoWithKnownPrimalAndDual) {
+LmiProblem TwoByTwo() {
   LmiProblem p(2);
   const int b = p.AddSdpBlock(2);
   p.AddObjective(0, 1.0);
@@ -52,7 +52,11 @@ TEST_P(SdpLibraryTest, TwoByTwoWithKnownPrimalAndDual) {
   p.AddCoefficient(0, b, 0, 0, 1.0);
   p.AddCoefficient(1, b, 1, 1, 1.0);
   p.AddConstant(b, 0, 1, 1.0);
-  absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
+  return p;
+}
+
+TEST_P(SdpLibraryTest, TwoByTwoWithKnownPrimalAndDual) {
+  absl::StatusOr<SdpSolution> s = SolveLmi(TwoByTwo(), Options());
   ASSERT_TRUE(s.ok()) << s.status();
   EXPECT_TRUE(Solved(*s)) << SdpStatusName(s->status) << " " << s->library_status;
   EXPECT_NEAR(s->primal_objective, 2.0, kTol);
@@ -85,14 +89,7 @@ TEST_P(SdpLibraryTest, BlasLimitedToOneThreadStopsItsThreadsAndStillSolves) {
   ASSERT_TRUE(LimitBlasToOneThread());
   EXPECT_EQ(get_threads(), 1);
   EXPECT_EQ(ThreadsOfThisProcess(), before - (blas_threads - 1));
-  LmiProblem p(2);  // min x0 + x1 s.t. [[x0, 1], [1, x1]] >= 0: 2 (as above)
-  const int b = p.AddSdpBlock(2);
-  p.AddObjective(0, 1.0);
-  p.AddObjective(1, 1.0);
-  p.AddCoefficient(0, b, 0, 0, 1.0);
-  p.AddCoefficient(1, b, 1, 1, 1.0);
-  p.AddConstant(b, 0, 1, 1.0);
-  absl::StatusOr<SdpSolution> s = SolveLmi(p, Options());
+  absl::StatusOr<SdpSolution> s = SolveLmi(TwoByTwo(), Options());
   ASSERT_TRUE(s.ok()) << s.status();
   EXPECT_TRUE(Solved(*s)) << SdpStatusName(s->status) << " " << s->library_status;
   EXPECT_NEAR(s->primal_objective, 2.0, kTol);
