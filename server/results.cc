@@ -170,10 +170,9 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   std::shared_ptr<const std::vector<TrialResult>> kept;
   if (*state == v1::Job::SUCCEEDED) kept = jobs_->FinishedResults(*id);
   const uint32_t fields = FieldsOf(creq.metric);
-  if (kept) {  // the same trials, in the same order, as the store would give
-    for (const TrialResult& r : *kept) {
-      if (wanted.empty()) view.push_back(&r);
-    }
+  if (kept && wanted.empty()) {  // the same trials, in the same order, as the store would give
+    for (const TrialResult& r : *kept) view.push_back(&r);
+  } else if (kept) {
     for (int a : wanted) {
       for (const TrialResult& r : *kept) {
         if (r.algorithm == a) view.push_back(&r);
