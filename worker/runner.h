@@ -39,7 +39,9 @@ class SharedBlock;
 // its own reference.
 class SharedBlocks {
  public:
-  explicit SharedBlocks(const Experiment& e, size_t keep = 8);
+  // Tasks are handed out block by block, so only the blocks the threads are on are in use: a
+  // few suffice.
+  explicit SharedBlocks(const Experiment& e, size_t keep = 4);
   ~SharedBlocks();
   SharedBlocks(const SharedBlocks&) = delete;
   SharedBlocks& operator=(const SharedBlocks&) = delete;
@@ -54,8 +56,9 @@ class SharedBlocks {
   std::mutex mu_;
   std::list<std::pair<std::pair<int64_t, int64_t>, std::shared_ptr<Entry>>> lru_;
 };
-// 4 Mi doubles (32 MiB) per block: alice_exp1's blocks of 16 trials take 384 kB.
-inline constexpr int64_t kMaxSharedBlockDoubles = int64_t{1} << 22;
+// 2 Mi doubles (16 MiB) per block, so a cache holds at most 64 MiB of draws: alice_exp1's
+// blocks of 16 trials take 384 kB.
+inline constexpr int64_t kMaxSharedBlockDoubles = int64_t{1} << 21;
 
 // Trials [first, first + count) of one algorithm, in order, with one controller reused. Stops
 // between trials when *cancel becomes true (the trials done so far are returned). With

@@ -268,7 +268,9 @@ TEST(EngineTest, SharedDrawsAndComparatorsAreBitIdenticalToSingleTrials) {
         EXPECT_EQ(r.trial, i);
         EXPECT_EQ(r.digest, alone.digest) << path << ": " << label << " trial " << i;
         EXPECT_EQ(r.digest, ComputeDigest(r));
-        if (i >= 1 && i <= 2) EXPECT_EQ(inner[static_cast<size_t>(i - 1)].digest, alone.digest);
+        if (i >= 1 && i <= 2) {
+          EXPECT_EQ(inner[static_cast<size_t>(i - 1)].digest, alone.digest);
+        }
       }
     }
   }
