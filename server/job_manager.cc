@@ -734,18 +734,17 @@ void JobManager::KeepResults(Active& job, std::vector<TrialResult>* stored) {
   for (TrialResult& r : *stored) job.kept.push_back(std::move(r));
 }
 
-void JobManager::CacheResults(const std::string& job_id, std::vector<TrialResult> all) {
+void JobManager::CacheResults(const std::string& job_id, std::vector<TrialResult> all,
+                              int64_t bytes) {
   std::sort(all.begin(), all.end(), [](const TrialResult& x, const TrialResult& y) {
     return std::tie(x.algorithm, x.trial) < std::tie(y.algorithm, y.trial);
   });
-  int64_t bytes = 0;
-  for (const TrialResult& r : all) bytes += ResultBytes(r);
   auto shared = std::make_shared<const std::vector<TrialResult>>(std::move(all));
   std::lock_guard<std::mutex> lock(results_mu_);
-  results_.emplace_front(job_id, std::move(shared));
+  results_.push_front({job_id, std::move(shared), bytes});
   results_bytes_ += bytes;
   while (results_bytes_ > (config_.results_cache_mb << 20) && results_.size() > 1) {
-    for (const TrialResult& r : *results_.back().second) results_bytes_ -= ResultBytes(r);
+    results_bytes_ -= results_.back().bytes;
     results_.pop_back();
   }
 }
@@ -754,10 +753,10 @@ std::shared_ptr<const std::vector<TrialResult>> JobManager::FinishedResults(
     const std::string& job_id) {
   std::lock_guard<std::mutex> lock(results_mu_);
   for (auto it = results_.begin(); it != results_.end(); ++it) {
-    if (it->first != job_id) continue;
+    if (it->job_id != job_id) continue;
     results_.splice(results_.begin(), results_, it);  // most recently used first
     results_hits_.fetch_add(1);
-    return results_.front().second;
+    return results_.front().results;
   }
   return nullptr;
 }
@@ -827,7 +826,7 @@ void JobManager::Finish(const std::string& id) {
              static_cast<int64_t>(a->kept.size()) ==
                  a->trials * static_cast<int64_t>(a->done.size())) {
     // Before the job leaves active_: StateOf says SUCCEEDED only once this is in place.
-    CacheResults(id, std::move(a->kept));
+    CacheResults(id, std::move(a->kept), a->kept_bytes);
   }
   {
     std::lock_guard<std::mutex> cache_lock(cache_mu_);

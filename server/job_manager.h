@@ -109,7 +109,8 @@ class JobManager {
   void OnStored(const std::string& job_id, int algorithm, int64_t count, absl::Status status);
   void TaskFinished(const std::shared_ptr<Active>& job, int64_t n);  // mu_ held
   void KeepResults(Active& job, std::vector<TrialResult>* stored);   // mu_ held
-  void CacheResults(const std::string& job_id, std::vector<TrialResult> all);
+  // `bytes`: what KeepResults counted for them.
+  void CacheResults(const std::string& job_id, std::vector<TrialResult> all, int64_t bytes);
   void FinisherLoop();
   void Finish(const std::string& job_id);
   v1::JobProgress ProgressLocked(const Active& a) const;  // mu_ held
@@ -136,7 +137,12 @@ class JobManager {
 
   // FinishedResults: most recent first, at most config_.results_cache_mb MiB in all.
   std::mutex results_mu_;
-  std::list<std::pair<std::string, std::shared_ptr<const std::vector<TrialResult>>>> results_;
+  struct Finished {
+    std::string job_id;
+    std::shared_ptr<const std::vector<TrialResult>> results;
+    int64_t bytes = 0;
+  };
+  std::list<Finished> results_;
   int64_t results_bytes_ = 0;
   std::atomic<int64_t> results_hits_{0};
 

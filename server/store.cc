@@ -790,10 +790,10 @@ void Store::Impl::RunBatch(std::vector<WriteOp>& batch) {
                batch[i].deferred);
     }
   };
-  bool has_work = false, has_job_write = false;
+  bool has_work = false, full_sync_write = false;
   for (const WriteOp& op : batch) {
     has_work = has_work || op.fn || !op.results.empty();
-    has_job_write = has_job_write || (op.fn && op.fn_full_sync);
+    full_sync_write = full_sync_write || (op.fn && op.fn_full_sync);
   }
   if (!has_work) {  // barriers only
     finish(nullptr);
@@ -803,7 +803,7 @@ void Store::Impl::RunBatch(std::vector<WriteOp>& batch) {
   // loss, and it also syncs every earlier results commit) unless written with
   // Durability::kProcessCrash; results batches get NORMAL unless sync_results
   // (docs/storage.md).
-  const bool want_full = has_job_write || opts_.sync_results;
+  const bool want_full = full_sync_write || opts_.sync_results;
   absl::Status s;
   if (want_full != sync_full_) {
     s = c.Exec(want_full ? "PRAGMA synchronous = FULL" : "PRAGMA synchronous = NORMAL");
