@@ -227,7 +227,7 @@ int main(int argc, char** argv) {
   const double per_tc = static_cast<double>(bytes) /
                         (static_cast<double>(total) * static_cast<double>(e.checkpoints().size()));
   std::printf("database: %lld bytes for one job (%.2f MB), %.2f bytes per stored "
-              "trial-checkpoint (5 series + counters; 40+ bytes raw)\n",
+              "trial-checkpoint (5 series + counters; raw doubles alone: 40)\n",
               static_cast<long long>(bytes), static_cast<double>(bytes) / 1e6, per_tc);
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);

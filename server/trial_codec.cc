@@ -13,15 +13,25 @@
 namespace alicebench {
 namespace {
 
-// Format v1 (little-endian; docs/storage.md):
+// Format (little-endian; docs/storage.md). Version 2 is written; versions 1 and 2 are read.
 //   header, kHeaderSize bytes:
 //     0  u32 magic kMagic ("ABTS")      4  u8 version      5  u8 outcome
 //     6  u8 series count (5)            7  u8 counter columns (6)
 //     8  u32 checkpoints n             12  u32 reserved (0)
 //    16  u64 total length of the blob  24  i64 failure_step   32  u64 digest
 //   per series, in TrialResult order (cum_cost, cum_comparator_cost, x_norm2, x_norminf,
-//   u_norm2): varint m (0 <= m <= n, raw prefix), m raw doubles, then (m < n) one double that
-//   repeats for the remaining n - m checkpoints;
+//   u_norm2), in version 2 a mode byte first (version 1 has none and is always kModeRaw):
+//     kModeRaw:  varint m (0 <= m <= n, the prefix), m raw doubles, then (m < n) one double that
+//                repeats for the remaining n - m checkpoints;
+//     kModeSame: u8 j: the series is bit-identical to the earlier series j, which is not itself
+//                kModeSame (the comparator of `optimal` is its own cost);
+//     kModeXor:  varint m (as kModeRaw), ceil(m / 2) control bytes, the payload (sum of the c_i
+//                bytes), then (m < n) the tail double. Value i is the bit pattern of value i - 1
+//                (0 before the first) XOR d_i; d_i's low c_i bytes are in the payload, in order,
+//                and c_i (0..8, the low nibble of control byte i / 2 for even i, the high one for
+//                odd i; an unused last nibble is 0) is the fewest bytes that hold it.
+//                Neighbouring values of a series share sign, exponent and leading mantissa bits,
+//                so d_i has leading zero bytes; a repeated value costs half a byte.
 //   per counter column (solver_calls, infeasible_steps, max_iter_steps, deadband_steps,
 //   fallbacks, epochs): varint r (number of runs), r x (varint run length >= 1, zigzag varint
 //   delta): the column's deltas from the previous checkpoint (from 0 for the first), wrapping
@@ -33,6 +43,8 @@ constexpr size_t kTrailerSize = 8;
 constexpr int kSeriesCount = 5;
 constexpr int kCounterColumns = 6;
 constexpr size_t kMaxVarintBytes = 10;  // ceil(64 / 7)
+constexpr uint8_t kFirstReadableVersion = 1;
+enum SeriesMode : uint8_t { kModeRaw = 0, kModeSame = 1, kModeXor = 2 };
 // A constant tail shorter than this is stored raw: the tail form costs one double, so a tail of
 // one value saves nothing.
 constexpr size_t kMinTail = 2;
@@ -45,11 +57,6 @@ void PutU64(std::string* out, uint64_t v) {
   char b[8];
   for (int i = 0; i < 8; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xffU);
   out->append(b, 8);
-}
-void PutU32(std::string* out, uint32_t v) {
-  char b[4];
-  for (int i = 0; i < 4; ++i) b[i] = static_cast<char>((v >> (8 * i)) & 0xffU);
-  out->append(b, 4);
 }
 uint64_t GetU64(const unsigned char* p) {
   if constexpr (kLittleHost) {
@@ -74,20 +81,16 @@ void PutVarint(std::string* out, uint64_t v) {
   }
   out->push_back(static_cast<char>(v));
 }
+size_t VarintSize(uint64_t v) {
+  size_t bytes = 1;
+  for (; v >= 0x80; v >>= 7) ++bytes;
+  return bytes;
+}
 uint64_t ZigZag(uint64_t delta) {  // delta is an int64 in two's complement
   return (delta << 1) ^ (0 - (delta >> 63));
 }
 uint64_t UnZigZag(uint64_t z) { return (z >> 1) ^ (0 - (z & 1)); }
 
-// Raw doubles: bit patterns, little-endian.
-void PutDoubles(std::string* out, const double* v, size_t count) {
-  if (count == 0) return;  // `v` may be null (an empty vector's data())
-  if constexpr (kLittleHost) {
-    out->append(reinterpret_cast<const char*>(v), count * sizeof(double));
-  } else {
-    for (size_t i = 0; i < count; ++i) PutU64(out, std::bit_cast<uint64_t>(v[i]));
-  }
-}
 
 absl::Status Corrupt(const std::string& what) {
   return absl::DataLossError(absl::StrCat("trial blob: ", what));
@@ -114,6 +117,12 @@ class Reader {
     return false;
   }
   void Skip(size_t bytes) { p_ += bytes; }  // REQUIRES: bytes <= remaining()
+  bool Byte(uint8_t* b) {
+    if (p_ == end_) return false;
+    *b = *p_++;
+    return true;
+  }
+  const unsigned char* pos() const { return p_; }
   bool Doubles(double* out, size_t count) {
     if (count > remaining() / sizeof(double)) return false;
     if (count == 0) return true;  // `out` may be null (an empty vector's data())
@@ -151,6 +160,12 @@ inline uint64_t Avalanche(uint64_t h) {  // a bijection (xorshift and odd multip
   return h;
 }
 
+#define STORE_CODEC_RETURN_IF_ERROR(expr) \
+  do {                                    \
+    absl::Status _st = (expr);            \
+    if (!_st.ok()) return _st;            \
+  } while (0)
+
 const std::array<std::vector<double> TrialResult::*, kSeriesCount> kSeries = {
     &TrialResult::cum_cost, &TrialResult::cum_comparator_cost, &TrialResult::x_norm2,
     &TrialResult::x_norminf, &TrialResult::u_norm2};
@@ -160,31 +175,179 @@ const std::array<int64_t Counters::*, kCounterColumns> kCounterFields = {
     &Counters::solver_calls, &Counters::infeasible_steps, &Counters::max_iter_steps,
     &Counters::deadband_steps, &Counters::fallbacks, &Counters::epochs};
 
-// The body after the header: the series, then the counter columns. kFill = false only
-// validates (no allocation, nothing written to *r).
+// Bytes needed for d (0 for 0): its low bytes up to the highest non-zero one. Branch-free.
+inline unsigned SignificantBytes(uint64_t d) {
+  return (64u - static_cast<unsigned>(std::countl_zero(d)) + 7u) / 8u;
+}
+
+// kLowBytes[c]: the mask of the low c bytes.
+constexpr std::array<uint64_t, 9> kLowBytes = {
+    0, 0xff, 0xffff, 0xffffff, 0xffffffff, 0xffffffffff, 0xffffffffffff, 0xffffffffffffff,
+    ~uint64_t{0}};
+
+// The low `count` (0..8) bytes at p, little-endian. `p + 8 <= hard_end` allows one 8-byte load;
+// the bytes past `count` are masked off.
+inline uint64_t LoadLowBytes(const unsigned char* p, unsigned count,
+                             const unsigned char* hard_end) {
+  if (kLittleHost && hard_end - p >= 8) return GetU64(p) & kLowBytes[count];
+  uint64_t v = 0;
+  for (unsigned i = 0; i < count; ++i) v |= uint64_t{p[i]} << (8 * i);
+  return v;
+}
+
+// kControlBytes[b]: the payload bytes control byte b announces (both nibbles, each 0..8), or
+// kBadControl when a nibble is above 8.
+constexpr unsigned kBadControl = 1u << 16;
+constexpr std::array<unsigned, 256> kControlBytes = [] {
+  std::array<unsigned, 256> t{};
+  for (unsigned b = 0; b < 256; ++b) {
+    const unsigned lo = b & 0x0fU, hi = b >> 4;
+    t[b] = lo > 8 || hi > 8 ? kBadControl : lo + hi;
+  }
+  return t;
+}();
+
+// Writes the 8 bytes of d little-endian at p (the caller keeps the low `SignificantBytes`).
+inline void StoreU64(char* p, uint64_t d) {
+  if constexpr (kLittleHost) {
+    std::memcpy(p, &d, sizeof(d));
+  } else {
+    for (int b = 0; b < 8; ++b) p[b] = static_cast<char>((d >> (8 * b)) & 0xffU);
+  }
+}
+
+// How each series of a blob is stored, from the validating pass, for the filling pass.
+struct SeriesLayout {
+  uint8_t mode = kModeRaw;
+  uint8_t same_as = 0;   // kModeSame: the series it repeats
+  uint64_t payload = 0;  // kModeXor: payload bytes (the sum of the control nibbles)
+};
+
+// One kModeXor or kModeRaw series body (after its mode byte). kFill = false validates, records
+// the payload size in *layout and skips; kFill = true skips, or with `out` writes n values.
 template <bool kFill>
-absl::Status ParseBody(Reader in, uint64_t n, uint32_t fields, TrialResult* r) {
-  for (int s = 0; s < kSeriesCount; ++s) {
-    uint64_t m = 0;
-    if (!in.Varint(&m) || m > n) {
-      return Corrupt(absl::StrCat(kSeriesNames[s], ": bad prefix length"));
-    }
-    const uint64_t stored = m < n ? m + 1 : m;  // the raw prefix, plus the tail value
-    if (stored > in.remaining() / sizeof(double)) {
+absl::Status ParseSeries(Reader& in, uint8_t mode, uint64_t n, int s,
+                         const unsigned char* hard_end, SeriesLayout* layout, double* out) {
+  uint64_t m = 0;
+  if (!in.Varint(&m) || m > n) {
+    return Corrupt(absl::StrCat(kSeriesNames[s], ": bad prefix length"));
+  }
+  const uint64_t tail_doubles = m < n ? 1 : 0;
+  if (mode == kModeRaw) {
+    if (m + tail_doubles > in.remaining() / sizeof(double)) {
       return Corrupt(absl::StrCat(kSeriesNames[s], ": truncated"));
     }
-    if (kFill && (fields & (1u << s)) != 0) {
+    if (kFill && out != nullptr) {
+      in.Doubles(out, m);
+    } else {
+      in.Skip(m * sizeof(double));
+    }
+  } else {  // kModeXor
+    const uint64_t control = (m + 1) / 2;
+    if (control > in.remaining()) return Corrupt(absl::StrCat(kSeriesNames[s], ": truncated"));
+    const unsigned char* ctl = in.pos();
+    uint64_t payload = layout->payload;
+    if (!kFill) {  // the nibbles: each at most 8, the unused last one 0, their sum the payload
+      payload = 0;
+      unsigned bad = 0;
+      for (uint64_t i = 0; i < control; ++i) {
+        payload += kControlBytes[ctl[i]];
+        bad |= kControlBytes[ctl[i]];
+      }
+      if ((bad & kBadControl) != 0 || (m % 2 == 1 && (ctl[control - 1] >> 4) != 0)) {
+        return Corrupt(absl::StrCat(kSeriesNames[s], ": bad control byte"));
+      }
+      layout->payload = payload;
+    }
+    if (payload > in.remaining() - control ||
+        tail_doubles * sizeof(double) > in.remaining() - control - payload) {
+      return Corrupt(absl::StrCat(kSeriesNames[s], ": truncated"));
+    }
+    if (kFill && out != nullptr) {
+      const unsigned char* data = ctl + control;
+      uint64_t bits = 0;
+      uint64_t i = 0;
+      if constexpr (kLittleHost) {  // a pair takes at most 16 bytes: two unmasked loads
+        for (; i + 2 <= m && hard_end - data >= 16; i += 2) {
+          const unsigned c0 = ctl[i / 2] & 0x0fU, c1 = ctl[i / 2] >> 4;
+          bits ^= GetU64(data) & kLowBytes[c0];
+          data += c0;
+          out[i] = std::bit_cast<double>(bits);
+          bits ^= GetU64(data) & kLowBytes[c1];
+          data += c1;
+          out[i + 1] = std::bit_cast<double>(bits);
+        }
+      }
+      for (; i < m; ++i) {
+        const unsigned count = (ctl[i / 2] >> (4 * (i & 1))) & 0x0fU;
+        bits ^= LoadLowBytes(data, count, hard_end);
+        data += count;
+        out[i] = std::bit_cast<double>(bits);
+      }
+    }
+    in.Skip(control + payload);
+  }
+  if (m < n) {
+    double tail = 0.0;
+    in.Doubles(&tail, 1);
+    if (kFill && out != nullptr) std::fill(out + m, out + n, tail);
+  }
+  return absl::OkStatus();
+}
+
+// The body after the header: the series, then the counter columns. kFill = false only
+// validates (no allocation, nothing written to *r) and fills *layout; kFill = true reads it.
+template <bool kFill>
+absl::Status ParseBody(Reader in, uint8_t version, uint64_t n, uint32_t fields,
+                       const unsigned char* hard_end,
+                       std::array<SeriesLayout, kSeriesCount>* layout, TrialResult* r) {
+  // A series is decoded if it is selected or a selected kModeSame series repeats it.
+  uint32_t decode = fields;
+  if (kFill) {
+    for (int s = 0; s < kSeriesCount; ++s) {
+      if ((*layout)[s].mode == kModeSame && (fields & (1u << s)) != 0) {
+        decode |= 1u << (*layout)[s].same_as;
+      }
+    }
+  }
+  for (int s = 0; s < kSeriesCount; ++s) {
+    uint8_t mode = kModeRaw;
+    if (version >= 2 && !in.Byte(&mode)) {
+      return Corrupt(absl::StrCat(kSeriesNames[s], ": truncated"));
+    }
+    if (mode == kModeSame) {
+      uint8_t j = 0;
+      if (!in.Byte(&j) || j >= s || (*layout)[j].mode == kModeSame) {
+        return Corrupt(absl::StrCat(kSeriesNames[s], ": bad reference to an earlier series"));
+      }
+      if (!kFill) {
+        (*layout)[s] = {kModeSame, j, 0};
+      } else if ((fields & (1u << s)) != 0) {
+        r->*kSeries[s] = r->*kSeries[j];
+      } else {
+        (r->*kSeries[s]).clear();
+      }
+      continue;
+    }
+    if (mode != kModeRaw && mode != kModeXor) {
+      return Corrupt(absl::StrCat(kSeriesNames[s], ": unknown mode ", int{mode}));
+    }
+    SeriesLayout& l = (*layout)[s];
+    if (!kFill) {
+      l = {mode, 0, 0};
+      STORE_CODEC_RETURN_IF_ERROR((ParseSeries<false>(in, mode, n, s, hard_end, &l, nullptr)));
+    } else if ((decode & (1u << s)) != 0) {
       std::vector<double>& v = r->*kSeries[s];
       v.resize(n);
-      in.Doubles(v.data(), m);
-      if (m < n) {
-        double tail = 0.0;
-        in.Doubles(&tail, 1);
-        std::fill(v.begin() + static_cast<std::ptrdiff_t>(m), v.end(), tail);
-      }
+      STORE_CODEC_RETURN_IF_ERROR((ParseSeries<true>(in, mode, n, s, hard_end, &l, v.data())));
     } else {
-      if (kFill) (r->*kSeries[s]).clear();
-      in.Skip(stored * sizeof(double));
+      (r->*kSeries[s]).clear();
+      STORE_CODEC_RETURN_IF_ERROR((ParseSeries<true>(in, mode, n, s, hard_end, &l, nullptr)));
+    }
+  }
+  if (kFill) {  // series decoded only because a selected one repeats them
+    for (int s = 0; s < kSeriesCount; ++s) {
+      if ((fields & (1u << s)) == 0) (r->*kSeries[s]).clear();
     }
   }
 
@@ -223,12 +386,6 @@ absl::Status ParseBody(Reader in, uint64_t n, uint32_t fields, TrialResult* r) {
   }
   return absl::OkStatus();
 }
-
-#define STORE_CODEC_RETURN_IF_ERROR(expr) \
-  do {                                    \
-    absl::Status _st = (expr);            \
-    if (!_st.ok()) return _st;            \
-  } while (0)
 
 }  // namespace
 
@@ -276,22 +433,54 @@ absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
     return absl::InvalidArgumentError(absl::StrCat("outcome: unknown value ", outcome));
   }
 
-  std::string out;
-  out.reserve(kHeaderSize + kSeriesCount * (n * sizeof(double) + 16) + kCounterColumns * 8 +
-              kTrailerSize);
-  PutU32(&out, kMagic);
-  out.push_back(static_cast<char>(kTrialCodecVersion));
-  out.push_back(static_cast<char>(outcome));
-  out.push_back(static_cast<char>(kSeriesCount));
-  out.push_back(static_cast<char>(kCounterColumns));
-  PutU32(&out, static_cast<uint32_t>(n));
-  PutU32(&out, 0);
-  PutU64(&out, 0);  // total length, patched below
-  PutU64(&out, static_cast<uint64_t>(r.failure_step));
-  PutU64(&out, r.digest);
+  // Worst case of the header and series (each: mode, two varints, control bytes, n doubles, a
+  // tail) plus 8 bytes of slack for PutLowBytes; cut to size before the counters.
+  const size_t series_bound =
+      kHeaderSize + kSeriesCount * (1 + 2 * kMaxVarintBytes + (n + 1) / 2 + (n + 1) * 8) + 8;
+  std::string out(series_bound, '\0');
+  char* const base = out.data();
+  char* w = base;
+  auto put32 = [&w](uint32_t v) {
+    for (int i = 0; i < 4; ++i) *w++ = static_cast<char>((v >> (8 * i)) & 0xffU);
+  };
+  auto put64 = [&w](uint64_t v) {
+    for (int i = 0; i < 8; ++i) *w++ = static_cast<char>((v >> (8 * i)) & 0xffU);
+  };
+  auto put_varint = [&w](uint64_t v) {
+    while (v >= 0x80) {
+      *w++ = static_cast<char>((v & 0x7f) | 0x80);
+      v >>= 7;
+    }
+    *w++ = static_cast<char>(v);
+  };
+  put32(kMagic);
+  *w++ = static_cast<char>(kTrialCodecVersion);
+  *w++ = static_cast<char>(outcome);
+  *w++ = static_cast<char>(kSeriesCount);
+  *w++ = static_cast<char>(kCounterColumns);
+  put32(static_cast<uint32_t>(n));
+  put32(0);
+  put64(0);  // total length, patched below
+  put64(static_cast<uint64_t>(r.failure_step));
+  put64(r.digest);
 
+  std::array<bool, kSeriesCount> copy{};  // series stored as kModeSame
   for (int s = 0; s < kSeriesCount; ++s) {
     const std::vector<double>& v = r.*kSeries[s];
+    // Bit-identical to an earlier stored series (memcmp compares bit patterns).
+    int same = -1;
+    for (int j = 0; j < s && same < 0 && n > 0; ++j) {
+      if (!copy[j] &&
+          std::memcmp(v.data(), (r.*kSeries[j]).data(), n * sizeof(double)) == 0) {
+        same = j;
+      }
+    }
+    if (same >= 0) {
+      copy[s] = true;
+      *w++ = static_cast<char>(kModeSame);
+      *w++ = static_cast<char>(same);
+      continue;
+    }
     // Longest bit-identical tail (compare bit patterns: NaN != NaN and -0.0 == 0.0 as doubles).
     size_t m = n;
     if (n > 0) {
@@ -300,30 +489,81 @@ absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
       while (k > 0 && std::bit_cast<uint64_t>(v[k - 1]) == last) --k;
       if (n - k >= kMinTail) m = k;
     }
-    PutVarint(&out, m);
-    PutDoubles(&out, v.data(), m);
-    if (m < n) PutDoubles(&out, &v[n - 1], 1);
-  }
-
-  for (int c = 0; c < kCounterColumns; ++c) {
-    // Runs of equal deltas: (length, delta) pairs.
-    std::vector<std::pair<uint64_t, uint64_t>> runs;
+    // The XOR form, written at once; the raw form replaces it when that is not larger.
+    *w++ = static_cast<char>(kModeXor);
+    put_varint(m);
+    char* const series_start = w;
+    char* ctl = w;
+    char* data = w + (m + 1) / 2;
     uint64_t prev = 0;
-    for (size_t k = 0; k < n; ++k) {
-      const uint64_t value = static_cast<uint64_t>(r.counters[k].*kCounterFields[c]);
-      const uint64_t delta = value - prev;  // wrapping: exact for every pair of int64
-      prev = value;
-      if (!runs.empty() && runs.back().second == delta) {
-        ++runs.back().first;
-      } else {
-        runs.emplace_back(1, delta);
+    size_t i = 0;
+    for (; i + 2 <= m; i += 2) {
+      const uint64_t b0 = std::bit_cast<uint64_t>(v[i]);
+      const uint64_t b1 = std::bit_cast<uint64_t>(v[i + 1]);
+      const uint64_t d0 = b0 ^ prev, d1 = b1 ^ b0;
+      prev = b1;
+      const unsigned c0 = SignificantBytes(d0), c1 = SignificantBytes(d1);
+      *ctl++ = static_cast<char>(c0 | (c1 << 4));
+      StoreU64(data, d0);  // 8 bytes written, c0 kept (the slack covers the last ones)
+      data += c0;
+      StoreU64(data, d1);
+      data += c1;
+    }
+    if (i < m) {
+      const uint64_t d = std::bit_cast<uint64_t>(v[i]) ^ prev;
+      const unsigned c = SignificantBytes(d);
+      *ctl++ = static_cast<char>(c);
+      StoreU64(data, d);
+      data += c;
+    }
+    w = data;
+    if (static_cast<size_t>(data - series_start) >= m * sizeof(double)) {
+      series_start[-1 - static_cast<std::ptrdiff_t>(VarintSize(m))] = static_cast<char>(kModeRaw);
+      w = series_start;
+      if (m > 0) {
+        if constexpr (kLittleHost) {
+          std::memcpy(w, v.data(), m * sizeof(double));
+          w += m * sizeof(double);
+        } else {
+          for (size_t k = 0; k < m; ++k) put64(std::bit_cast<uint64_t>(v[k]));
+        }
       }
     }
-    PutVarint(&out, runs.size());
-    for (const auto& [length, delta] : runs) {
-      PutVarint(&out, length);
-      PutVarint(&out, ZigZag(delta));
+    if (m < n) put64(std::bit_cast<uint64_t>(v[n - 1]));
+  }
+  out.resize(static_cast<size_t>(w - base));
+
+  // Each counter column as runs of equal deltas, all six in one pass over the checkpoints.
+  struct Column {
+    uint64_t prev = 0, delta = 0, length = 0, runs = 0;
+    std::string bytes;  // the (length, zigzag delta) pairs
+    void Flush() {
+      if (length == 0) return;
+      PutVarint(&bytes, length);
+      PutVarint(&bytes, ZigZag(delta));
+      ++runs;
     }
+  };
+  std::array<Column, kCounterColumns> columns;
+  for (size_t k = 0; k < n; ++k) {
+    for (int c = 0; c < kCounterColumns; ++c) {
+      Column& col = columns[c];
+      const uint64_t value = static_cast<uint64_t>(r.counters[k].*kCounterFields[c]);
+      const uint64_t delta = value - col.prev;  // wrapping: exact for every pair of int64
+      col.prev = value;
+      if (col.length > 0 && delta == col.delta) {
+        ++col.length;
+      } else {
+        col.Flush();
+        col.delta = delta;
+        col.length = 1;
+      }
+    }
+  }
+  for (Column& col : columns) {
+    col.Flush();
+    PutVarint(&out, col.runs);
+    out.append(col.bytes);
   }
 
   const uint64_t total = out.size() + kTrailerSize;
@@ -348,9 +588,10 @@ absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t f
     return Corrupt(absl::StrCat(size, " bytes, shorter than the header"));
   }
   if (GetU32(p) != kMagic) return Corrupt("bad magic (not a trial blob)");
-  if (p[4] != kTrialCodecVersion) {
-    return Corrupt(absl::StrCat("format version ", int{p[4]}, ", this binary reads version ",
-                                int{kTrialCodecVersion}));
+  const uint8_t version = p[4];
+  if (version < kFirstReadableVersion || version > kTrialCodecVersion) {
+    return Corrupt(absl::StrCat("format version ", int{version}, ", this binary reads versions ",
+                                int{kFirstReadableVersion}, " to ", int{kTrialCodecVersion}));
   }
   const uint64_t total = GetU64(p + 16);
   if (total != size) {
@@ -367,7 +608,7 @@ absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t f
   }
   if (p[6] != kSeriesCount || p[7] != kCounterColumns) {
     return Corrupt(absl::StrCat(int{p[6]}, " series and ", int{p[7]},
-                                " counter columns, version 1 has ", kSeriesCount, " and ",
+                                " counter columns, the format has ", kSeriesCount, " and ",
                                 kCounterColumns));
   }
   const uint64_t n = GetU32(p + 8);
@@ -384,8 +625,11 @@ absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t f
   // rejected anyway), the second fills *r.
   const unsigned char* body = p + kHeaderSize;
   const size_t body_size = size - kHeaderSize - kTrailerSize;
-  STORE_CODEC_RETURN_IF_ERROR((ParseBody<false>(Reader(body, body_size), n, fields, r)));
-  return ParseBody<true>(Reader(body, body_size), n, fields, r);
+  const unsigned char* hard_end = p + size;  // the trailer may be over-read, never past it
+  std::array<SeriesLayout, kSeriesCount> layout;
+  STORE_CODEC_RETURN_IF_ERROR((ParseBody<false>(Reader(body, body_size), version, n, fields,
+                                                hard_end, &layout, r)));
+  return ParseBody<true>(Reader(body, body_size), version, n, fields, hard_end, &layout, r);
 }
 
 }  // namespace alicebench

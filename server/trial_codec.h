@@ -1,13 +1,15 @@
 // The BLOB encoding of one TrialResult's series, as the store keeps it (docs/storage.md).
 //
-// Exact: every double is kept as its 64-bit pattern (-0.0, infinities and NaN payloads survive),
-// counters as integers. Compact where it is free: a constant tail of a series (the +inf tail of
-// a failed trial) is stored once, and each counter column as runs of equal deltas (counters are
-// constant or grow by a fixed step, so a column usually costs a few bytes for the whole trial).
+// Exact: every double keeps its 64-bit pattern (-0.0, infinities and NaN payloads survive),
+// counters their integer values. Compact: each series takes the smallest of three exact forms
+// (raw doubles; a copy of an earlier series of the blob; each value XOR its predecessor, with
+// only the bytes that differ stored), a constant tail of a series (the +inf tail of a failed
+// trial) is stored once, and each counter column as runs of equal deltas (counters are constant
+// or grow by a fixed step, so a column usually costs a few bytes for the whole trial).
 // Self-describing and checked: a fixed header carries a magic, the format version, the series
 // and counter counts, the checkpoint count and the total length; a 64-bit checksum trails the
 // blob. Decoding never trusts the input: any truncation, bad length or corruption gives
-// DataLoss, never a crash or an over-allocation.
+// DataLoss, never a crash or an over-allocation. Versions 1 and 2 are read; 2 is written.
 #ifndef ALICEBENCH_SERVER_TRIAL_CODEC_H_
 #define ALICEBENCH_SERVER_TRIAL_CODEC_H_
 
@@ -21,7 +23,7 @@
 
 namespace alicebench {
 
-inline constexpr uint8_t kTrialCodecVersion = 1;
+inline constexpr uint8_t kTrialCodecVersion = 2;  // written; version 1 (all raw) is still read
 
 // Encodes outcome, failure_step, digest, the five double series and the counters (algorithm
 // and trial are the row's key, not part of the blob). InvalidArgument naming the field when the

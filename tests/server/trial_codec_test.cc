@@ -2,10 +2,16 @@
 
 #include <bit>
 #include <cstdio>
+#include <cstring>
+#include <fstream>
 #include <limits>
 #include <random>
+#include <sstream>
 #include <string>
+#include <vector>
 
+#include "absl/strings/escaping.h"
+#include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
 #include "tests/server/trial_testing.h"
 
@@ -103,15 +109,122 @@ TEST(TrialCodecTest, FailedTrialKeepsItsOutcomeAndInfTail) {
 TEST(TrialCodecTest, CountersCostAlmostNothingAndSizeIsReported) {
   constexpr int kCheckpoints = 1000;
   const TrialResult r = MakeTrial(0, 0, kCheckpoints);
+  TrialResult constant = r;  // the same series, every counter 0: one run per column
+  for (Counters& c : constant.counters) c = Counters{};
   const std::string blob = *EncodeTrialSeries(r);
-  const double per_checkpoint = static_cast<double>(blob.size()) / kCheckpoints;
+  const std::string base = *EncodeTrialSeries(constant);
   std::printf("[ bytes    ] %zu bytes for %d checkpoints: %.2f bytes per trial-checkpoint "
               "(raw doubles alone: 40)\n",
-              blob.size(), kCheckpoints, per_checkpoint);
-  // Five raw doubles per checkpoint are irreducible; the six counters must not add a byte each
-  // (runs of equal deltas: constant columns and unit-step columns are one run each).
-  EXPECT_GE(blob.size(), 40u * kCheckpoints);
-  EXPECT_LT(per_checkpoint, 40.0 + 1.0);
+              blob.size(), kCheckpoints, static_cast<double>(blob.size()) / kCheckpoints);
+  // Runs of equal deltas: constant columns and unit-step columns are one run each, so the six
+  // counters must not add a byte per checkpoint.
+  EXPECT_LT(blob.size() - base.size(), static_cast<size_t>(kCheckpoints));
+}
+
+// Series whose forms are known: random bit patterns (nothing to gain: raw), mostly zeros with a
+// few values (Alice's ||u|| in the deadband: XOR), and a copy of an earlier series (optimal's
+// comparator is its own cost: one reference).
+TrialResult MakeMixedTrial(int checkpoints, uint64_t seed) {
+  TrialResult r = MakeTrial(1, 2, checkpoints, seed);
+  std::mt19937_64 rng(seed);
+  for (double& v : r.x_norminf) v = testing::FromBits(rng());  // NaNs and infinities among them
+  for (int k = 0; k < checkpoints; ++k) r.u_norm2[k] = k % 17 == 3 ? 0.25 * (rng() % 9) : 0.0;
+  r.cum_comparator_cost = r.cum_cost;
+  r.digest = ComputeDigest(r);
+  return r;
+}
+
+TEST(TrialCodecTest, EachSeriesTakesItsSmallestExactForm) {
+  constexpr int kCheckpoints = 1000;
+  constexpr size_t kRawSeries = kCheckpoints * sizeof(double);
+  const TrialResult mixed = MakeMixedTrial(kCheckpoints, 11);
+  EXPECT_EQ(BitDiff(mixed, RoundTrip(mixed)), "");
+  // Size of the blob when series `s` of `mixed` is replaced by `v` (the others unchanged).
+  auto size_with = [&](int s, const std::vector<double>& v) {
+    TrialResult r = mixed;
+    std::vector<double>* series[] = {&r.cum_cost, &r.cum_comparator_cost, &r.x_norm2,
+                                     &r.x_norminf, &r.u_norm2};
+    *series[s] = v;
+    r.digest = ComputeDigest(r);
+    const TrialResult back = RoundTrip(r);
+    EXPECT_EQ(BitDiff(r, back), "") << "series " << s;
+    return EncodeTrialSeries(r)->size();
+  };
+  std::mt19937_64 rng(5);
+  std::vector<double> noise(kCheckpoints);
+  for (double& v : noise) v = testing::FromBits(rng());
+  const size_t all_noise = size_with(1, noise);  // comparator: noise instead of a copy
+  // The copy costs two bytes (mode and index) where noise costs the raw series, a mode byte and
+  // the prefix length (a 2-byte varint for 1000).
+  const size_t copy = EncodeTrialSeries(mixed)->size();
+  EXPECT_EQ(all_noise - copy, kRawSeries + 1 + 2 - 2);
+  // Incompressible bits: raw, one mode byte and the prefix length (2 bytes) above the doubles.
+  std::vector<double> other_noise(kCheckpoints);
+  for (double& v : other_noise) v = testing::FromBits(rng());
+  EXPECT_EQ(size_with(3, other_noise), copy);
+  // The zero-heavy series: half a byte per repeated value, and the 59 values that differ from
+  // zero and back cost 8 bytes each way: under a quarter of raw (1444 bytes against 8000).
+  const size_t zeros_as_noise = size_with(4, other_noise);
+  EXPECT_GT(zeros_as_noise - copy, kRawSeries - kRawSeries / 4);
+  // Smooth cumulative costs share sign, exponent and leading mantissa bytes with their
+  // predecessor: the XOR form must save at least one byte per value.
+  const TrialResult typical = MakeTrial(0, 9, kCheckpoints);
+  TrialResult cost_as_noise = typical;
+  cost_as_noise.cum_cost = noise;
+  EXPECT_GT(EncodeTrialSeries(cost_as_noise)->size() - EncodeTrialSeries(typical)->size(),
+            static_cast<size_t>(kCheckpoints));
+}
+
+TEST(TrialCodecTest, ACopiedSeriesDecodesAloneAndItsSourceIsNotLeftBehind) {
+  const TrialResult r = MakeMixedTrial(50, 3);  // cum_comparator_cost repeats cum_cost
+  const std::string blob = *EncodeTrialSeries(r);
+  TrialResult out = MakeTrial(0, 0, 7);  // stale content
+  ASSERT_TRUE(DecodeTrialSeries(blob, &out, kFieldCumComparatorCost).ok());
+  EXPECT_EQ(BitDiff(r, r), "");
+  ASSERT_EQ(out.cum_comparator_cost.size(), r.cum_cost.size());
+  EXPECT_EQ(std::memcmp(out.cum_comparator_cost.data(), r.cum_comparator_cost.data(),
+                        r.cum_cost.size() * sizeof(double)),
+            0);
+  EXPECT_TRUE(out.cum_cost.empty());  // decoded for the copy, then dropped: not selected
+  EXPECT_TRUE(out.x_norminf.empty());
+  ASSERT_TRUE(DecodeTrialSeries(blob, &out, kFieldCumCost).ok());
+  EXPECT_EQ(out.cum_cost, r.cum_cost);
+  EXPECT_TRUE(out.cum_comparator_cost.empty());
+}
+
+// Blobs the store wrote in format version 1 (tests/data/trial_blobs_v1.txt, from the build
+// before version 2) still decode, bit for bit: the decoded series give back the digest the
+// blob's header carries, and re-encoding them (version 2) decodes to the same bits.
+TEST(TrialCodecTest, Version1BlobsFromEarlierDatabasesStillDecode) {
+  std::ifstream in(std::string(ALICEBENCH_SOURCE_DIR) + "/tests/data/trial_blobs_v1.txt");
+  ASSERT_TRUE(in) << "tests/data/trial_blobs_v1.txt";
+  int blobs = 0;
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    int algorithm = -1;
+    int64_t trial = -1;
+    std::string hex;
+    ASSERT_TRUE(fields >> algorithm >> trial >> hex) << line;
+    const std::string blob = absl::HexStringToBytes(hex);
+    ASSERT_EQ(blob[4], 1) << "not a version 1 blob: " << line.substr(0, 20);
+    TrialResult r;
+    r.algorithm = algorithm;
+    r.trial = trial;
+    absl::Status s = DecodeTrialSeries(blob, &r);
+    ASSERT_TRUE(s.ok()) << s;
+    EXPECT_EQ(r.cum_cost.size(), 12u);
+    EXPECT_EQ(ComputeDigest(r), r.digest) << "algorithm " << algorithm << " trial " << trial;
+    const std::string v2 = *EncodeTrialSeries(r);
+    EXPECT_EQ(v2[4], 2);
+    EXPECT_EQ(BitDiff(r, RoundTrip(r)), "");
+    // optimal (algorithm 1): its comparator is its own cost, stored once in version 2.
+    if (algorithm == 1) {
+      EXPECT_LT(v2.size() + 12 * sizeof(double) - 8, blob.size());
+    }
+    ++blobs;
+  }
+  EXPECT_EQ(blobs, 2);
 }
 
 TEST(TrialCodecTest, DecodesOnlyTheSelectedFields) {
@@ -172,62 +285,136 @@ TEST(TrialCodecTest, RejectsEveryTruncation) {
   EXPECT_EQ(DecodeTrialSeries(blob + '\0', &out).code(), absl::StatusCode::kDataLoss);
 }
 
+// The blobs the corruption tests damage: every series form (raw, XOR, a copy), a constant tail.
+std::vector<std::string> CorruptionSubjects() {
+  return {*EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70)),
+          *EncodeTrialSeries(MakeMixedTrial(80, 4))};
+}
+
 TEST(TrialCodecTest, RejectsRandomCorruption) {
-  const std::string blob = *EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70));
-  std::mt19937_64 rng(20240601);
-  constexpr int kTrials = 3000;
-  for (int t = 0; t < kTrials; ++t) {
-    std::string bad = blob;
-    const int flips = 1 + static_cast<int>(rng() % 4);
-    for (int f = 0; f < flips; ++f) {
-      const size_t at = rng() % bad.size();
-      bad[at] = static_cast<char>(bad[at] ^ static_cast<char>(1 + rng() % 255));
+  for (const std::string& blob : CorruptionSubjects()) {
+    std::mt19937_64 rng(20240601);
+    constexpr int kTrials = 3000;
+    for (int t = 0; t < kTrials; ++t) {
+      std::string bad = blob;
+      const int flips = 1 + static_cast<int>(rng() % 4);
+      for (int f = 0; f < flips; ++f) {
+        const size_t at = rng() % bad.size();
+        bad[at] = static_cast<char>(bad[at] ^ static_cast<char>(1 + rng() % 255));
+      }
+      TrialResult out;
+      ASSERT_EQ(DecodeTrialSeries(bad, &out).code(), absl::StatusCode::kDataLoss)
+          << "case " << t;
     }
-    TrialResult out;
-    ASSERT_EQ(DecodeTrialSeries(bad, &out).code(), absl::StatusCode::kDataLoss) << "case " << t;
   }
 }
 
 // Corruption that also fixes up the length and checksum (what a buggy writer, not bit rot,
 // would produce) must still be rejected or decoded without crashing or over-allocating.
 TEST(TrialCodecTest, SurvivesCorruptionBehindAValidChecksum) {
-  const std::string blob = *EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70));
-  std::mt19937_64 rng(7);
-  int rejected = 0;
-  constexpr int kTrials = 3000;
-  for (int t = 0; t < kTrials; ++t) {
-    std::string bad = blob;
-    if (t % 3 == 0) bad.resize(40 + rng() % (bad.size() - 40));  // truncated body
-    const int flips = 1 + static_cast<int>(rng() % 3);
-    for (int f = 0; f < flips; ++f) {
-      // Skip the length field (16..23) so the header stays consistent; hit header and body.
-      size_t at = 4 + rng() % (bad.size() - 4);
-      if (at >= 16 && at < 24) at = 8 + rng() % 4;  // the checkpoint count instead
-      bad[at] = static_cast<char>(rng());
+  for (const std::string& blob : CorruptionSubjects()) {
+    std::mt19937_64 rng(7);
+    int rejected = 0;
+    constexpr int kTrials = 3000;
+    for (int t = 0; t < kTrials; ++t) {
+      std::string bad = blob;
+      if (t % 3 == 0) bad.resize(40 + rng() % (bad.size() - 40));  // truncated body
+      const int flips = 1 + static_cast<int>(rng() % 3);
+      for (int f = 0; f < flips; ++f) {
+        // Skip the length field (16..23) so the header stays consistent; hit header and body.
+        size_t at = 4 + rng() % (bad.size() - 4);
+        if (at >= 16 && at < 24) at = 8 + rng() % 4;  // the checkpoint count instead
+        bad[at] = static_cast<char>(rng());
+      }
+      // Re-seal: fix the total length and append a valid checksum over the damaged bytes.
+      std::string body = bad.size() >= blob.size() ? bad.substr(0, bad.size() - 8) : bad;
+      const uint64_t total = body.size() + 8;
+      for (int i = 0; i < 8; ++i) body[16 + i] = static_cast<char>((total >> (8 * i)) & 0xff);
+      const uint64_t sum = TrialBlobChecksum(body);
+      for (int i = 0; i < 8; ++i) body.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
+      TrialResult out;
+      absl::Status s = DecodeTrialSeries(body, &out);
+      if (!s.ok()) {
+        ASSERT_EQ(s.code(), absl::StatusCode::kDataLoss) << s;
+        ++rejected;
+      } else {
+        // Accepted: then it must describe a self-consistent result.
+        const size_t n = out.cum_cost.size();
+        ASSERT_EQ(out.cum_comparator_cost.size(), n);
+        ASSERT_EQ(out.x_norm2.size(), n);
+        ASSERT_EQ(out.x_norminf.size(), n);
+        ASSERT_EQ(out.u_norm2.size(), n);
+        ASSERT_EQ(out.counters.size(), n);
+        ASSERT_LE(n, static_cast<size_t>(kMaxTrialCheckpoints));
+      }
     }
-    // Re-seal: fix the total length and append a valid checksum over the damaged bytes.
-    std::string body = bad.size() >= blob.size() ? bad.substr(0, bad.size() - 8) : bad;
-    const uint64_t total = body.size() + 8;
-    for (int i = 0; i < 8; ++i) body[16 + i] = static_cast<char>((total >> (8 * i)) & 0xff);
-    const uint64_t sum = TrialBlobChecksum(body);
-    for (int i = 0; i < 8; ++i) body.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
-    TrialResult out;
-    absl::Status s = DecodeTrialSeries(body, &out);
-    if (!s.ok()) {
-      ASSERT_EQ(s.code(), absl::StatusCode::kDataLoss) << s;
-      ++rejected;
-    } else {
-      // Accepted: then it must describe a self-consistent result.
-      const size_t n = out.cum_cost.size();
-      ASSERT_EQ(out.u_norm2.size(), n);
-      ASSERT_EQ(out.counters.size(), n);
-      ASSERT_LE(n, static_cast<size_t>(kMaxTrialCheckpoints));
-    }
+    // A flip inside a raw double is a different but well-formed value, so only part of the
+    // cases can be rejected; the structural checks must have fired on some of them.
+    std::printf("[ corrupt  ] %d of %d re-sealed corruptions rejected\n", rejected, kTrials);
+    EXPECT_GT(rejected, 0);
   }
-  // A flip inside a raw double is a different but well-formed value, so only part of the cases
-  // can be rejected; the structural checks must have fired on some of them.
-  std::printf("[ corrupt  ] %d of %d re-sealed corruptions rejected\n", rejected, kTrials);
-  EXPECT_GT(rejected, 0);
+}
+
+// `body` (a blob without its trailer) with a fixed total length and a valid checksum appended.
+std::string Reseal(std::string body) {
+  const uint64_t total = body.size() + 8;
+  for (int i = 0; i < 8; ++i) body[16 + i] = static_cast<char>((total >> (8 * i)) & 0xff);
+  const uint64_t sum = TrialBlobChecksum(body);
+  for (int i = 0; i < 8; ++i) body.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
+  return body;
+}
+
+// A trial whose five series are all `values`: series 0 in the XOR form, 1-4 copies of it.
+TrialResult AllSeriesEqual(const std::vector<double>& values) {
+  TrialResult r;
+  r.cum_cost = r.cum_comparator_cost = r.x_norm2 = r.x_norminf = r.u_norm2 = values;
+  r.counters.assign(values.size(), Counters{});
+  r.digest = ComputeDigest(r);
+  return r;
+}
+
+// The structure behind a valid checksum, form by form: each damage is named, none is decoded.
+TEST(TrialCodecTest, RejectsMalformedSeriesFormsBehindAValidChecksum) {
+  // Layout from offset 40: mode 2, varint m = 4, control bytes 0x00 0x80 (three repeats, then 8
+  // bytes), the 8 payload bytes of 0.5, then four copies (mode 1, index 0).
+  const TrialResult four = AllSeriesEqual({0.0, 0.0, 0.0, 0.5});
+  EXPECT_EQ(BitDiff(four, RoundTrip(four)), "");
+  const std::string even = *EncodeTrialSeries(four);
+  ASSERT_EQ(even.substr(40, 4), std::string("\x02\x04\x00\x80", 4));
+  ASSERT_EQ(even.substr(52, 8), std::string("\x01\x00\x01\x00\x01\x00\x01\x00", 8));
+  const std::string body = even.substr(0, even.size() - 8);
+  auto expect_loss = [](const std::string& blob, const std::string& what) {
+    TrialResult out;
+    absl::Status s = DecodeTrialSeries(blob, &out);
+    EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss) << what << ": " << s;
+    EXPECT_NE(s.message().find(what), std::string::npos) << s;
+  };
+  std::string bad = body;
+  bad[43] = static_cast<char>(0x90);  // a nibble of 9 bytes
+  expect_loss(Reseal(bad), "cum_cost: bad control byte");
+  bad = body;
+  bad[42] = 0x01;  // the nibbles claim a byte more than the payload holds
+  TrialResult out;
+  EXPECT_EQ(DecodeTrialSeries(Reseal(bad), &out).code(), absl::StatusCode::kDataLoss);
+  bad = body;
+  bad[40] = 3;
+  expect_loss(Reseal(bad), "cum_cost: unknown mode 3");
+  bad = body;
+  bad[53] = 1;  // series 1 repeats itself
+  expect_loss(Reseal(bad), "cum_comparator_cost: bad reference");
+  bad = body;
+  bad[55] = 1;  // series 2 repeats series 1, itself a copy
+  expect_loss(Reseal(bad), "x_norm2: bad reference");
+  bad = body;
+  bad[52] = 2;  // series 1 claims the XOR form where a copy was written
+  EXPECT_EQ(DecodeTrialSeries(Reseal(bad), &out).code(), absl::StatusCode::kDataLoss);
+
+  // Odd m: the unused high nibble of the last control byte must be 0.
+  const std::string odd = *EncodeTrialSeries(AllSeriesEqual({0.0, 0.0, 0.5}));
+  ASSERT_EQ(odd.substr(40, 4), std::string("\x02\x03\x00\x08", 4));
+  bad = odd.substr(0, odd.size() - 8);
+  bad[43] = 0x18;
+  expect_loss(Reseal(bad), "cum_cost: bad control byte");
 }
 
 // Re-sealed blobs with a wrong checkpoint count: the counter runs no longer cover it, so each
@@ -247,11 +434,13 @@ TEST(TrialCodecTest, RejectsAWrongCheckpointCountBehindAValidChecksum) {
 TEST(TrialCodecTest, RejectsOtherVersionsAndForeignBytes) {
   std::string blob = *EncodeTrialSeries(MakeTrial(0, 0, 5));
   TrialResult out;
-  std::string future = blob;
-  future[4] = 2;
-  absl::Status s = DecodeTrialSeries(future, &out);
-  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
-  EXPECT_NE(s.message().find("version 2"), std::string::npos) << s;
+  for (char version : {0, 3}) {
+    std::string other = blob;
+    other[4] = version;
+    absl::Status s = DecodeTrialSeries(other, &out);
+    EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+    EXPECT_NE(s.message().find(absl::StrCat("version ", int{version})), std::string::npos) << s;
+  }
   EXPECT_EQ(DecodeTrialSeries(std::string(blob.size(), 'x'), &out).code(),
             absl::StatusCode::kDataLoss);
   EXPECT_EQ(DecodeTrialSeries("", &out).code(), absl::StatusCode::kDataLoss);
