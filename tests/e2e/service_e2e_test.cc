@@ -774,6 +774,42 @@ TEST_F(ServiceTest, ResultsLargerThanTheCacheOrWithItOffAreReadFromTheStore) {
   }
 }
 
+// The finished jobs' results share one budget, least recently used out first: with room for
+// one of two jobs, the newer one is answered from memory and the older one from the store, with
+// the same answer a server that keeps nothing gives.
+TEST_F(ServiceTest, TheResultsCacheKeepsTheNewestJobsWithinItsBudget) {
+  // 20 trials x 200 checkpoints x 2 algorithms: about 0.7 MiB of TrialResults per job.
+  const v1::ExperimentSpec older_spec = SmallSpec(20, 200, 51);
+  const v1::ExperimentSpec newer_spec = SmallSpec(20, 200, 52);
+  ServerConfig c;
+  c.results_cache_mb = 1;
+  Start(c);
+  const v1::Job older = Create(older_spec);
+  ASSERT_EQ(WaitDone(older.name()).state(), v1::Job::SUCCEEDED);
+  const v1::Job newer = Create(newer_spec);
+  ASSERT_EQ(WaitDone(newer.name()).state(), v1::Job::SUCCEEDED);
+  auto curves = [&](const v1::Job& job) {
+    v1::GetCurvesRequest req;
+    req.set_job(job.name());
+    absl::StatusOr<v1::GetCurvesResponse> r = client_->GetCurves(req);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? r->SerializeAsString() : std::string();
+  };
+  const int64_t hits = server_->jobs()->finished_results_hits();
+  const std::string newer_curves = curves(newer);
+  EXPECT_EQ(server_->jobs()->finished_results_hits(), hits + 1) << "the newer job: from memory";
+  const std::string older_curves = curves(older);
+  EXPECT_EQ(server_->jobs()->finished_results_hits(), hits + 1) << "the older job: evicted";
+  Stop();
+
+  // A restarted server on the same file keeps nothing of either: every answer from the store.
+  Start(c);
+  EXPECT_EQ(curves(newer), newer_curves);
+  EXPECT_EQ(curves(older), older_curves);
+  EXPECT_EQ(server_->jobs()->finished_results_hits(), 0);
+  Stop();
+}
+
 // The end of a job reaches WatchJob's stream at once, not watch_interval_ms after the previous
 // message: the rate limit used to hold the terminal message back by up to the interval (200 ms
 // by default), the last thing `alicebench run` waits for before it prints. The first task is
