@@ -4,7 +4,9 @@
 //     server, as `alicebench run` does it (server start on a fresh SQLite file, CreateJob,
 //     WatchJob to the end, the summary table's GetCurves), versus RunExperiment alone with the
 //     same thread count. Alternating repetitions (engine, service, engine, ...); medians and
-//     the median of the per-repetition ratios. Target: ratio <= 1.25.
+//     the median of the per-repetition ratios. Target: ratio <= 1.25. The server's shutdown
+//     (with the close's last WAL checkpoint) comes after the table and is not in the window.
+//     The process's CPU time (all threads) over each window is printed beside the wall time.
 //  2. GetCurves of the finished job, every checkpoint, quartiles and median CI, over gRPC and
 //     in process (alice_exp1: 500 trials x 1000 checkpoints x 2 algorithms). Target: < 100 ms.
 //     Twice: on the server that ran the job (it keeps the finished job's results in memory), and
@@ -18,6 +20,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <sys/resource.h>
 #include <unistd.h>
 #include <string>
 #include <vector>
@@ -41,6 +44,14 @@ using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
+}
+
+// CPU time of the whole process (every thread: trial threads, writer, checkpointer, gRPC).
+double CpuSeconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
 double Median(std::vector<double> v) {
@@ -113,22 +124,25 @@ int main(int argc, char** argv) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() / absl::StrCat("alicebench-service-bench-", getpid());
   std::filesystem::create_directories(dir);
-  std::vector<double> engine_s, service_s, ratios;
+  std::vector<double> engine_s, service_s, ratios, engine_cpu, service_cpu;
   std::unique_ptr<ServiceServer> last_server;
   std::string last_job, last_db;
   for (int r = 0; r < reps; ++r) {
     // The engine alone.
     RunOptions opts;
     opts.threads = threads;
+    const double c0 = CpuSeconds();
     const auto t0 = Clock::now();
     const std::vector<TrialResult> results = RunExperiment(e, opts);
     const auto t1 = Clock::now();
+    engine_cpu.push_back(CpuSeconds() - c0);
     if (static_cast<int64_t>(results.size()) != total) return Fail("engine: wrong trial count");
     engine_s.push_back(Seconds(t0, t1));
 
     // The service path, from a cold start on a fresh database.
     last_server.reset();
     const std::string db = (dir / absl::StrCat("rep", r, ".db")).string();
+    const double sc0 = CpuSeconds();
     const auto s0 = Clock::now();
     absl::StatusOr<std::unique_ptr<ServiceServer>> server = StartServer(db, threads);
     if (!server.ok()) return Fail(std::string(server.status().message()));
@@ -151,13 +165,14 @@ int main(int argc, char** argv) {
                       absl::StrFormat("%.0f ms", Seconds(m0, Clock::now()) * 1e3));
     }
     const auto s1 = Clock::now();
+    service_cpu.push_back(CpuSeconds() - sc0);
     service_s.push_back(Seconds(s0, s1));
     ratios.push_back(service_s.back() / engine_s.back());
     std::printf("rep %d: engine %.3f s, service %.3f s (start %.3f, job %.3f, table %.3f: %s), "
-                "ratio %.3f\n",
+                "ratio %.3f; CPU engine %.3f s, service %.3f s\n",
                 r + 1, engine_s.back(), service_s.back(), Seconds(s0, s_created),
                 Seconds(s_created, s_done), Seconds(s_done, s1), per_metric.c_str(),
-                ratios.back());
+                ratios.back(), engine_cpu.back(), service_cpu.back());
     std::fflush(stdout);
     last_server = std::move(*server);
     last_job = job->name();
@@ -167,6 +182,11 @@ int main(int argc, char** argv) {
               "median ratio %.3f (target <= 1.25)\n",
               Median(engine_s), Median(service_s), Median(service_s) / Median(engine_s),
               Median(ratios));
+  // On a machine with as many cores as trial threads, the service's extra CPU (encoding, the
+  // writer, the checkpointer) is taken from the trials, so the wall ratio follows this one.
+  std::printf("CPU of the process (all threads): engine median %.3f s, service median %.3f s; "
+              "ratio of medians %.3f\n",
+              Median(engine_cpu), Median(service_cpu), Median(service_cpu) / Median(engine_cpu));
 
   // GetCurves of the last job: every checkpoint. First on the server that ran it (which keeps
   // the finished job's results in memory, ServerConfig::results_cache_mb), then on a server

@@ -682,8 +682,9 @@ absl::StatusOr<std::unique_ptr<ServiceRun>> ServiceRun::Start(const v1::Experime
   if (!job.ok()) return job.status();
   run->job_ = job->name();
   if (!o.quiet) {
-    // Where the job is kept: an in-process run's database grows by every run (about 40 bytes
-    // per trial-checkpoint), and `alicebench-server --db` on it serves the job later.
+    // Where the job is kept: an in-process run's database grows by every run (about 33 bytes
+    // per trial-checkpoint for alice_exp1, docs/storage.md), and `alicebench-server --db` on it
+    // serves the job later.
     std::cerr << "alicebench run: " << run->job_ << " on " << run->address_;
     if (!db_path.empty()) std::cerr << " (stored in " << db_path << ")";
     std::cerr << "\n";

@@ -104,11 +104,11 @@ struct StoreOptions {
   // WAL checkpoints run on a thread of their own, off the writer (docs/storage.md): woken when
   // a commit leaves at least checkpoint_frames frames in the WAL (4 MiB at 16 kB pages). Small
   // passes keep what the last connection's close must still copy small: `alicebench run` of
-  // alice_exp1 (41 MB of results), medians of 10 interleaved runs, took 0.375 s at 250 frames,
-  // 0.383 s at 500 and 0.397 s at 1000 (SQLite's autocheckpoint default). Past
-  // checkpoint_frames_limit frames the writer pauses after its commit (at most 2 s) until a pass
-  // has copied every frame, so the WAL restarts: this bounds the WAL file under a steady stream
-  // of commits.
+  // alice_exp1 (41 MB of results in blob format 1), medians of 10 interleaved runs, took
+  // 0.375 s at 250 frames, 0.383 s at 500 and 0.397 s at 1000 (SQLite's autocheckpoint
+  // default). Past checkpoint_frames_limit frames the writer pauses after its commit (at most
+  // 2 s) until a pass has copied every frame, so the WAL restarts: this bounds the WAL file
+  // under a steady stream of commits.
   int checkpoint_frames = 256;
   int checkpoint_frames_limit = 16000;
 };
