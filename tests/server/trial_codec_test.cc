@@ -271,24 +271,27 @@ TEST(TrialCodecTest, RejectsUnequalSeriesNamingTheField) {
   EXPECT_NE(blob.status().message().find("outcome"), std::string::npos) << blob.status();
 }
 
-TEST(TrialCodecTest, RejectsEveryTruncation) {
-  TrialResult r = MakeDivergedTrial(0, 0, 60, 40);
-  r.counters[10].fallbacks = 3;
-  const std::string blob = *EncodeTrialSeries(r);
-  for (size_t len = 0; len < blob.size(); ++len) {
-    TrialResult out;
-    absl::Status s = DecodeTrialSeries(std::string_view(blob).substr(0, len), &out);
-    ASSERT_EQ(s.code(), absl::StatusCode::kDataLoss) << "length " << len << ": " << s;
-  }
-  // And an extension.
-  TrialResult out;
-  EXPECT_EQ(DecodeTrialSeries(blob + '\0', &out).code(), absl::StatusCode::kDataLoss);
-}
-
 // The blobs the corruption tests damage: every series form (raw, XOR, a copy), a constant tail.
 std::vector<std::string> CorruptionSubjects() {
   return {*EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70)),
           *EncodeTrialSeries(MakeMixedTrial(80, 4))};
+}
+
+TEST(TrialCodecTest, RejectsEveryTruncation) {
+  TrialResult r = MakeDivergedTrial(0, 0, 60, 40);
+  r.counters[10].fallbacks = 3;
+  std::vector<std::string> blobs = CorruptionSubjects();
+  blobs.push_back(*EncodeTrialSeries(r));
+  for (const std::string& blob : blobs) {
+    for (size_t len = 0; len < blob.size(); ++len) {
+      TrialResult out;
+      absl::Status s = DecodeTrialSeries(std::string_view(blob).substr(0, len), &out);
+      ASSERT_EQ(s.code(), absl::StatusCode::kDataLoss) << "length " << len << ": " << s;
+    }
+    // And an extension.
+    TrialResult out;
+    EXPECT_EQ(DecodeTrialSeries(blob + '\0', &out).code(), absl::StatusCode::kDataLoss);
+  }
 }
 
 TEST(TrialCodecTest, RejectsRandomCorruption) {
