@@ -433,10 +433,11 @@ absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
     return absl::InvalidArgumentError(absl::StrCat("outcome: unknown value ", outcome));
   }
 
-  // Worst case of the header and series (each: mode, two varints, control bytes, n doubles, a
-  // tail) plus 8 bytes of slack for PutLowBytes; cut to size before the counters.
+  // Worst case of the header and series (each: mode, a varint, control bytes, n doubles, a
+  // tail) plus 8 bytes of slack for StoreU64's whole-word writes; cut to size before the
+  // counters.
   const size_t series_bound =
-      kHeaderSize + kSeriesCount * (1 + 2 * kMaxVarintBytes + (n + 1) / 2 + (n + 1) * 8) + 8;
+      kHeaderSize + kSeriesCount * (1 + kMaxVarintBytes + (n + 1) / 2 + (n + 1) * 8) + 8;
   std::string out(series_bound, '\0');
   char* const base = out.data();
   char* w = base;
