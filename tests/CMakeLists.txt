@@ -74,7 +74,10 @@ add_dependencies(cli_test alicebench)
 add_executable(spec_fuzz_corpus fuzz/spec_fuzz.cc fuzz/corpus_driver.cc)
 target_link_libraries(spec_fuzz_corpus PRIVATE alicebench_service)
 add_test(NAME spec_fuzz_corpus COMMAND spec_fuzz_corpus ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus ${PROJECT_SOURCE_DIR}/tests/data/bad_specs)
-option(ALICEBENCH_FUZZ "Build the libFuzzer target spec_fuzz (clang only)" OFF)
+add_executable(trial_blob_fuzz_corpus fuzz/trial_blob_fuzz.cc fuzz/corpus_driver.cc)
+target_link_libraries(trial_blob_fuzz_corpus PRIVATE alicebench_service)
+add_test(NAME trial_blob_fuzz_corpus COMMAND trial_blob_fuzz_corpus ${PROJECT_SOURCE_DIR}/tests/fuzz/trial_blob_corpus)
+option(ALICEBENCH_FUZZ "Build the libFuzzer targets spec_fuzz and trial_blob_fuzz (clang only)" OFF)
 if(ALICEBENCH_FUZZ)
   add_executable(spec_fuzz fuzz/spec_fuzz.cc)
   target_link_libraries(spec_fuzz PRIVATE alicebench_service)
@@ -88,4 +91,14 @@ if(ALICEBENCH_FUZZ)
            -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/ ${CMAKE_CURRENT_BINARY_DIR}/fuzz_corpus
            ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
   set_tests_properties(spec_fuzz_run PROPERTIES TIMEOUT 300)
+  # The trial blob codec (server/trial_codec.h), bounded the same way.
+  add_executable(trial_blob_fuzz fuzz/trial_blob_fuzz.cc)
+  target_link_libraries(trial_blob_fuzz PRIVATE alicebench_service)
+  target_link_options(trial_blob_fuzz PRIVATE -fsanitize=fuzzer)
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/trial_blob_fuzz_corpus)
+  add_test(NAME trial_blob_fuzz_run COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=0
+           $<TARGET_FILE:trial_blob_fuzz> -max_total_time=60 -timeout=10 -rss_limit_mb=2048
+           -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/ ${CMAKE_CURRENT_BINARY_DIR}/trial_blob_fuzz_corpus
+           ${PROJECT_SOURCE_DIR}/tests/fuzz/trial_blob_corpus)
+  set_tests_properties(trial_blob_fuzz_run PROPERTIES TIMEOUT 300)
 endif()

@@ -412,6 +412,23 @@ TEST(TrialCodecTest, RejectsMalformedSeriesFormsBehindAValidChecksum) {
   bad[52] = 2;  // series 1 claims the XOR form where a copy was written
   EXPECT_EQ(DecodeTrialSeries(Reseal(bad), &out).code(), absl::StatusCode::kDataLoss);
 
+  // A raw prefix longer than the series (m = n + 1, with the extra double present): the rest of
+  // the blob still validates, so only the prefix check stands between it and an overflow.
+  TrialResult noise;
+  std::mt19937_64 rng(17);
+  for (std::vector<double>* v : {&noise.cum_cost, &noise.cum_comparator_cost, &noise.x_norm2,
+                                 &noise.x_norminf, &noise.u_norm2}) {
+    for (int k = 0; k < 2; ++k) v->push_back(testing::FromBits(rng()));
+  }
+  noise.counters.assign(2, Counters{});
+  const std::string raw = *EncodeTrialSeries(noise);
+  // Five raw series of 18 bytes from offset 40: mode 0, m = 2, two doubles.
+  ASSERT_EQ(raw.substr(112, 2), std::string("\x00\x02", 2));
+  bad = raw.substr(0, raw.size() - 8);
+  bad[113] = 3;
+  bad.insert(130, 8, '\x7f');
+  expect_loss(Reseal(bad), "u_norm2: bad prefix length");
+
   // Odd m: the unused high nibble of the last control byte must be 0.
   const std::string odd = *EncodeTrialSeries(AllSeriesEqual({0.0, 0.0, 0.5}));
   ASSERT_EQ(odd.substr(40, 4), std::string("\x02\x03\x00\x08", 4));
