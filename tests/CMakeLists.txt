@@ -71,34 +71,34 @@ add_dependencies(cli_test alicebench)
 # binary needs clang and a tree configured for it (docs/cli.md, "Fuzzing"):
 #   CC=clang CXX=clang++ cmake -B build-fuzz -G Ninja -DALICEBENCH_FUZZ=ON \
 #     -DCMAKE_CXX_FLAGS=-fsanitize=fuzzer-no-link,address,undefined -DALICEBENCH_BUILD_BENCH=OFF
-add_executable(spec_fuzz_corpus fuzz/spec_fuzz.cc fuzz/corpus_driver.cc)
-target_link_libraries(spec_fuzz_corpus PRIVATE alicebench_service)
-add_test(NAME spec_fuzz_corpus COMMAND spec_fuzz_corpus ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus ${PROJECT_SOURCE_DIR}/tests/data/bad_specs)
-add_executable(trial_blob_fuzz_corpus fuzz/trial_blob_fuzz.cc fuzz/corpus_driver.cc)
-target_link_libraries(trial_blob_fuzz_corpus PRIVATE alicebench_service)
-add_test(NAME trial_blob_fuzz_corpus COMMAND trial_blob_fuzz_corpus ${PROJECT_SOURCE_DIR}/tests/fuzz/trial_blob_corpus)
+# ab_fuzz_corpus(name dir...): tests/fuzz/<name>.cc's entry point over every file of the
+# directories, as test <name>_corpus.
+function(ab_fuzz_corpus name)
+  add_executable(${name}_corpus fuzz/${name}.cc fuzz/corpus_driver.cc)
+  target_link_libraries(${name}_corpus PRIVATE alicebench_service)
+  add_test(NAME ${name}_corpus COMMAND ${name}_corpus ${ARGN})
+endfunction()
+ab_fuzz_corpus(spec_fuzz ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus ${PROJECT_SOURCE_DIR}/tests/data/bad_specs)
+ab_fuzz_corpus(trial_blob_fuzz ${PROJECT_SOURCE_DIR}/tests/fuzz/trial_blob_corpus)
 option(ALICEBENCH_FUZZ "Build the libFuzzer targets spec_fuzz and trial_blob_fuzz (clang only)" OFF)
 if(ALICEBENCH_FUZZ)
-  add_executable(spec_fuzz fuzz/spec_fuzz.cc)
-  target_link_libraries(spec_fuzz PRIVATE alicebench_service)
-  target_link_options(spec_fuzz PRIVATE -fsanitize=fuzzer)
-  # Bounded: 60 s of fuzzing from the seed corpus; each input gets 10 s and 2 GB at most.
-  # libFuzzer writes new inputs to its first corpus directory: the build tree's, not the
-  # source tree's seed corpus (listed second, read only).
-  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/fuzz_corpus)
-  add_test(NAME spec_fuzz_run COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=0
-           $<TARGET_FILE:spec_fuzz> -max_total_time=60 -timeout=10 -rss_limit_mb=2048
-           -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/ ${CMAKE_CURRENT_BINARY_DIR}/fuzz_corpus
-           ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
-  set_tests_properties(spec_fuzz_run PROPERTIES TIMEOUT 300)
-  # The trial blob codec (server/trial_codec.h), bounded the same way.
-  add_executable(trial_blob_fuzz fuzz/trial_blob_fuzz.cc)
-  target_link_libraries(trial_blob_fuzz PRIVATE alicebench_service)
-  target_link_options(trial_blob_fuzz PRIVATE -fsanitize=fuzzer)
-  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/trial_blob_fuzz_corpus)
-  add_test(NAME trial_blob_fuzz_run COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=0
-           $<TARGET_FILE:trial_blob_fuzz> -max_total_time=60 -timeout=10 -rss_limit_mb=2048
-           -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/ ${CMAKE_CURRENT_BINARY_DIR}/trial_blob_fuzz_corpus
-           ${PROJECT_SOURCE_DIR}/tests/fuzz/trial_blob_corpus)
-  set_tests_properties(trial_blob_fuzz_run PROPERTIES TIMEOUT 300)
+  # ab_fuzz(name found seed...): the libFuzzer binary of tests/fuzz/<name>.cc and test <name>_run,
+  # bounded: 60 s of fuzzing from the seed corpora; each input gets 10 s and 2 GB at most.
+  # libFuzzer writes new inputs to its first corpus directory: `found` in the build tree, not
+  # the source tree's seed corpora (listed after it, read only).
+  function(ab_fuzz name found)
+    add_executable(${name} fuzz/${name}.cc)
+    target_link_libraries(${name} PRIVATE alicebench_service)
+    target_link_options(${name} PRIVATE -fsanitize=fuzzer)
+    file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/${found})
+    add_test(NAME ${name}_run COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=0
+             $<TARGET_FILE:${name}> -max_total_time=60 -timeout=10 -rss_limit_mb=2048
+             -artifact_prefix=${CMAKE_CURRENT_BINARY_DIR}/ ${CMAKE_CURRENT_BINARY_DIR}/${found}
+             ${ARGN})
+    set_tests_properties(${name}_run PROPERTIES TIMEOUT 300)
+  endfunction()
+  ab_fuzz(spec_fuzz fuzz_corpus ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
+  # The trial blob codec (server/trial_codec.h). Its new inputs go to trial_blob_fuzz_found
+  # (a directory named trial_blob_fuzz_corpus would clash with the corpus driver's binary).
+  ab_fuzz(trial_blob_fuzz trial_blob_fuzz_found ${PROJECT_SOURCE_DIR}/tests/fuzz/trial_blob_corpus)
 endif()
