@@ -158,7 +158,7 @@ TEST(TrialCodecTest, EachSeriesTakesItsSmallestExactForm) {
   // the prefix length (a 2-byte varint for 1000).
   const size_t copy = EncodeTrialSeries(mixed)->size();
   EXPECT_EQ(all_noise - copy, kRawSeries + 1 + 2 - 2);
-  // Incompressible bits: raw, one mode byte and the prefix length (2 bytes) above the doubles.
+  // x_norminf is noise already: other noise in its place is raw too, so the size is the same.
   std::vector<double> other_noise(kCheckpoints);
   for (double& v : other_noise) v = testing::FromBits(rng());
   EXPECT_EQ(size_with(3, other_noise), copy);
@@ -180,7 +180,6 @@ TEST(TrialCodecTest, ACopiedSeriesDecodesAloneAndItsSourceIsNotLeftBehind) {
   const std::string blob = *EncodeTrialSeries(r);
   TrialResult out = MakeTrial(0, 0, 7);  // stale content
   ASSERT_TRUE(DecodeTrialSeries(blob, &out, kFieldCumComparatorCost).ok());
-  EXPECT_EQ(BitDiff(r, r), "");
   ASSERT_EQ(out.cum_comparator_cost.size(), r.cum_cost.size());
   EXPECT_EQ(std::memcmp(out.cum_comparator_cost.data(), r.cum_comparator_cost.data(),
                         r.cum_cost.size() * sizeof(double)),
@@ -271,6 +270,15 @@ TEST(TrialCodecTest, RejectsUnequalSeriesNamingTheField) {
   EXPECT_NE(blob.status().message().find("outcome"), std::string::npos) << blob.status();
 }
 
+// `body` (a blob without its trailer) with a fixed total length and a valid checksum appended.
+std::string Reseal(std::string body) {
+  const uint64_t total = body.size() + 8;
+  for (int i = 0; i < 8; ++i) body[16 + i] = static_cast<char>((total >> (8 * i)) & 0xff);
+  const uint64_t sum = TrialBlobChecksum(body);
+  for (int i = 0; i < 8; ++i) body.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
+  return body;
+}
+
 // The blobs the corruption tests damage: every series form (raw, XOR, a copy), a constant tail.
 std::vector<std::string> CorruptionSubjects() {
   return {*EncodeTrialSeries(MakeDivergedTrial(1, 5, 80, 70)),
@@ -330,11 +338,8 @@ TEST(TrialCodecTest, SurvivesCorruptionBehindAValidChecksum) {
         bad[at] = static_cast<char>(rng());
       }
       // Re-seal: fix the total length and append a valid checksum over the damaged bytes.
-      std::string body = bad.size() >= blob.size() ? bad.substr(0, bad.size() - 8) : bad;
-      const uint64_t total = body.size() + 8;
-      for (int i = 0; i < 8; ++i) body[16 + i] = static_cast<char>((total >> (8 * i)) & 0xff);
-      const uint64_t sum = TrialBlobChecksum(body);
-      for (int i = 0; i < 8; ++i) body.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
+      const std::string body =
+          Reseal(bad.size() >= blob.size() ? bad.substr(0, bad.size() - 8) : bad);
       TrialResult out;
       absl::Status s = DecodeTrialSeries(body, &out);
       if (!s.ok()) {
@@ -356,15 +361,6 @@ TEST(TrialCodecTest, SurvivesCorruptionBehindAValidChecksum) {
     std::printf("[ corrupt  ] %d of %d re-sealed corruptions rejected\n", rejected, kTrials);
     EXPECT_GT(rejected, 0);
   }
-}
-
-// `body` (a blob without its trailer) with a fixed total length and a valid checksum appended.
-std::string Reseal(std::string body) {
-  const uint64_t total = body.size() + 8;
-  for (int i = 0; i < 8; ++i) body[16 + i] = static_cast<char>((total >> (8 * i)) & 0xff);
-  const uint64_t sum = TrialBlobChecksum(body);
-  for (int i = 0; i < 8; ++i) body.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
-  return body;
 }
 
 // A trial whose five series are all `values`: series 0 in the XOR form, 1-4 copies of it.
@@ -444,10 +440,8 @@ TEST(TrialCodecTest, RejectsAWrongCheckpointCountBehindAValidChecksum) {
   for (uint32_t n : {0u, 1u, 79u, 81u, 160u, 1u << 20, 1u << 24, 0xffffffffu}) {
     std::string bad = blob.substr(0, blob.size() - 8);
     for (int i = 0; i < 4; ++i) bad[8 + i] = static_cast<char>((n >> (8 * i)) & 0xff);
-    const uint64_t sum = TrialBlobChecksum(bad);
-    for (int i = 0; i < 8; ++i) bad.push_back(static_cast<char>((sum >> (8 * i)) & 0xff));
     TrialResult out;
-    EXPECT_EQ(DecodeTrialSeries(bad, &out).code(), absl::StatusCode::kDataLoss) << n;
+    EXPECT_EQ(DecodeTrialSeries(Reseal(bad), &out).code(), absl::StatusCode::kDataLoss) << n;
   }
 }
 
