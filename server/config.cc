@@ -1,6 +1,7 @@
 #include "server/config.h"
 
 #include <algorithm>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -21,6 +22,10 @@ constexpr int64_t kMaxBlockSize = 1'000'000;
 constexpr int kMaxReadConnections = 64;
 // 1 TiB: far beyond any machine this runs on; the bound keeps MiB -> bytes from overflowing.
 constexpr int64_t kMaxResultsCacheMb = int64_t{1} << 20;
+// gRPC's message sizes are ints; 2 GiB - 1 is the most it can take.
+constexpr int64_t kMaxRequestBytesLimit = (int64_t{1} << 31) - 1;
+// A request must hold at least a small spec and its envelope.
+constexpr int64_t kMinRequestBytes = 64 << 10;
 
 using Setter = std::function<absl::Status(const toml::node&, const std::string&, ServerConfig*)>;
 
@@ -65,12 +70,15 @@ const std::map<std::string, std::map<std::string, Setter>>& Keys() {
       {"server",
        {{"listen", StringSetter(&ServerConfig::listen)},
         {"db", StringSetter(&ServerConfig::db)},
+        {"backup_dir", StringSetter(&ServerConfig::backup_dir)},
         {"threads", IntSetter(&ServerConfig::threads)},
         {"block_size", IntSetter(&ServerConfig::block_size)},
         {"shutdown_grace_ms", IntSetter(&ServerConfig::shutdown_grace_ms)}}},
       {"limits",
        {{"max_trial_steps_per_job", IntSetter(&ServerConfig::max_trial_steps_per_job)},
         {"max_queued_jobs", IntSetter(&ServerConfig::max_queued_jobs)},
+        {"max_request_bytes", IntSetter(&ServerConfig::max_request_bytes)},
+        {"max_spec_text_bytes", IntSetter(&ServerConfig::max_spec_text_bytes)},
         {"max_wait_ms", IntSetter(&ServerConfig::max_wait_ms)},
         {"watch_interval_ms", IntSetter(&ServerConfig::watch_interval_ms)}}},
       {"store",
@@ -87,6 +95,11 @@ int ServerConfig::EffectiveThreads() const {
   if (threads > 0) return threads;
   const int hw = static_cast<int>(std::thread::hardware_concurrency());
   return std::max(1, hw - 1);
+}
+
+std::string ServerConfig::BackupDir() const {
+  if (!backup_dir.empty()) return backup_dir;
+  return (std::filesystem::path(db).parent_path() / "backups").string();
 }
 
 absl::Status ValidateServerConfig(const ServerConfig& c) {
@@ -107,6 +120,16 @@ absl::Status ValidateServerConfig(const ServerConfig& c) {
     return absl::InvalidArgumentError("limits.max_trial_steps_per_job: must be >= 1");
   }
   if (c.max_queued_jobs < 1) return absl::InvalidArgumentError("limits.max_queued_jobs: must be >= 1");
+  if (c.max_request_bytes < kMinRequestBytes || c.max_request_bytes > kMaxRequestBytesLimit) {
+    return absl::InvalidArgumentError(absl::StrCat("limits.max_request_bytes: ", c.max_request_bytes,
+                                                   " is outside [", kMinRequestBytes, ", ",
+                                                   kMaxRequestBytesLimit, "]"));
+  }
+  if (c.max_spec_text_bytes < 1 || c.max_spec_text_bytes > c.max_request_bytes) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "limits.max_spec_text_bytes: ", c.max_spec_text_bytes,
+        " is outside [1, limits.max_request_bytes = ", c.max_request_bytes, "]"));
+  }
   if (c.max_wait_ms < 0) return absl::InvalidArgumentError("limits.max_wait_ms: negative");
   if (c.watch_interval_ms < 0) return absl::InvalidArgumentError("limits.watch_interval_ms: negative");
   if (c.read_connections < 1 || c.read_connections > kMaxReadConnections) {

@@ -16,6 +16,10 @@ struct ServerConfig {
   // service has no authentication, so exposing it is an explicit decision.
   std::string listen = "127.0.0.1:0";
   std::string db = "alicebench.db";
+  // Admin.Backup writes only here (a plain file name in the request, no path): the service has
+  // no authentication, so a client must not pick where on the host a file is written. Empty:
+  // "backups" next to the database (BackupDir()). Created (mode 0700) by the first backup.
+  std::string backup_dir;
   // Trials run on a TBB arena of this many threads; 0 = every core but one (at least one), so
   // the gRPC threads stay responsive while the pool is busy.
   int threads = 0;
@@ -26,6 +30,16 @@ struct ServerConfig {
   int64_t max_trial_steps_per_job = kMaxTrialSteps;
   // Unfinished (queued or running) jobs; CreateJob beyond it is refused.
   int64_t max_queued_jobs = 64;
+  // The largest request message the server reads (gRPC's max receive size; a larger one is
+  // RESOURCE_EXHAUSTED before any of it is parsed). 4 MiB, gRPC's own default, holds any spec
+  // the presets use; a spec with an explicit disturbance sequence is 8 bytes per step and
+  // coordinate (10^6 steps x 3 is 24 MB) and needs this raised, which is why it is a key.
+  int64_t max_request_bytes = int64_t{4} << 20;
+  // CreateJob's spec_text (a TOML or JSON file's bytes, parsed on the server): parsing costs
+  // about 50 bytes of memory and 0.5 s per MB of text (a 60 MB TOML array took 28 s and 3.1 GB),
+  // so the server parses at most this much. A larger spec is parsed by the client (alicebench
+  // submit does) and sent as `spec`, which max_request_bytes bounds.
+  int64_t max_spec_text_bytes = int64_t{1} << 20;
 
   // WaitJob never blocks longer than this (a client asking for more gets this).
   int64_t max_wait_ms = 60'000;
@@ -45,6 +59,8 @@ struct ServerConfig {
 
   // The effective thread count (resolves 0).
   int EffectiveThreads() const;
+  // backup_dir, or "backups" in the database's directory when it is empty.
+  std::string BackupDir() const;
 };
 
 // Reads a TOML file over `base` (keys absent from the file keep base's values). Unknown keys,

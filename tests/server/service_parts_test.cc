@@ -141,12 +141,15 @@ TEST(ConfigTest, ParsesEveryKeyAndRejectsUnknownOnes) {
 [server]
 listen = "127.0.0.1:7340"
 db = "/tmp/x.db"
+backup_dir = "/tmp/x-backups"
 threads = 3
 block_size = 8
 shutdown_grace_ms = 1500
 [limits]
 max_trial_steps_per_job = 1000000
 max_queued_jobs = 5
+max_request_bytes = 33554432
+max_spec_text_bytes = 2097152
 max_wait_ms = 1000
 watch_interval_ms = 50
 [store]
@@ -163,6 +166,9 @@ results_cache_mb = 64
   EXPECT_EQ(c->shutdown_grace_ms, 1500);
   EXPECT_EQ(c->max_trial_steps_per_job, 1000000);
   EXPECT_EQ(c->max_queued_jobs, 5);
+  EXPECT_EQ(c->max_request_bytes, 32 << 20);
+  EXPECT_EQ(c->max_spec_text_bytes, 2 << 20);
+  EXPECT_EQ(c->BackupDir(), "/tmp/x-backups");
   EXPECT_EQ(c->max_wait_ms, 1000);
   EXPECT_EQ(c->watch_interval_ms, 50);
   EXPECT_EQ(c->read_connections, 2);
@@ -179,6 +185,13 @@ results_cache_mb = 64
                        Bad{"[server]\nthreads = -1\n", "server.threads"},
                        Bad{"[limits]\nmax_queued_jobs = 0\n", "limits.max_queued_jobs"},
                        Bad{"[store]\nsync_results = 1\n", "store.sync_results"},
+                       Bad{"[limits]\nmax_request_bytes = 100\n", "limits.max_request_bytes"},
+                       Bad{"[limits]\nmax_request_bytes = 4294967296\n",
+                           "limits.max_request_bytes"},
+                       Bad{"[limits]\nmax_spec_text_bytes = 0\n", "limits.max_spec_text_bytes"},
+                       Bad{"[limits]\nmax_spec_text_bytes = 8388608\n",
+                           "limits.max_spec_text_bytes"},
+                       Bad{"[server]\nbackup_dir = 3\n", "server.backup_dir"},
                        Bad{"[store]\nresults_cache_mb = -1\n", "store.results_cache_mb"},
                        Bad{"[store]\nresults_cache_mb = 1099511627776\n", "store.results_cache_mb"},
                        Bad{"[server\nthreads = 1\n", "test.toml"},
@@ -189,6 +202,15 @@ results_cache_mb = 64
     EXPECT_TRUE(absl::StrContains(r.status().message(), b.mentions)) << r.status();
   }
   EXPECT_EQ(LoadServerConfig("/nonexistent/x.toml").status().code(), absl::StatusCode::kNotFound);
+
+  // The defaults: backups next to the database, requests of gRPC's usual 4 MiB.
+  ServerConfig d;
+  d.db = "/var/lib/alicebench/alicebench.db";
+  EXPECT_EQ(d.BackupDir(), "/var/lib/alicebench/backups");
+  d.db = "alicebench.db";
+  EXPECT_EQ(d.BackupDir(), "backups");
+  EXPECT_EQ(d.max_request_bytes, 4 << 20);
+  EXPECT_TRUE(ValidateServerConfig(d).ok());
 }
 
 TEST(TaskQueueTest, FifoAndDropJob) {
