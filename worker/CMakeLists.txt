@@ -9,6 +9,7 @@ add_library(alicebench_engine STATIC
   experiment.cc
   nominal.cc
   ofu.cc
+  quote.cc
   riccati.cc
   rng.cc
   runner.cc

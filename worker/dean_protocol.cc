@@ -121,7 +121,7 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
     }
   }
   for (int d = 0; d < e.dynamics_count(); ++d) {
-    const Mat& A0 = e.dynamics(d).A(0);
+    const Mat& A0 = e.dynamics(d).A_initial();
     Mat K;
     if (explicit_gain) {
       K = K_explicit;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "worker/controller.h"
 #include "worker/dean_protocol.h"
@@ -14,49 +15,70 @@ namespace alicebench {
 namespace {
 
 constexpr double kDefaultDivergenceCap = 1e12;  // SPEC section 2
-constexpr int64_t kDefaultDenseCheckpoints = 2000;
-constexpr int64_t kDefaultLogCheckpoints = 200;
-// A drifting A_t is precomputed per step (A_t and its DARE gain): cap the memory that takes.
-constexpr int64_t kMaxDriftSteps = 1'000'000;
+// A drifting A_t is solved per step (Dynamics, in the job, by Prepare()). Bounds checked at
+// validation, before anything is paid (RESOURCE_EXHAUSTED naming the limit):
+// - work: drifting steps x n^3 (one DARE per step; at n = 32 one DARE took 28 ms, 0.85 us per
+//   n^3 unit, so this cap is about 15 minutes of one core in the worst case);
+// - memory: drifting steps x (n^2 + n m) doubles for A_t and K*(A_t).
+constexpr int64_t kMaxDriftWork = 1'000'000'000;
+constexpr int64_t kMaxDriftBytes = int64_t{1} << 30;
 
-// The piecewise-affine form of a schedule: A_t = A_i + (t - start_i) D_i on segment i.
-struct Piece {
-  int64_t start;
-  Mat A;
-  Mat D;  // empty: no drift
-};
+using Piece = Dynamics::Segment;
 
-std::vector<Piece> Pieces(const v1::System& sys, const Mat& A0, int64_t T) {
+std::vector<Piece> Pieces(const v1::System& sys, const Mat& A0, int64_t T,
+                          const std::string& field) {
   std::vector<Piece> pieces;
   const v1::Schedule& s = sys.schedule();
+  const std::string sched = absl::StrCat(field, ".schedule");
   switch (s.kind()) {
     case v1::Schedule::SWITCH:
-      pieces.push_back({0, A0, Mat()});
-      if (s.switch_time() < T) pieces.push_back({s.switch_time(), FromProto(s.a_switch()), Mat()});
+      pieces.push_back({0, A0, Mat(), absl::StrCat(field, ".A")});
+      if (s.switch_time() < T) {
+        pieces.push_back(
+            {s.switch_time(), FromProto(s.a_switch()), Mat(), absl::StrCat(sched, ".A_switch")});
+      }
       if (s.switch_time() == 0) pieces.erase(pieces.begin());
       break;
     case v1::Schedule::DRIFT:
-      pieces.push_back({0, A0, FromProto(s.d())});
+      pieces.push_back({0, A0, FromProto(s.d()), absl::StrCat(sched, ".D")});
       break;
     case v1::Schedule::PIECEWISE:
-      for (const v1::Segment& seg : s.segments()) {
-        pieces.push_back({seg.start(), FromProto(seg.a()),
-                          seg.has_d() ? FromProto(seg.d()) : Mat()});
+      for (int i = 0; i < s.segments_size(); ++i) {
+        const v1::Segment& seg = s.segments(i);
+        const std::string f = absl::StrCat(sched, ".segments[", i, "]");
+        pieces.push_back({seg.start(), FromProto(seg.a()), seg.has_d() ? FromProto(seg.d()) : Mat(),
+                          absl::StrCat(f, seg.has_d() ? ".D" : ".A")});
       }
       break;
     default:
-      pieces.push_back({0, A0, Mat()});
+      pieces.push_back({0, A0, Mat(), absl::StrCat(field, ".A")});
   }
   // A drift that is exactly zero is no drift.
-  for (Piece& p : pieces)
-    if (p.D.size() > 0 && p.D.isZero(0.0)) p.D.resize(0, 0);
+  for (Piece& p : pieces) {
+    if (p.D.size() > 0 && p.D.isZero(0.0)) {
+      p.D.resize(0, 0);
+      p.field = p.field == absl::StrCat(sched, ".D")
+                    ? absl::StrCat(field, ".A")
+                    : absl::StrCat(p.field.substr(0, p.field.size() - 1), "A");
+    }
+  }
   return pieces;
+}
+
+int64_t PieceEnd(const std::vector<Piece>& pieces, size_t p, int64_t T) {
+  return p + 1 < pieces.size() ? pieces[p + 1].start : T;
+}
+
+// Schedule: A_t = A_i + (t - start_i) D_i (Exp. 3: A + t D).
+Mat PieceA(const Piece& p, int64_t t) {
+  if (p.D.size() == 0) return p.A;
+  return p.A + static_cast<double>(t - p.start) * p.D;
 }
 
 }  // namespace
 
-absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(
-    const v1::ExperimentSpec& spec) {
+absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(const v1::ExperimentSpec& spec,
+                                                                     bool prepare) {
   if (absl::Status st = ValidateSpec(spec); !st.ok()) return st;
   std::shared_ptr<Experiment> e(new Experiment());
   e->spec_ = spec;
@@ -98,53 +120,56 @@ absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(
   }
   e->divergence_cap_ = spec.has_divergence_cap() ? spec.divergence_cap() : kDefaultDivergenceCap;
 
-  // Dynamics: the experiment's, then one per algorithm that brings its own schedule.
+  // Dynamics: the experiment's, then one per algorithm that brings its own schedule. Only what
+  // the spec holds is solved here; the per-step part of a drift waits for Prepare().
   auto make_dynamics = [&](const v1::System& sys, const std::string& field)
       -> absl::StatusOr<Dynamics> {
     Dynamics d;
+    d.field_ = field;
     const Mat A_first = sys.has_a() ? FromProto(sys.a()) : A0;
-    std::vector<Piece> pieces = Pieces(sys, A_first, T);
-    const bool drifting = std::any_of(pieces.begin(), pieces.end(),
-                                      [](const Piece& p) { return p.D.size() > 0; });
-    d.time_varying_ = pieces.size() > 1 || drifting;
-    if (drifting && T > kMaxDriftSteps) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          field, ".schedule: a drifting A_t is precomputed per step; horizon above ",
-          kMaxDriftSteps, " is refused"));
+    d.segments_ = Pieces(sys, A_first, T, field);
+    const std::vector<Piece>& pieces = d.segments_;
+    d.A_initial_ = PieceA(pieces[0], 0);
+    int64_t drift_steps = 0;
+    for (size_t p = 0; p < pieces.size(); ++p) {
+      if (pieces[p].D.size() > 0) drift_steps += PieceEnd(pieces, p, T) - pieces[p].start;
     }
-    auto add = [&](const Mat& A, int64_t t) -> absl::Status {
-      absl::StatusOr<DareSolution> dare = SolveDare(A, e->B_, e->Q_, e->R_);
-      if (!dare.ok()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            field, d.time_varying_ ? absl::StrCat(" (A_t at t = ", t, ")") : "",
-            ": no LQR comparator: ", dare.status().message()));
-      }
-      if (d.A_.empty()) {
-        d.P_star_ = dare->P;
-        d.K_star_ = dare->K;
-      }
-      d.A_.push_back(A);
-      d.gain_.push_back(dare->K);
-      return absl::OkStatus();
-    };
-    if (!d.time_varying_) {
-      if (absl::Status st = add(pieces[0].A, 0); !st.ok()) return st;
-    } else {
-      d.index_.resize(T);
-      for (size_t p = 0; p < pieces.size(); ++p) {
-        const int64_t begin = pieces[p].start;
-        const int64_t end = p + 1 < pieces.size() ? pieces[p + 1].start : T;
-        if (pieces[p].D.size() == 0) {
-          if (absl::Status st = add(pieces[p].A, begin); !st.ok()) return st;
-          std::fill(d.index_.begin() + begin, d.index_.begin() + end,
-                    static_cast<int32_t>(d.A_.size() - 1));
-        } else {
-          for (int64_t t = begin; t < end; ++t) {
-            // Schedule: A_t = A_i + (t - start_i) D_i (Exp. 3: A + t D).
-            const Mat A_t = pieces[p].A + static_cast<double>(t - begin) * pieces[p].D;
-            if (absl::Status st = add(A_t, t); !st.ok()) return st;
-            d.index_[t] = static_cast<int32_t>(d.A_.size() - 1);
-          }
+    d.time_varying_ = pieces.size() > 1 || drift_steps > 0;
+    const double n3 = static_cast<double>(n) * n * n;
+    if (static_cast<double>(drift_steps) * n3 > static_cast<double>(kMaxDriftWork)) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat(field, ".schedule: a drifting A_t needs one DARE per step: ", drift_steps,
+                       " steps x n^3 = ", static_cast<double>(drift_steps) * n3, "; the limit is ",
+                       kMaxDriftWork, " (kMaxDriftWork)"));
+    }
+    const double bytes = static_cast<double>(drift_steps) * (n * n + n * m) * sizeof(double);
+    if (bytes > static_cast<double>(kMaxDriftBytes)) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          field, ".schedule: a drifting A_t keeps A_t and K*(A_t) for every step: ", drift_steps,
+          " steps x (n^2 + n m) doubles = ", bytes, " bytes; the limit is ", kMaxDriftBytes,
+          " (kMaxDriftBytes)"));
+    }
+    // The DAREs the spec names: every constant segment, the first and last step of a drifting
+    // one (the steps between are solved by Prepare()).
+    for (size_t p = 0; p < pieces.size(); ++p) {
+      std::vector<int64_t> steps = {pieces[p].start};
+      const int64_t last = PieceEnd(pieces, p, T) - 1;
+      if (pieces[p].D.size() > 0 && last > pieces[p].start) steps.push_back(last);
+      for (const int64_t t : steps) {
+        absl::StatusOr<DareSolution> dare = SolveDare(PieceA(pieces[p], t), e->B_, e->Q_, e->R_);
+        if (!dare.ok()) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(d.time_varying_ ? pieces[p].field : field,
+                           d.time_varying_ ? absl::StrCat(": A_t at t = ", t) : "",
+                           ": no LQR comparator: ", dare.status().message()));
+        }
+        if (p == 0 && t == 0) {
+          d.P_star_ = dare->P;
+          d.K_star_ = dare->K;
+        }
+        if (!d.time_varying_) {
+          d.A_.push_back(pieces[p].A);
+          d.gain_.push_back(dare->K);
         }
       }
     }
@@ -209,7 +234,45 @@ absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(
     absl::StatusOr<std::unique_ptr<Controller>> c = MakeController(*e, i);
     if (!c.ok()) return c.status();
   }
+  if (prepare) {
+    if (absl::Status st = e->Prepare(); !st.ok()) return st;
+  }
   return std::shared_ptr<const Experiment>(std::move(e));
+}
+
+absl::Status Experiment::Prepare() const {
+  std::call_once(*prepared_, [this] {
+    const int64_t T = horizon_;
+    for (Dynamics& d : dynamics_) {
+      if (!d.time_varying_) continue;
+      std::vector<Mat> A, gain;
+      std::vector<int32_t> index(static_cast<size_t>(T));
+      const std::vector<Piece>& pieces = d.segments_;
+      for (size_t p = 0; p < pieces.size(); ++p) {
+        const int64_t begin = pieces[p].start, end = PieceEnd(pieces, p, T);
+        const bool drifting = pieces[p].D.size() > 0;
+        for (int64_t t = begin; t < (drifting ? end : begin + 1); ++t) {
+          A.push_back(PieceA(pieces[p], t));
+          absl::StatusOr<DareSolution> dare = SolveDare(A.back(), B_, Q_, R_);
+          if (!dare.ok()) {
+            prepare_status_ = absl::InvalidArgumentError(
+                absl::StrCat(pieces[p].field, ": A_t at t = ", t,
+                             ": no LQR comparator: ", dare.status().message()));
+            return;
+          }
+          gain.push_back(dare->K);
+          if (drifting) index[static_cast<size_t>(t)] = static_cast<int32_t>(A.size() - 1);
+        }
+        if (!drifting) {
+          std::fill(index.begin() + begin, index.begin() + end, static_cast<int32_t>(A.size() - 1));
+        }
+      }
+      d.A_ = std::move(A);
+      d.gain_ = std::move(gain);
+      d.index_ = std::move(index);
+    }
+  });
+  return prepare_status_;
 }
 
 int Experiment::FindAlgorithm(const std::string& label) const {

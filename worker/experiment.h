@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -21,10 +22,19 @@ enum class Convention { kDean, kAlice };
 class PrimePlan;  // worker/dean_protocol.h
 
 // One A_t schedule and its comparator (the LQR gain, or the tracking oracle when A_t varies).
+//
+// A drifting schedule has one A_t and one DARE solution per step: that is horizon x n^3 work and
+// horizon x (n^2 + n m) doubles, too much to pay while a request is validated. Experiment::Create
+// solves only what the spec itself holds (one DARE per constant segment, and the first and last
+// step of each drifting one); the per-step part is computed once, on first need, by
+// Experiment::Prepare() (the job's first task). A(t) and ComparatorGain(t) of a time-varying
+// schedule REQUIRE a successful Prepare().
 class Dynamics {
  public:
   // A_t for 0 <= t < T.
   const Mat& A(int64_t t) const { return A_[time_varying_ ? index_[t] : 0]; }
+  // A_0, available without Prepare().
+  const Mat& A_initial() const { return A_initial_; }
   // The comparator's gain at step t: K* of the DARE with (A_t, B, Q, R), u = K x. Constant when
   // A is; the tracking oracle (re-solved whenever A_t changes) otherwise.
   const Mat& ComparatorGain(int64_t t) const { return gain_[time_varying_ ? index_[t] : 0]; }
@@ -35,10 +45,21 @@ class Dynamics {
   const Mat& K_star() const { return K_star_; }
   double J_star() const { return J_star_; }
 
+  // The piecewise-affine form of a schedule: A_t = A + (t - start) D on a segment.
+  struct Segment {
+    int64_t start = 0;
+    Mat A;
+    Mat D;              // empty: no drift
+    std::string field;  // the spec field A_t of this segment comes from (for messages)
+  };
+
  private:
   friend class Experiment;
   bool time_varying_ = false;
-  std::vector<Mat> A_;            // the distinct A_t, in order of first use
+  std::string field_;  // "system" or "algorithms[i].system"
+  std::vector<Segment> segments_;
+  Mat A_initial_;
+  std::vector<Mat> A_;            // the distinct A_t, in order of first use (after Prepare)
   std::vector<Mat> gain_;         // K*(A_) for each
   std::vector<int32_t> index_;    // step t -> index into A_ (empty when constant)
   Mat P_star_, K_star_;
@@ -56,8 +77,19 @@ struct AlgorithmSlot {
 class Experiment {
  public:
   // Validates (ValidateSpec) and derives. InvalidArgument names the field, e.g.
-  // "system: (A, B) is not stabilisable" when an LQR quantity is needed.
-  static absl::StatusOr<std::shared_ptr<const Experiment>> Create(const v1::ExperimentSpec& spec);
+  // "system: (A, B) is not stabilisable" when an LQR quantity is needed. With `prepare`, also
+  // runs Prepare() and returns its error; without it, the work done is bounded by the size of
+  // the spec (plus kMaxDriftWork / kMaxDriftBytes, checked, not paid): what a server does while
+  // it answers a request.
+  static absl::StatusOr<std::shared_ptr<const Experiment>> Create(const v1::ExperimentSpec& spec,
+                                                                  bool prepare = true);
+
+  // The per-step schedule of drifting dynamics (A_t and the tracking oracle's DARE per step),
+  // computed once whichever thread calls first; later calls return the same status. Every
+  // trial needs it: RunTrial, RunBlock and RunExperiment REQUIRE it to have succeeded. The
+  // error names the field and the step, e.g. "system.schedule.D: A_t at t = 57: no LQR
+  // comparator: ...". Thread-safe.
+  absl::Status Prepare() const;
 
   const v1::ExperimentSpec& spec() const { return spec_; }
   int n() const { return n_; }
@@ -106,11 +138,15 @@ class Experiment {
   Mat B_, Q_, R_;
   Vec sigma_;
   double divergence_cap_ = 1e12;
-  std::vector<Dynamics> dynamics_;
+  // Prepare() fills A_, gain_ and index_ of the time-varying ones (nothing else), once.
+  mutable std::vector<Dynamics> dynamics_;
   std::vector<int64_t> checkpoints_;
   std::vector<AlgorithmSlot> algorithms_;
   Mat explicit_w_;
   std::shared_ptr<const PrimePlan> prime_;
+  // Prepare(): the per-step dynamics are written once, under the once_flag.
+  mutable std::unique_ptr<std::once_flag> prepared_ = std::make_unique<std::once_flag>();
+  mutable absl::Status prepare_status_;
   v1::Disturbance::Kind noise_kind_ = v1::Disturbance::GAUSSIAN;
   double dof_ = 0.0;
   double student_scale_ = 1.0;  // sqrt((dof-2)/dof): unit variance per coordinate

@@ -8,11 +8,15 @@
 // this file, so ParseSpec itself never throws.
 #include "worker/spec_io.h"
 
+#include <fcntl.h>
 #include <google/protobuf/descriptor.h>
+#include <google/protobuf/descriptor.pb.h>
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <google/protobuf/util/json_util.h>
+#include <sys/stat.h>
 #include <toml++/toml.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <charconv>
@@ -30,6 +34,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
+#include "worker/quote.h"
 
 namespace alicebench {
 namespace {
@@ -46,6 +51,14 @@ constexpr std::uintmax_t kMaxSpecFileBytes = 64u << 20;
 constexpr std::uintmax_t kMaxCsvFileBytes = 2ull << 30;
 
 constexpr char kMatrixType[] = "alicebench.v1.Matrix";
+
+constexpr char kFileReferenceRefused[] =
+    "names a file; this parser opens no file (a server never does): send the data itself "
+    "(alicebench submit reads the file on the client and sends the sequence)";
+
+// The TOML and JSON parsers' own messages quote the input around an error ("last read:
+// '...'"): kept to this many characters, escaped.
+constexpr size_t kMaxParserMessageChars = 200;
 
 #define AB_RETURN_IF_ERROR(expr)             \
   do {                                       \
@@ -74,7 +87,7 @@ std::string Kind(const Json& v) {
     case Json::value_t::array:
       return "an array";
     case Json::value_t::string:
-      return absl::StrCat("a string (\"", v.get_ref<const std::string&>(), "\")");
+      return absl::StrCat("a string (", QuoteInput(v.get_ref<const std::string&>()), ")");
     case Json::value_t::boolean:
       return "a boolean";
     case Json::value_t::number_integer:
@@ -111,6 +124,8 @@ bool IsNonFiniteSpelling(std::string_view s) {
 
 class Walker {
  public:
+  explicit Walker(bool resolve_files) : resolve_files_(resolve_files) {}
+
   absl::Status Message(const pb::Descriptor* d, const Json& in, const std::string& path,
                        Json* out) {
     if (!in.is_object()) return Error(path, absl::StrCat("expected a table, got ", Kind(in)));
@@ -121,14 +136,21 @@ class Walker {
       if (f == nullptr) {
         std::vector<std::string> known;
         for (int i = 0; i < d->field_count(); ++i) known.push_back(d->field(i)->name());
-        return Error(Child(path, key),
+        // The key is input: escaped and bounded like any quote of it.
+        return Error(Child(path, EscapeText(key, kMaxQuotedChars, /*escape_quotes=*/false)),
                      absl::StrCat("unknown field; known: ", absl::StrJoin(known, ", ")));
       }
       const std::string field_path = Child(path, f->name());
+      // By the field's descriptor, not its key: every spelling protobuf accepts ("csv_path",
+      // "csvPath") resolves to the same field, and a future file-like field needs only the
+      // option in spec.proto.
+      if (!resolve_files_ && f->options().GetExtension(v1::file_reference)) {
+        return Error(field_path, kFileReferenceRefused);
+      }
       for (const auto& [other, other_key] : seen) {
         if (other == f) {
-          return Error(field_path,
-                       absl::StrCat("given twice (as \"", other_key, "\" and \"", key, "\")"));
+          return Error(field_path, absl::StrCat("given twice (as ", QuoteInput(other_key), " and ",
+                                                QuoteInput(key), ")"));
         }
       }
       if (value.is_null()) continue;  // null means absent, as in protobuf's JSON mapping
@@ -150,6 +172,8 @@ class Walker {
   }
 
  private:
+  bool resolve_files_;
+
   static const pb::FieldDescriptor* FindField(const pb::Descriptor* d, const std::string& key) {
     if (const pb::FieldDescriptor* f = d->FindFieldByName(key); f != nullptr) return f;
     for (int i = 0; i < d->field_count(); ++i) {
@@ -362,8 +386,8 @@ class Walker {
         return absl::OkStatus();
       }
     }
-    return Error(path,
-                 absl::StrCat("unknown value \"", s, "\"; known: ", absl::StrJoin(known, ", ")));
+    return Error(path, absl::StrCat("unknown value ", QuoteInput(s),
+                                    "; known: ", absl::StrJoin(known, ", ")));
   }
 };
 
@@ -424,9 +448,9 @@ absl::StatusOr<Json> ParseToml(std::string_view text) {
     AB_RETURN_IF_ERROR(TomlToJson(root, "", &out));
     return out;
   } catch (const toml::parse_error& e) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("TOML syntax error at line ", e.source().begin.line, ", column ",
-                     e.source().begin.column, ": ", Sv(e.description())));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "TOML syntax error at line ", e.source().begin.line, ", column ", e.source().begin.column,
+        ": ", EscapeText(e.description(), kMaxParserMessageChars, false)));
   }
 }
 
@@ -486,18 +510,22 @@ absl::StatusOr<Json> ParseJson(std::string_view text) {
   };
   try {
     Json out = Json::parse(text.begin(), text.end(), cb);
-    if (!duplicate.empty()) return Error(duplicate, "duplicate key");
+    if (!duplicate.empty()) {
+      return Error(EscapeText(duplicate, kMaxQuotedChars, false), "duplicate key");
+    }
     return out;
   } catch (const Json::parse_error& e) {
     std::string what = e.what();
     const size_t p = what.find("] ");
     if (p != std::string::npos) what = what.substr(p + 2);
-    return absl::InvalidArgumentError(absl::StrCat("JSON syntax error: ", what));
+    return absl::InvalidArgumentError(
+        absl::StrCat("JSON syntax error: ", EscapeText(what, kMaxParserMessageChars, false)));
   } catch (const Json::exception& e) {
     std::string what = e.what();
     const size_t p = what.find("] ");
     if (p != std::string::npos) what = what.substr(p + 2);
-    return absl::InvalidArgumentError(absl::StrCat("JSON: ", what));
+    return absl::InvalidArgumentError(
+        absl::StrCat("JSON: ", EscapeText(what, kMaxParserMessageChars, false)));
   }
 }
 
@@ -518,21 +546,121 @@ bool ParseDouble(std::string_view s, double* x) {
   return ec == std::errc() && ptr == s.data() + s.size();
 }
 
+// A file named by the user, opened for reading only if it is a regular file: a FIFO would block
+// the reader for ever, a device (/dev/zero) never ends. O_NONBLOCK makes the open itself return
+// at once for a FIFO; fstat on the opened descriptor then decides (no race with a rename).
+class RegularFile {
+ public:
+  // Messages start with `field` ("disturbance.csv_path: ") when it is not empty, and quote
+  // the file name.
+  static absl::StatusOr<RegularFile> Open(const std::string& file, const std::string& field,
+                                          std::uintmax_t max_bytes) {
+    const std::string lead = field.empty() ? "" : absl::StrCat(field, ": ");
+    const std::string name = QuotePath(file);
+    const int fd = ::open(file.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC | O_NOCTTY);
+    if (fd < 0) {
+      const int err = errno;
+      return absl::Status(
+          err == ENOENT ? absl::StatusCode::kNotFound : absl::StatusCode::kInvalidArgument,
+          absl::StrCat(lead, "cannot read ", name, ": ", std::strerror(err)));
+    }
+    RegularFile f(fd);
+    struct stat st;
+    if (::fstat(fd, &st) != 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(lead, "cannot read ", name, ": ", std::strerror(errno)));
+    }
+    if (!S_ISREG(st.st_mode)) {
+      return absl::InvalidArgumentError(absl::StrCat(lead, name, " is not a regular file (it is ",
+                                                     S_ISDIR(st.st_mode)    ? "a directory"
+                                                     : S_ISFIFO(st.st_mode) ? "a FIFO"
+                                                     : S_ISCHR(st.st_mode) || S_ISBLK(st.st_mode)
+                                                         ? "a device"
+                                                         : "a special file",
+                                                     ")"));
+    }
+    if (static_cast<std::uintmax_t>(st.st_size) > max_bytes) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat(lead, name, " has ", st.st_size, " bytes; the limit is ", max_bytes));
+    }
+    return f;
+  }
+  RegularFile(RegularFile&& o) noexcept : fd_(o.fd_) { o.fd_ = -1; }
+  RegularFile& operator=(RegularFile&&) = delete;
+  ~RegularFile() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+  // The next line (without its '\n') into `line`; false at the end of the file. A line longer
+  // than `max_line` bytes is an error (ok_ false, *too_long set).
+  bool ReadLine(std::string* line, size_t max_line, bool* too_long) {
+    line->clear();
+    for (;;) {
+      if (pos_ == len_) {
+        const ssize_t r = ::read(fd_, buf_, sizeof buf_);
+        if (r < 0 && errno == EINTR) continue;
+        if (r < 0) {
+          error_ = true;
+          return false;
+        }
+        if (r == 0) return !line->empty();
+        pos_ = 0;
+        len_ = static_cast<size_t>(r);
+      }
+      const char* begin = buf_ + pos_;
+      const char* nl = static_cast<const char*>(std::memchr(begin, '\n', len_ - pos_));
+      const size_t take = nl != nullptr ? static_cast<size_t>(nl - begin) : len_ - pos_;
+      if (line->size() + take > max_line) {
+        *too_long = true;
+        return false;
+      }
+      line->append(begin, take);
+      pos_ += take;
+      if (nl != nullptr) {
+        ++pos_;
+        return true;
+      }
+    }
+  }
+  bool error() const { return error_; }
+
+  // The whole rest of the file.
+  absl::StatusOr<std::string> ReadAll(const std::string& what) {
+    std::string out;
+    for (;;) {
+      const ssize_t r = ::read(fd_, buf_, sizeof buf_);
+      if (r < 0 && errno == EINTR) continue;
+      if (r < 0) return absl::InternalError(absl::StrCat(what, ": read error"));
+      if (r == 0) return out;
+      out.append(buf_, static_cast<size_t>(r));
+    }
+  }
+
+ private:
+  explicit RegularFile(int fd) : fd_(fd) {}
+  int fd_ = -1;
+  char buf_[1 << 16];
+  size_t pos_ = 0, len_ = 0;
+  bool error_ = false;
+};
+
+// A CSV row holds at most kMaxDimension numbers of ~25 characters: a line far longer than that
+// is not a row of this format (/dev/zero-like input must not grow one line without bound).
+constexpr size_t kMaxCsvLineBytes = 64 << 10;
+
 // One row per step, comma separated, the same number of numeric columns on every row; the first
 // non-blank line may be a header (it is one when none of its fields is a number, so that a bad
 // first data row is still reported); blank lines are skipped. Lines are counted from 1 as in an
-// editor.
+// editor. Messages quote at most kMaxQuotedChars of the file name and of a field.
 absl::Status LoadCsv(const std::string& file, v1::Matrix* out) {
   constexpr char kPath[] = "disturbance.csv_path";
-  std::error_code ec;
-  const std::uintmax_t size = std::filesystem::file_size(file, ec);
-  if (!ec && size > kMaxCsvFileBytes) {
-    return absl::ResourceExhaustedError(absl::StrCat(kPath, ": \"", file, "\" has ", size,
-                                                     " bytes; the limit is ", kMaxCsvFileBytes));
-  }
-  std::ifstream in(file, std::ios::binary);
-  if (!in) {
-    return Error(kPath, absl::StrCat("cannot read \"", file, "\": ", std::strerror(errno)));
+  const std::string name = QuotePath(file);
+  absl::StatusOr<RegularFile> in = RegularFile::Open(file, kPath, kMaxCsvFileBytes);
+  if (!in.ok()) {
+    // A spec that names a missing file is a bad spec, as for any other field.
+    return in.status().code() == absl::StatusCode::kNotFound
+               ? absl::InvalidArgumentError(in.status().message())
+               : in.status();
   }
   out->Clear();
   std::string line;
@@ -540,8 +668,9 @@ absl::Status LoadCsv(const std::string& file, v1::Matrix* out) {
   int64_t rows = 0;
   size_t cols = 0;
   bool first = true;
+  bool too_long = false;
   std::vector<double> values;
-  while (std::getline(in, line)) {
+  while (in->ReadLine(&line, kMaxCsvLineBytes, &too_long)) {
     ++line_no;
     const std::string_view trimmed = Trim(line);
     if (trimmed.empty()) continue;
@@ -562,14 +691,14 @@ absl::Status LoadCsv(const std::string& file, v1::Matrix* out) {
         bad = c;
       }
     }
-    const std::string where = absl::StrCat("\"", file, "\" line ", line_no);
+    const std::string where = absl::StrCat(name, " line ", line_no);
     if (first) {
       first = false;
       if (numeric == 0) continue;  // a header line: no field is a number
     }
     if (bad != fields.size()) {
-      return Error(kPath, absl::StrCat(where, ": column ", bad + 1, " is not a number (\"",
-                                       Sv(fields[bad]), "\")"));
+      return Error(kPath, absl::StrCat(where, ": column ", bad + 1, " is not a number (",
+                                       QuoteInput(fields[bad]), ")"));
     }
     if (rows == 0) {
       cols = fields.size();
@@ -583,18 +712,22 @@ absl::Status LoadCsv(const std::string& file, v1::Matrix* out) {
     }
     for (size_t c = 0; c < cols; ++c) {
       if (!std::isfinite(values[c])) {
-        return Error(kPath, absl::StrCat(where, ": column ", c + 1, " is not finite (\"",
-                                         Sv(fields[c]), "\")"));
+        return Error(kPath, absl::StrCat(where, ": column ", c + 1, " is not finite (",
+                                         QuoteInput(fields[c]), ")"));
       }
       out->add_data(values[c]);
     }
     if (++rows > kMaxHorizon) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          kPath, ": \"", file, "\" has more than kMaxHorizon = ", kMaxHorizon, " rows"));
+      return absl::ResourceExhaustedError(
+          absl::StrCat(kPath, ": ", name, " has more than kMaxHorizon = ", kMaxHorizon, " rows"));
     }
   }
-  if (in.bad()) return Error(kPath, absl::StrCat("error reading \"", file, "\""));
-  if (rows == 0) return Error(kPath, absl::StrCat("\"", file, "\" has no data rows"));
+  if (too_long) {
+    return Error(kPath, absl::StrCat(name, " line ", line_no + 1, " is longer than ",
+                                     kMaxCsvLineBytes, " bytes"));
+  }
+  if (in->error()) return Error(kPath, absl::StrCat("error reading ", name));
+  if (rows == 0) return Error(kPath, absl::StrCat(name, " has no data rows"));
   out->set_rows(static_cast<uint32_t>(rows));
   out->set_cols(static_cast<uint32_t>(cols));
   return absl::OkStatus();
@@ -619,26 +752,40 @@ absl::Status ResolveCsv(const std::string& base_dir, v1::ExperimentSpec* spec) {
 }  // namespace
 
 absl::StatusOr<v1::ExperimentSpec> ParseSpec(std::string_view text, SpecFormat format,
-                                             const std::string& base_dir) {
+                                             const ParseOptions& options) {
   absl::StatusOr<Json> tree = format == SpecFormat::kToml ? ParseToml(text) : ParseJson(text);
   if (!tree.ok()) return tree.status();
   try {
     Json normalised;
-    Walker walker;
+    Walker walker(options.resolve_files);
     AB_RETURN_IF_ERROR(walker.Message(v1::ExperimentSpec::descriptor(), *tree, "", &normalised));
     v1::ExperimentSpec spec;
-    pb::util::JsonParseOptions options;
-    options.ignore_unknown_fields = false;
-    const auto status = pb::util::JsonStringToMessage(normalised.dump(), &spec, options);
+    pb::util::JsonParseOptions json_options;
+    json_options.ignore_unknown_fields = false;
+    const auto status = pb::util::JsonStringToMessage(normalised.dump(), &spec, json_options);
     if (!status.ok()) {
       // The walk should have caught everything protobuf refuses; report it anyway.
-      return absl::InvalidArgumentError(absl::StrCat("spec: ", status.message().ToString()));
+      return absl::InvalidArgumentError(absl::StrCat(
+          "spec: ", EscapeText(status.message().ToString(), kMaxParserMessageChars, false)));
     }
-    AB_RETURN_IF_ERROR(ResolveCsv(base_dir, &spec));
+    if (!options.resolve_files) {
+      // The walk refused them already; this holds whatever the walk becomes.
+      AB_RETURN_IF_ERROR(RefuseFileReferences(spec));
+      return spec;
+    }
+    AB_RETURN_IF_ERROR(ResolveCsv(options.base_dir, &spec));
     return spec;
   } catch (const Json::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat("spec: ", e.what()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("spec: ", EscapeText(e.what(), kMaxParserMessageChars, false)));
   }
+}
+
+absl::StatusOr<v1::ExperimentSpec> ParseSpec(std::string_view text, SpecFormat format,
+                                             const std::string& base_dir) {
+  ParseOptions options;
+  options.base_dir = base_dir;
+  return ParseSpec(text, format, options);
 }
 
 absl::StatusOr<v1::ExperimentSpec> ParseSpecFile(const std::string& path) {
@@ -650,28 +797,56 @@ absl::StatusOr<v1::ExperimentSpec> ParseSpecFile(const std::string& path) {
   } else if (ext == ".json") {
     format = SpecFormat::kJson;
   } else {
-    return absl::InvalidArgumentError(
-        absl::StrCat(path, ": unknown spec format \"", ext, "\"; use .toml or .json"));
+    return absl::InvalidArgumentError(absl::StrCat(QuotePath(path), ": unknown spec format ",
+                                                   QuoteInput(ext), "; use .toml or .json"));
   }
-  std::error_code ec;
-  const std::uintmax_t size = std::filesystem::file_size(p, ec);
-  if (ec) return absl::NotFoundError(absl::StrCat(path, ": ", ec.message()));
-  if (size > kMaxSpecFileBytes) {
-    return absl::ResourceExhaustedError(absl::StrCat(path, ": ", size, " bytes; the limit is ",
-                                                     kMaxSpecFileBytes,
-                                                     " (put long disturbance "
-                                                     "sequences in a CSV file)"));
+  std::string text;
+  {
+    absl::StatusOr<RegularFile> in = RegularFile::Open(path, "", kMaxSpecFileBytes);
+    if (!in.ok()) {
+      if (in.status().code() == absl::StatusCode::kResourceExhausted) {
+        return absl::ResourceExhaustedError(
+            absl::StrCat(in.status().message(), " (put long disturbance sequences in a CSV file)"));
+      }
+      return in.status();
+    }
+    absl::StatusOr<std::string> all = in->ReadAll(QuotePath(path));
+    if (!all.ok()) return all.status();
+    text = *std::move(all);
   }
-  std::ifstream in(p, std::ios::binary);
-  if (!in) return absl::NotFoundError(absl::StrCat(path, ": ", std::strerror(errno)));
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) return absl::InternalError(absl::StrCat(path, ": read error"));
   const std::string base = p.has_parent_path() ? p.parent_path().string() : std::string(".");
   absl::StatusOr<v1::ExperimentSpec> spec = ParseSpec(text, format, base);
   if (!spec.ok()) {
     return absl::Status(spec.status().code(), absl::StrCat(path, ": ", spec.status().message()));
   }
   return spec;
+}
+
+namespace {
+
+absl::Status RefuseFileFields(const pb::Message& m, const std::string& path) {
+  const pb::Reflection* r = m.GetReflection();
+  std::vector<const pb::FieldDescriptor*> fields;
+  r->ListFields(m, &fields);  // the fields that are set
+  for (const pb::FieldDescriptor* f : fields) {
+    const std::string p = Child(path, f->name());
+    if (f->options().GetExtension(v1::file_reference)) return Error(p, kFileReferenceRefused);
+    if (f->cpp_type() != pb::FieldDescriptor::CPPTYPE_MESSAGE) continue;
+    if (f->is_repeated()) {
+      for (int i = 0; i < r->FieldSize(m, f); ++i) {
+        AB_RETURN_IF_ERROR(RefuseFileFields(r->GetRepeatedMessage(m, f, i), Index(p, i)));
+      }
+    } else {
+      AB_RETURN_IF_ERROR(RefuseFileFields(r->GetMessage(m, f), p));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status RefuseFileReferences(const v1::ExperimentSpec& spec) {
+  return RefuseFileFields(spec, "");
 }
 
 std::string CanonicalBytes(const v1::ExperimentSpec& spec) {

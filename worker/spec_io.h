@@ -25,6 +25,14 @@ inline constexpr int64_t kMaxTrials = 100'000;
 inline constexpr int64_t kMaxTrialSteps = 2'000'000'000;  // trials * horizon * algorithms
 inline constexpr int kMaxDimension = 64;                   // n and m
 inline constexpr int kMaxAlgorithms = 64;
+// Checkpoints of a trial's series (each stored trial holds six series of this length, and the
+// grid is built while the request is validated): 50x the default grid of 2200.
+inline constexpr int64_t kMaxCheckpoints = 100'000;
+
+// The default checkpoint grid (SPEC section 2): every step up to kDefaultDenseCheckpoints,
+// then kDefaultLogCheckpoints geometric points to T.
+inline constexpr int64_t kDefaultDenseCheckpoints = 2000;
+inline constexpr int64_t kDefaultLogCheckpoints = 200;
 
 // AliceParams defaults: the paper's Section 5 settings (SPEC section 3), used where a field is
 // absent. ValidateSpec checks the effective values (e.g. alpha in (1/gamma, 1)).
@@ -35,12 +43,27 @@ inline constexpr int64_t kAliceDefaultTw = 1;
 inline constexpr int64_t kAliceDefaultTc = 1;
 inline constexpr double kAliceDefaultExploreScale = 1.0;
 
-// Parses `text`. Relative paths inside the spec (disturbance.csv_path) resolve against
-// `base_dir`; an explicit CSV sequence is loaded into disturbance.sequence and csv_path cleared,
-// so the returned spec is self-contained. Returns InvalidArgument naming the field on any error.
-// Does not run ValidateSpec.
+struct ParseOptions {
+  // Relative paths inside the spec (disturbance.csv_path) resolve against this directory.
+  std::string base_dir = ".";
+  // false: the parser opens no file at all. Every field marked `(file_reference)` in
+  // spec.proto is refused (InvalidArgument naming it) whichever spelling of its key the
+  // document uses, before anything is read: what a server parsing a request's text needs.
+  bool resolve_files = true;
+};
+
+// Parses `text`. With file resolution on, an explicit CSV sequence is loaded into
+// disturbance.sequence and csv_path cleared, so the returned spec is self-contained. Returns
+// InvalidArgument naming the field on any error. Does not run ValidateSpec.
+absl::StatusOr<v1::ExperimentSpec> ParseSpec(std::string_view text, SpecFormat format,
+                                             const ParseOptions& options);
+// The same, resolving files against `base_dir`.
 absl::StatusOr<v1::ExperimentSpec> ParseSpec(std::string_view text, SpecFormat format,
                                              const std::string& base_dir = ".");
+
+// InvalidArgument "disturbance.csv_path: ..." when any field marked `(file_reference)` is set
+// in `spec`, at any depth: a spec that reaches the engine is self-contained.
+absl::Status RefuseFileReferences(const v1::ExperimentSpec& spec);
 
 // Reads and parses a file; the format follows the extension (.toml, .json).
 absl::StatusOr<v1::ExperimentSpec> ParseSpecFile(const std::string& path);

@@ -6,6 +6,7 @@
 #include <google/protobuf/descriptor.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -15,6 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "worker/linalg.h"
+#include "worker/quote.h"
 #include "worker/spec_io.h"
 
 namespace alicebench {
@@ -399,6 +401,29 @@ absl::Status CheckCheckpoints(const v1::CheckpointGrid& g, int64_t T) {
                    "an explicit list replaces dense_until and log_points; "
                    "give one or the other");
   }
+  // The grid's size, before it is built: every step to dense_until, then at most log_points.
+  if (g.steps_size() > kMaxCheckpoints) {
+    return Exhausted("checkpoints.steps", g.steps_size(),
+                     " checkpoints exceed the limit kMaxCheckpoints = ", kMaxCheckpoints);
+  }
+  // The geometric grid is computed point by point (Experiment::Create): bound the loop itself,
+  // whatever T is.
+  if (g.has_log_points() && g.log_points() > kMaxCheckpoints) {
+    return Exhausted("checkpoints.log_points", g.log_points(),
+                     " points exceed the limit kMaxCheckpoints = ", kMaxCheckpoints);
+  }
+  if (g.steps_size() == 0) {
+    const int64_t dense =
+        std::min(T, g.has_dense_until() ? g.dense_until() : kDefaultDenseCheckpoints);
+    const int64_t log_points = g.has_log_points() ? g.log_points() : kDefaultLogCheckpoints;
+    const int64_t count = dense + (dense < T ? std::min(log_points, T - dense) : 0);
+    if (count > kMaxCheckpoints) {
+      return Exhausted(
+          dense > kMaxCheckpoints ? "checkpoints.dense_until" : "checkpoints.log_points",
+          "the grid has ", dense, " dense + ", count - dense, " log-spaced = ", count,
+          " checkpoints; the limit is kMaxCheckpoints = ", kMaxCheckpoints);
+    }
+  }
   for (int i = 0; i < g.steps_size(); ++i) {
     const std::string p = absl::StrCat("checkpoints.steps[", i, "]");
     if (g.steps(i) < 1 || g.steps(i) > T) {
@@ -413,7 +438,7 @@ absl::Status CheckCheckpoints(const v1::CheckpointGrid& g, int64_t T) {
 }
 
 absl::Status CheckAlice(const v1::AliceParams& a, const std::string& path, const v1::Cost& cost,
-                        int m) {
+                        int m, int64_t T) {
   const double gamma = a.has_gamma() ? a.gamma() : kAliceDefaultGamma;
   const double alpha = a.has_alpha() ? a.alpha() : kAliceDefaultAlpha;
   const double lambda = a.has_lambda() ? a.lambda() : kAliceDefaultLambda;
@@ -432,6 +457,8 @@ absl::Status CheckAlice(const v1::AliceParams& a, const std::string& path, const
     return Invalid(path + ".lambda", "must be finite and >= 0, got ", Num(lambda));
   }
   if (t_w < 1) return Invalid(path + ".t_w", "must be >= 1, got ", t_w);
+  // Warm-up steps past the horizon are never played; warmup_actions has t_w rows.
+  if (t_w > T) return Invalid(path + ".t_w", "must be <= the horizon T = ", T, ", got ", t_w);
   if (t_c < 1) return Invalid(path + ".t_c", "must be >= 1, got ", t_c);
   if (!Finite(explore) || !(explore >= 0)) {
     return Invalid(path + ".explore_scale", "must be finite and >= 0, got ", Num(explore));
@@ -482,11 +509,12 @@ absl::Status CheckAlgorithms(const v1::ExperimentSpec& spec, int n, int m) {
     }
     for (const char c : a.label()) {
       if (!ValidLabelChar(c)) {
-        return Invalid(path + ".label", "\"", a.label(), "\" may contain only A-Z a-z 0-9 _ . -");
+        return Invalid(path + ".label", QuoteInput(a.label()),
+                       " may contain only A-Z a-z 0-9 _ . -");
       }
     }
     if (const auto [it, inserted] = labels.emplace(a.label(), i); !inserted) {
-      return Invalid(path + ".label", "\"", a.label(), "\" is already used by algorithms[",
+      return Invalid(path + ".label", QuoteInput(a.label()), " is already used by algorithms[",
                      it->second, "]");
     }
     if (a.params_case() == v1::AlgorithmSpec::PARAMS_NOT_SET) {
@@ -503,7 +531,7 @@ absl::Status CheckAlgorithms(const v1::ExperimentSpec& spec, int n, int m) {
     }
     switch (a.params_case()) {
       case v1::AlgorithmSpec::kAlice:
-        AB_RETURN_IF_ERROR(CheckAlice(a.alice(), path + ".alice", spec.cost(), m));
+        AB_RETURN_IF_ERROR(CheckAlice(a.alice(), path + ".alice", spec.cost(), m, spec.horizon()));
         break;
       case v1::AlgorithmSpec::kOptimal:
         break;  // no parameters
@@ -517,6 +545,9 @@ absl::Status CheckAlgorithms(const v1::ExperimentSpec& spec, int n, int m) {
 }  // namespace
 
 absl::Status ValidateSpec(const v1::ExperimentSpec& spec) {
+  // A spec that reaches the engine is self-contained: any field marked (file_reference) in
+  // spec.proto, set, is refused (the client resolves files; the server never does).
+  AB_RETURN_IF_ERROR(RefuseFileReferences(spec));
   // Sizes and caps first: they are cheap and refuse an oversized job before any matrix work.
   const int64_t T = spec.horizon();
   if (T < 1) return Invalid("horizon", "must be >= 1, got ", T);

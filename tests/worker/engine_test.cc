@@ -341,3 +341,142 @@ TEST(EngineTest, NotStabilisableIsRejectedNamingTheField) {
 
 }  // namespace
 }  // namespace alicebench
+
+namespace alicebench {
+namespace {
+
+// ---------------------------------------------------------------------------------------------
+// A drifting A_t: its per-step DAREs are Prepare()'s, not Create()'s (issue 9, item 2).
+
+// A_t = A + t D with an unstable mode that B cannot reach for t = 3..7 only: the 2x2 block
+// [[0, 2.4 (1 - s)], [2.4 s, 0]], s = t / 10, has spectral radius 2.4 sqrt(s (1 - s)).
+constexpr char kDriftBadMiddle[] = R"(
+horizon = 11
+trials = 2
+[system]
+A = [[0.0, 2.4, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+B = [[0.0], [0.0], [1.0]]
+[system.schedule]
+kind = "DRIFT"
+D = [[0.0, -0.24, 0.0], [0.24, 0.0, 0.0], [0.0, 0.0, 0.0]]
+[disturbance]
+sigma = [1.0, 1.0, 1.0]
+[cost]
+eta = 1.0
+beta = 1.0
+[[algorithms]]
+label = "o"
+optimal = {}
+)";
+
+TEST(DriftTest, CreateWithoutPrepareSolvesOnlyWhatTheSpecHolds) {
+  absl::StatusOr<v1::ExperimentSpec> spec = ParseSpec(kDriftBadMiddle, SpecFormat::kToml);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  // The ends (t = 0 and t = 10) are stabilisable: without Prepare, Create succeeds.
+  absl::StatusOr<std::shared_ptr<const Experiment>> lazy = Experiment::Create(*spec, false);
+  ASSERT_TRUE(lazy.ok()) << lazy.status();
+  EXPECT_TRUE((*lazy)->dynamics(0).time_varying());
+  const std::string expected = "system.schedule.D: A_t at t = 3: no LQR comparator: ";
+  const absl::Status first = (*lazy)->Prepare();
+  EXPECT_EQ(first.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(std::string(first.message()).substr(0, expected.size()), expected) << first;
+  EXPECT_EQ((*lazy)->Prepare(), first);  // once, then the same answer
+  // With Prepare (the engine's default), Create says the same.
+  absl::StatusOr<std::shared_ptr<const Experiment>> eager = Experiment::Create(*spec);
+  EXPECT_EQ(eager.status(), first);
+}
+
+TEST(DriftTest, PreparedScheduleIsThePerStepFormulaExactly) {
+  // Exp. 3's drift (A_t[0,0] = 1.01 + 0.1 t), then a switch to a constant segment.
+  const std::string toml = R"(
+horizon = 40
+trials = 1
+[system]
+A = [[1.01, 0.01, 0.0], [0.01, 1.01, 0.01], [0.0, 0.01, 1.01]]
+B = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+[system.schedule]
+kind = "PIECEWISE"
+[[system.schedule.segments]]
+start = 0
+A = [[1.01, 0.01, 0.0], [0.01, 1.01, 0.01], [0.0, 0.01, 1.01]]
+D = [[0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
+[[system.schedule.segments]]
+start = 25
+A = [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 0.5]]
+[disturbance]
+sigma = [0.1, 0.1, 0.1]
+[cost]
+convention = "ALICE"
+eta = 10.0
+beta = 1.0
+[[algorithms]]
+label = "o"
+optimal = {}
+)";
+  absl::StatusOr<v1::ExperimentSpec> spec = ParseSpec(toml, SpecFormat::kToml);
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(*spec, false);
+  ASSERT_TRUE(e.ok()) << e.status();
+  ASSERT_TRUE((*e)->Prepare().ok());
+  const Dynamics& d = (*e)->dynamics(0);
+  Mat A0(3, 3), D = Mat::Zero(3, 3), A1 = 0.5 * Mat::Identity(3, 3);
+  A0 << 1.01, 0.01, 0.0, 0.01, 1.01, 0.01, 0.0, 0.01, 1.01;
+  D(0, 0) = 0.1;
+  const Mat B = Mat::Identity(3, 3), Q = 10.0 * Mat::Identity(3, 3), R = Mat::Identity(3, 3);
+  for (int64_t t = 0; t < 40; ++t) {
+    const Mat A_t = t < 25 ? Mat(A0 + static_cast<double>(t) * D) : A1;
+    EXPECT_EQ(d.A(t), A_t) << t;  // bit for bit
+    absl::StatusOr<DareSolution> dare = SolveDare(A_t, B, Q, R);
+    ASSERT_TRUE(dare.ok()) << t;
+    EXPECT_EQ(d.ComparatorGain(t), dare->K) << t;
+  }
+  EXPECT_EQ(d.A_initial(), A0);
+  // And the trials are those of the eagerly prepared experiment.
+  absl::StatusOr<std::shared_ptr<const Experiment>> eager = Experiment::Create(*spec);
+  ASSERT_TRUE(eager.ok());
+  EXPECT_EQ(RunTrial(**e, 0, 0).digest, RunTrial(**eager, 0, 0).digest);
+}
+
+TEST(DriftTest, WorkAndMemoryBoundsAreCheckedBeforeAnythingIsSolved) {
+  auto drift = [](int n, int64_t T) {
+    v1::ExperimentSpec s;
+    s.set_horizon(T);
+    s.set_trials(1);
+    v1::System* sys = s.mutable_system();
+    for (v1::Matrix* m : {sys->mutable_a(), sys->mutable_b()}) {
+      m->set_rows(n);
+      m->set_cols(n);
+      for (int i = 0; i < n * n; ++i) m->add_data(i % (n + 1) == 0 ? 0.5 : 0.0);
+    }
+    sys->mutable_schedule()->set_kind(v1::Schedule::DRIFT);
+    v1::Matrix* D = sys->mutable_schedule()->mutable_d();
+    D->set_rows(n);
+    D->set_cols(n);
+    for (int i = 0; i < n * n; ++i) D->add_data(i == 0 ? 1e-12 : 0.0);
+    for (int i = 0; i < n; ++i) s.mutable_disturbance()->add_sigma(1.0);
+    s.mutable_cost()->set_eta(1.0);
+    s.mutable_cost()->set_beta(1.0);
+    s.mutable_checkpoints()->set_dense_until(10);
+    auto* a = s.add_algorithms();
+    a->set_label("o");
+    a->mutable_optimal();
+    return s;
+  };
+  // n = 64 over 10^6 steps: 2.6e11 n^3 units of work.
+  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(drift(64, 1'000'000));
+  EXPECT_EQ(e.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(e.status().message().find("system.schedule: a drifting A_t needs one DARE per step"),
+            std::string::npos)
+      << e.status();
+  EXPECT_NE(e.status().message().find("kMaxDriftWork"), std::string::npos);
+  // n = 3 over 10^7 steps: little work per step, but 1.44 GB of A_t and K*(A_t).
+  e = Experiment::Create(drift(3, kMaxHorizon), false);
+  EXPECT_EQ(e.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(e.status().message().find("kMaxDriftBytes"), std::string::npos) << e.status();
+  // Below both bounds it is accepted.
+  e = Experiment::Create(drift(3, 100'000), false);
+  ASSERT_TRUE(e.ok()) << e.status();
+}
+
+}  // namespace
+}  // namespace alicebench

@@ -4,14 +4,23 @@
 #include "worker/spec_io.h"
 
 #include <gmock/gmock.h>
+#include <google/protobuf/stubs/common.h>
 #include <google/protobuf/util/json_util.h>
 #include <google/protobuf/util/message_differencer.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "worker/quote.h"
 
 namespace alicebench {
 namespace {
@@ -313,6 +322,122 @@ TEST_F(CsvTest, ErrorsNameTheLine) {
       ParseSpec("[disturbance]\nkind = \"EXPLICIT\"\ncsv_path = \"w.csv\"\nsequence = [[1, 2]]\n",
                 SpecFormat::kToml, kSpecs),
       "disturbance.csv_path: give either sequence or csv_path");
+}
+
+// The CSV (and spec) reader opens only regular files: a FIFO would block it for ever, a device
+// never ends, and its messages quote at most a short excerpt of a line.
+TEST_F(CsvTest, RefusesFilesThatAreNotRegular) {
+  const std::string dir = ::testing::TempDir();
+  const std::string fifo = dir + "/spec_io_test.fifo";
+  std::remove(fifo.c_str());
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << std::strerror(errno);
+  for (const auto& [path, what] :
+       std::vector<std::pair<std::string, std::string>>{{fifo, "a FIFO"},
+                                                        {"/dev/zero", "a device"},
+                                                        {"/dev/null", "a device"},
+                                                        {dir, "a directory"}}) {
+    auto r =
+        ParseSpec(absl::StrCat("[disturbance]\nkind = \"EXPLICIT\"\ncsv_path = \"", path, "\"\n"),
+                  SpecFormat::kToml, dir);
+    ASSERT_FALSE(r.ok()) << path;
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << path;
+    EXPECT_THAT(std::string(r.status().message()),
+                HasSubstr(absl::StrCat("is not a regular file (it is ", what, ")")))
+        << path;
+  }
+  // Spec files likewise (the extension is checked first, so the FIFO needs one).
+  const std::string fifo_spec = dir + "/spec_io_test_fifo.toml";
+  std::remove(fifo_spec.c_str());
+  ASSERT_EQ(::mkfifo(fifo_spec.c_str(), 0600), 0) << std::strerror(errno);
+  auto f = ParseSpecFile(fifo_spec);
+  ASSERT_FALSE(f.ok());
+  EXPECT_THAT(std::string(f.status().message()), HasSubstr("is not a regular file (it is a FIFO)"));
+  std::remove(fifo_spec.c_str());
+  std::remove(fifo.c_str());
+}
+
+TEST_F(CsvTest, QuotesAtMostAShortEscapedExcerpt) {
+  // A field of 5000 characters, with bytes that are not UTF-8 and a control character.
+  const std::string field = std::string(2500, 'z') + "\xff\xfe\x01" + std::string(2500, 'y');
+  auto r = WithCsv("1,2\n3," + field + "\n");
+  ASSERT_FALSE(r.ok());
+  const std::string m(r.status().message());
+  EXPECT_THAT(m, HasSubstr("line 2: column 2 is not a number (\"zzzz"));
+  EXPECT_THAT(m, HasSubstr("more bytes)"));
+  EXPECT_LT(m.size(), 600u) << m;
+  EXPECT_EQ(m.find('\xff'), std::string::npos);
+  // A line longer than any row of the format is refused rather than read without end.
+  auto r2 = WithCsv("1,2\n" + std::string(200000, '7') + "\n");
+  ASSERT_FALSE(r2.ok());
+  EXPECT_THAT(std::string(r2.status().message()), HasSubstr("line 2 is longer than"));
+}
+
+// With file resolution off (the server's parser), every spelling of a file reference is refused
+// by the field's descriptor, and no file is read: the spec names an existing, valid CSV.
+TEST(NoFilesTest, EverySpellingOfAFileReferenceIsRefused) {
+  ParseOptions no_files;
+  no_files.resolve_files = false;
+  no_files.base_dir = kSpecs;  // w.csv is there and valid: resolution would succeed
+  const std::string head = "horizon = 4\n[disturbance]\nkind = \"EXPLICIT\"\n";
+  for (const std::string& key :
+       {std::string("csv_path"), std::string("csvPath"), std::string("\"csv_path\""),
+        std::string("'csvPath'"), std::string("\"csv\\u005fpath\"")}) {
+    auto r = ParseSpec(head + key + " = \"w.csv\"\n", SpecFormat::kToml, no_files);
+    ASSERT_FALSE(r.ok()) << key;
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << key;
+    EXPECT_THAT(std::string(r.status().message()),
+                StartsWith("disturbance.csv_path: names a file; this parser opens no file"))
+        << key;
+    // The same document resolves with files on: the refusal is the option, not the text.
+    EXPECT_TRUE(ParseSpec(head + key + " = \"w.csv\"\n", SpecFormat::kToml, kSpecs).ok()) << key;
+  }
+  for (const std::string& key : {std::string("csv_path"), std::string("csvPath"),
+                                 std::string("csv\\u005fpath"), std::string("csv\\u0050ath")}) {
+    auto r = ParseSpec("{\"disturbance\": {\"kind\": \"EXPLICIT\", \"" + key + "\": \"w.csv\"}}",
+                       SpecFormat::kJson, no_files);
+    ASSERT_FALSE(r.ok()) << key;
+    EXPECT_THAT(std::string(r.status().message()), StartsWith("disturbance.csv_path: names a file"))
+        << key;
+  }
+  // Dotted keys and inline tables reach the same field.
+  EXPECT_FALSE(ParseSpec("disturbance.csv_path = \"w.csv\"\n", SpecFormat::kToml, no_files).ok());
+  EXPECT_FALSE(
+      ParseSpec("disturbance = { csvPath = \"w.csv\" }\n", SpecFormat::kToml, no_files).ok());
+}
+
+// A spec built as a message (the API's `spec`) that still names a file is refused at validation.
+TEST(NoFilesTest, ValidationRefusesAMessageThatNamesAFile) {
+  auto r = ParseSpecFile(kSpecs + "explicit_csv.toml");
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(RefuseFileReferences(*r).ok());
+  r->mutable_disturbance()->set_csv_path("/etc/passwd");
+  const absl::Status s = RefuseFileReferences(*r);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()), StartsWith("disturbance.csv_path: names a file"));
+}
+
+TEST(ErrorEchoTest, MessagesQuoteABoundedEscapedExcerptOfTheInput) {
+  const std::string big(4000, 'Q');
+  const std::vector<std::pair<std::string, SpecFormat>> inputs = {
+      {"[cost]\nconvention = \"" + big + "\"\n", SpecFormat::kToml},                // enum value
+      {"horizon = \"" + big + "\"\n", SpecFormat::kToml},                           // wrong type
+      {"[system]\n" + big + " = 1\n", SpecFormat::kToml},                           // unknown key
+      {"{\"" + big + "\": 1}", SpecFormat::kJson},                                  // unknown key
+      {"{\"horizon\": 1, \"horizon\": 2, \"" + big + "\": [}", SpecFormat::kJson},  // syntax
+      {"{\"name\": \"\xff\xfe" + big + "\"}", SpecFormat::kJson},                   // not UTF-8
+      {"name = \"\xff\xfe" + big + "\"\n", SpecFormat::kToml},                      // not UTF-8
+      {"[cost]\nconvention = \"\xc0\xaf" + big + "\"\n", SpecFormat::kToml},
+  };
+  for (const auto& [text, format] : inputs) {
+    auto r = ParseSpec(text, format);
+    ASSERT_FALSE(r.ok()) << text.substr(0, 40);
+    const std::string m(r.status().message());
+    EXPECT_LT(m.size(), 700u) << m;
+    EXPECT_EQ(m.find(std::string(kMaxQuotedChars + 110, 'Q')), std::string::npos) << m;
+    EXPECT_TRUE(
+        google::protobuf::internal::IsStructurallyValidUTF8(m.data(), static_cast<int>(m.size())))
+        << m;
+  }
 }
 
 TEST(ParseFileTest, ExtensionsAndMissingFiles) {

@@ -105,6 +105,38 @@ const std::vector<Case>& Cases() {
   static const auto* cases = new std::vector<Case>{
       // Horizon, trials, caps.
       {"HorizonZero", [](auto* s) { s->set_horizon(0); }, kIA, "horizon"},
+      // The checkpoint grid is bounded before it is built (kMaxCheckpoints), whatever T is.
+      {"LogPointsHuge",
+       [](auto* s) {
+         s->mutable_checkpoints()->set_dense_until(1);
+         s->mutable_checkpoints()->set_log_points(std::numeric_limits<int64_t>::max());
+       },
+       kRE, "checkpoints.log_points"},
+      {"LogPointsJustOverCap",
+       [](auto* s) { s->mutable_checkpoints()->set_log_points(kMaxCheckpoints + 1); }, kRE,
+       "checkpoints.log_points"},
+      {"DenseGridOverCap",
+       [](auto* s) {
+         s->set_horizon(kMaxCheckpoints + 1);
+         s->set_trials(1);
+         s->mutable_checkpoints()->set_dense_until(kMaxCheckpoints + 1);
+       },
+       kRE, "checkpoints.dense_until"},
+      {"DensePlusLogOverCap",
+       [](auto* s) {
+         s->set_horizon(10 * kMaxCheckpoints);
+         s->set_trials(1);
+         s->mutable_checkpoints()->set_dense_until(kMaxCheckpoints / 2);
+         s->mutable_checkpoints()->set_log_points(kMaxCheckpoints / 2 + 1);
+       },
+       kRE, "checkpoints.log_points"},
+      {"StepsListOverCap",
+       [](auto* s) {
+         s->set_horizon(kMaxCheckpoints + 1);
+         s->set_trials(1);
+         for (int64_t k = 1; k <= kMaxCheckpoints + 1; ++k) s->mutable_checkpoints()->add_steps(k);
+       },
+       kRE, "checkpoints.steps"},
       {"HorizonCap", [](auto* s) { s->set_horizon(kMaxHorizon + 1); }, kRE, "horizon"},
       {"TrialsZero", [](auto* s) { s->set_trials(0); }, kIA, "trials"},
       {"TrialsCap", [](auto* s) { s->set_trials(kMaxTrials + 1); }, kRE, "trials"},
@@ -589,6 +621,10 @@ const std::vector<Case>& Cases() {
       {"LambdaNotFinite", [](auto* s) { Alice(s)->set_lambda(kInf); }, kIA,
        "algorithms[0].alice.lambda"},
       {"TwZero", [](auto* s) { Alice(s)->set_t_w(0); }, kIA, "algorithms[0].alice.t_w"},
+      {"TwBeyondHorizon", [](auto* s) { Alice(s)->set_t_w(s->horizon() + 1); }, kIA,
+       "algorithms[0].alice.t_w"},
+      {"TwHuge", [](auto* s) { Alice(s)->set_t_w(int64_t{1'000'000'000'000'000'000}); }, kIA,
+       "algorithms[0].alice.t_w"},
       {"TcZero", [](auto* s) { Alice(s)->set_t_c(0); }, kIA, "algorithms[0].alice.t_c"},
       {"ExploreScaleNegative", [](auto* s) { Alice(s)->set_explore_scale(-1); }, kIA,
        "algorithms[0].alice.explore_scale"},
@@ -788,6 +824,14 @@ const std::vector<Variant>& Variants() {
        }},
       {"LabelCharacters", [](auto* s) { Alg(s, 1)->set_label("Opt_1.2-b"); }},
       {"LabelMaxLength", [](auto* s) { Alg(s, 1)->set_label(std::string(128, 'a')); }},
+      {"TwEqualsHorizon", [](auto* s) { Alice(s)->set_t_w(s->horizon()); }},
+      {"GridAtTheCap",
+       [](auto* s) {
+         s->set_horizon(10 * kMaxCheckpoints);
+         s->set_trials(1);
+         s->mutable_checkpoints()->set_dense_until(kMaxCheckpoints / 2);
+         s->mutable_checkpoints()->set_log_points(kMaxCheckpoints / 2);
+       }},
   };
   return *variants;
 }
