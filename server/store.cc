@@ -2,10 +2,14 @@
 
 #include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <bit>
+#include <cerrno>
 #include <chrono>
+#include <cstdlib>
+#include <cstring>
 #include <condition_variable>
 #include <cstdio>
 #include <deque>
@@ -529,9 +533,33 @@ class Store::Impl {
   // Writer thread only.
   std::unordered_map<std::string, int64_t> job_seq_cache_;
   bool sync_full_ = false;  // the writer connection's current synchronous setting
+
+  // Held (try_lock) by Store::Backup: one backup at a time.
+  std::mutex backup_mu_;
+  // Init created the database file (it did not exist): an empty file is then this call's own.
+  bool created_file_ = false;
 };
 
 absl::Status Store::Impl::Init() {
+  // SQLite treats an empty file as a new database; a store never is empty once opened (the
+  // schema is written at once), so an empty file that this call did not create is a truncated
+  // store or the wrong file: refuse it instead of initialising it silently. O_EXCL tells the two
+  // apart without a race: only the call that creates the file gets it.
+  if (path_ != ":memory:" && path_.rfind("file:", 0) != 0) {
+    const int fd = ::open(path_.c_str(), O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+    if (fd >= 0) {
+      created_file_ = true;
+      ::close(fd);
+    } else if (errno == EEXIST) {
+      struct stat st;
+      if (::stat(path_.c_str(), &st) == 0 && S_ISREG(st.st_mode) && st.st_size == 0) {
+        return absl::DataLossError(absl::StrCat(
+            "store ", path_, ": the file is empty (0 bytes) but exists; an alicebench store is "
+            "never empty, so this is a truncated database or the wrong file. Restore a backup, "
+            "or delete the file to start a new store"));
+      }
+    }  // any other error: SQLite's open below reports it
+  }
   STORE_ASSIGN_OR_RETURN(
       writer_conn_,
       Conn::Open(path_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, opts_.busy_timeout_ms));
@@ -597,6 +625,10 @@ absl::Status Store::Impl::Init() {
       return absl::Status(s.code(), absl::StrCat("store ", path_, ": migration to version ",
                                                  v + 1, " failed: ", s.message()));
     }
+  }
+
+  if (opts_.max_page_count > 0) {
+    STORE_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA max_page_count = ", opts_.max_page_count)));
   }
 
   const int readers = std::max(1, opts_.read_connections);
@@ -909,7 +941,14 @@ int Store::SchemaVersion() { return kSchemaVersion; }
 absl::StatusOr<std::unique_ptr<Store>> Store::Open(const std::string& path, StoreOptions opts) {
   auto impl = std::make_unique<Impl>(path, opts);
   absl::Status s = impl->Init();
-  if (!s.ok()) return s;
+  if (!s.ok()) {
+    // A file this call created and left empty would be refused by the next Open: remove it.
+    const bool created = impl->created_file_;
+    impl.reset();
+    struct stat st;
+    if (created && ::stat(path.c_str(), &st) == 0 && st.st_size == 0) ::unlink(path.c_str());
+    return s;
+  }
   return std::unique_ptr<Store>(new Store(std::move(impl)));
 }
 
@@ -1007,37 +1046,100 @@ absl::StatusOr<JobRecord> Store::GetJob(const std::string& id) {
 
 absl::StatusOr<JobPage> Store::ListJobs(const std::string& state, const std::string& label,
                                         int page_size, const std::string& page_token) {
-  if (!state.empty() && !IsValidJobState(state)) {
-    return absl::InvalidArgumentError(absl::StrCat("state: unknown state '", state, "'"));
+  JobQuery q;
+  q.state = state;
+  q.label = label;
+  q.page_size = page_size;
+  q.page_token = page_token;
+  return ListJobs(q);
+}
+
+absl::StatusOr<JobPage> Store::ListJobs(const JobQuery& q) {
+  if (!q.state.empty() && !IsValidJobState(q.state)) {
+    return absl::InvalidArgumentError(absl::StrCat("state: unknown state '", q.state, "'"));
   }
-  STORE_ASSIGN_OR_RETURN(const int size, EffectivePageSize(page_size));
-  const uint64_t filter = Fnv(label, Fnv(absl::StrCat("jobs\x1f", state, "\x1f")));
+  if (q.label_key.find_first_of("=,") != std::string::npos) {
+    return absl::InvalidArgumentError("label_key: contains '=' or ','");
+  }
+  STORE_ASSIGN_OR_RETURN(const int size, EffectivePageSize(q.page_size));
+  uint64_t filter = Fnv(q.label, Fnv(absl::StrCat("jobs\x1f", q.state, "\x1f")));
+  // Only a has-key filter changes the fingerprint, so tokens of the other filters stay valid.
+  if (!q.label_key.empty()) filter = Fnv(absl::StrCat("\x1fhas\x1f", q.label_key), filter);
   std::vector<int64_t> cursor = {std::numeric_limits<int64_t>::max()};
-  if (!page_token.empty()) {
-    STORE_RETURN_IF_ERROR(DecodePageToken(page_token, 'J', filter, &cursor));
+  if (!q.page_token.empty()) {
+    STORE_RETURN_IF_ERROR(DecodePageToken(q.page_token, 'J', filter, &cursor));
   }
+  // Labels are stored "key=value", so the labels of one key are the range ["key=", "key>")
+  // ('>' follows '='): a prefix scan of job_labels' primary key.
   static constexpr char kSql[] =
       "SELECT id, request_id, name, labels, spec, spec_hash, code_version, state, error, "
       "create_time_ms, update_time_ms, trials_total, nondeterministic, seq FROM jobs "
       "WHERE seq < ?1 AND (?2 = '' OR state = ?2) "
       "AND (?3 = '' OR seq IN (SELECT job_seq FROM job_labels WHERE label = ?3)) "
+      "AND (?5 = '' OR seq IN (SELECT job_seq FROM job_labels WHERE label >= ?5 AND label < ?6)) "
       "ORDER BY seq DESC LIMIT ?4";
   Impl::Lease lease(impl_.get());
   STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
-  st.Bind(1, cursor[0]).Bind(2, state).Bind(3, label).Bind(4, int64_t{size} + 1);
+  const std::string key_lo = q.label_key.empty() ? "" : absl::StrCat(q.label_key, "=");
+  const std::string key_hi = q.label_key.empty() ? "" : absl::StrCat(q.label_key, ">");
+  st.Bind(1, cursor[0]).Bind(2, q.state).Bind(3, q.label).Bind(4, int64_t{size} + 1);
+  st.Bind(5, key_lo).Bind(6, key_hi);
   JobPage page;
   int64_t last_seq = 0;
+  int64_t bytes = 0;
   for (;;) {
     STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
-    if (static_cast<int>(page.jobs.size()) == size) {  // one more exists: there is a next page
-      page.next_page_token = EncodePageToken('J', filter, {last_seq});
+    // One more row exists: there is a next page.
+    if (static_cast<int>(page.jobs.size()) == size || (q.max_bytes > 0 && bytes >= q.max_bytes)) {
+      page.next_page_token = page.tokens_after.back();
       break;
     }
     page.jobs.push_back(ReadJob(st));
+    const JobRecord& j = page.jobs.back();
+    bytes += static_cast<int64_t>(j.name.size() + j.request_id.size() + j.error.size() +
+                                  (q.count_spec_bytes ? j.spec_bytes.size() : 0));
+    for (const std::string& l : j.labels) bytes += static_cast<int64_t>(l.size());
     last_seq = st.Int(13);
+    page.tokens_after.push_back(EncodePageToken('J', filter, {last_seq}));
   }
   return page;
+}
+
+absl::Status Store::DeleteJob(const std::string& id) {
+  return impl_->RunWrite([&](Conn& c) -> absl::Status {
+    static constexpr char kState[] = "SELECT seq, state FROM jobs WHERE id = ?1";
+    // ON DELETE CASCADE (foreign_keys=ON) removes its labels, results and digest conflicts.
+    static constexpr char kDelete[] = "DELETE FROM jobs WHERE seq = ?1";
+    int64_t seq = 0;
+    {
+      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
+      st.Bind(1, id);
+      STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+      if (!row) return absl::NotFoundError(absl::StrCat("job ", id, ": not found"));
+      const std::string state = st.Text(1);
+      if (!IsTerminalJobState(state)) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "job ", id, ": is ", state, "; cancel it and let it end before deleting it"));
+      }
+      seq = st.Int(0);
+    }
+    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
+    st.Bind(1, seq);
+    STORE_RETURN_IF_ERROR(st.Run());
+    impl_->job_seq_cache_.erase(id);
+    return absl::OkStatus();
+  });
+}
+
+absl::Status Store::SetMaxPageCountForTesting(int64_t extra_pages) {
+  // SQLite's largest page count (SQLITE_MAX_PAGE_COUNT of 3.40) stands for "no limit".
+  constexpr int64_t kSqliteMaxPageCount = 1073741823;
+  return impl_->RunWrite([extra_pages](Conn& c) -> absl::Status {
+    STORE_ASSIGN_OR_RETURN(const int64_t pages, c.QueryInt("PRAGMA page_count"));
+    return c.Exec(absl::StrCat("PRAGMA max_page_count = ",
+                               extra_pages < 0 ? kSqliteMaxPageCount : pages + extra_pages));
+  });
 }
 
 absl::Status Store::SetJobState(const std::string& id, const std::string& state,
@@ -1372,15 +1474,36 @@ absl::Status Store::Backup(const std::string& dest_path) {
   if (fs::exists(dest_path, ec) && fs::equivalent(dest_path, impl_->path_, ec)) {
     return absl::InvalidArgumentError("dest_path: is the live database");
   }
-  const std::string tmp = dest_path + ".tmp";
-  for (const char* suffix : {"", "-journal", "-wal", "-shm"}) {
-    fs::remove(tmp + suffix, ec);
+  // One at a time: concurrent backups would each copy the whole file for nothing, and a second
+  // one is better refused with a clear answer than queued behind a long copy.
+  std::unique_lock<std::mutex> one_backup(impl_->backup_mu_, std::try_to_lock);
+  if (!one_backup.owns_lock()) {
+    return absl::AbortedError("backup: a backup is running; retry when it has finished");
   }
+  if (fs::exists(dest_path, ec)) {
+    return absl::AlreadyExistsError(
+        absl::StrCat("destination: ", dest_path, " exists; a backup never overwrites"));
+  }
+  // The temporary file is created exclusively with a unique name, so no other file (another
+  // backup's, or one planted there) is ever opened, truncated or removed: only this call's own
+  // temporary file is, on failure.
+  std::string tmp = dest_path + ".tmp-XXXXXX";
+  const int fd = ::mkstemp(tmp.data());
+  if (fd < 0) {
+    return absl::UnavailableError(
+        absl::StrCat("store: backup: cannot create a file next to ", dest_path, ": ",
+                     std::strerror(errno)));
+  }
+  ::close(fd);
+  absl::Cleanup remove_tmp = [&tmp] { ::unlink(tmp.c_str()); };
   absl::Status s;
   {
     STORE_ASSIGN_OR_RETURN(
         std::unique_ptr<Conn> dest,
-        Conn::Open(tmp, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, impl_->opts_.busy_timeout_ms));
+        Conn::Open(tmp, SQLITE_OPEN_READWRITE, impl_->opts_.busy_timeout_ms));
+    // The copy's journal stays in memory: no "-journal" file next to it to create or remove (a
+    // crash mid-copy leaves only the temporary file, which is never linked into place).
+    STORE_RETURN_IF_ERROR(dest->Exec("PRAGMA journal_mode = MEMORY"));
     Impl::Lease lease(impl_.get());
     sqlite3_backup* b = sqlite3_backup_init(dest->db(), "main", lease.conn().db(), "main");
     if (b == nullptr) {
@@ -1395,18 +1518,20 @@ absl::Status Store::Backup(const std::string& dest_path) {
     }
   }
   if (s.ok()) s = SyncPath(tmp, false);
-  if (s.ok()) {
-    fs::rename(tmp, dest_path, ec);
-    if (ec) {
-      s = absl::UnavailableError(
-          absl::StrCat("store: rename ", tmp, " -> ", dest_path, ": ", ec.message()));
-    }
+  // link() never replaces an existing file (rename() would): a destination created meanwhile
+  // is AlreadyExists, not overwritten.
+  if (s.ok() && ::link(tmp.c_str(), dest_path.c_str()) != 0) {
+    s = errno == EEXIST
+            ? absl::AlreadyExistsError(
+                  absl::StrCat("destination: ", dest_path, " exists; a backup never overwrites"))
+            : absl::UnavailableError(absl::StrCat("store: backup: link ", tmp, " -> ", dest_path,
+                                                  ": ", std::strerror(errno)));
   }
+  std::move(remove_tmp).Invoke();  // linked or failed: the temporary name goes either way
   if (s.ok()) {
     const fs::path parent = fs::absolute(fs::path(dest_path)).parent_path();
     s = SyncPath(parent.string(), true);
   }
-  if (!s.ok()) fs::remove(tmp, ec);
   return s;
 }
 

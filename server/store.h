@@ -56,6 +56,23 @@ inline constexpr int kMaxLabelLength = 128;
 struct JobPage {
   std::vector<JobRecord> jobs;
   std::string next_page_token;  // empty on the last page
+  // tokens_after[i] continues the listing after jobs[i] (same filter): a caller that sends only
+  // a prefix of the page (a byte budget, AIP-158's short page) hands out tokens_after[k - 1].
+  std::vector<std::string> tokens_after;
+};
+
+// What ListJobs lists: filters (each applies when non-empty), the page, and a byte budget.
+struct JobQuery {
+  std::string state;      // a stored state name
+  std::string label;      // "key=value": jobs with that label
+  std::string label_key;  // "key": jobs with a label of that key, whatever its value
+  int page_size = 0;      // 0: kDefaultPageSize; clamped to kMaxPageSize; negative is refused
+  std::string page_token;
+  // > 0: the page stops after the row that brings the rows' name, labels and (with
+  // count_spec_bytes) spec bytes past this many bytes (always at least one row), so one call
+  // never reads more than about this much beyond one row.
+  int64_t max_bytes = 0;
+  bool count_spec_bytes = true;
 };
 
 // One row of ListTrials: what a table of trials shows, read without decoding the series.
@@ -111,13 +128,20 @@ struct StoreOptions {
   // under a steady stream of commits.
   int checkpoint_frames = 256;
   int checkpoint_frames_limit = 16000;
+  // Testing only: PRAGMA max_page_count of the writer connection (0 = SQLite's default), so a
+  // test can make the database "full" (SQLITE_FULL, ResourceExhausted) without filling a disk;
+  // Store::SetMaxPageCountForTesting changes it on an open store.
+  int64_t max_page_count = 0;
 };
 
 class Store {
  public:
   // Opens (creating if absent) the database at `path` and migrates it to the current schema.
   // Errors: FailedPrecondition when the file's schema (PRAGMA user_version) is NEWER than this
-  // binary's; DataLoss when it is not a database or PRAGMA quick_check is not "ok";
+  // binary's; DataLoss when it is not a database or PRAGMA quick_check is not "ok", and when
+  // the file exists but is empty (0 bytes) and this call did not create it: SQLite would take
+  // it for a new database, but a store is never empty once opened, so an empty file is a
+  // truncated store or a mistake, not something to initialise silently.
   // Unavailable/Internal for I/O errors. Each names the path.
   static absl::StatusOr<std::unique_ptr<Store>> Open(const std::string& path,
                                                       StoreOptions opts = {});
@@ -144,6 +168,18 @@ class Store {
   // ...") (AIP-158).
   absl::StatusOr<JobPage> ListJobs(const std::string& state, const std::string& label,
                                    int page_size, const std::string& page_token);
+  // The same with every filter and the byte budget of JobQuery. A label_key filter gives
+  // tokens of its own (a token of another filter is refused as above).
+  absl::StatusOr<JobPage> ListJobs(const JobQuery& query);
+  // Deletes a finished job (SUCCEEDED, FAILED or CANCELLED) with its labels, results and
+  // digest conflicts, in one transaction. NotFound("job <id>: not found");
+  // FailedPrecondition when the stored state is QUEUED or RUNNING. The caller (JobManager)
+  // makes sure no task of the job is still running.
+  absl::Status DeleteJob(const std::string& id);
+  // Testing only: PRAGMA max_page_count on the writer connection (see StoreOptions), through
+  // the writer's queue: room for `extra_pages` more pages than the file has now, so a test can
+  // fill the database at a chosen moment; negative restores SQLite's default maximum.
+  absl::Status SetMaxPageCountForTesting(int64_t extra_pages);
   // How a job write is committed (docs/storage.md, Durability).
   enum class Durability {
     // synchronous=FULL: the WAL is fsynced before the call returns; survives a power loss.
@@ -219,9 +255,13 @@ class Store {
 
   // ---- Maintenance.
 
-  // Online backup (sqlite3_backup API) of a consistent snapshot to `dest_path`, written to
-  // dest_path + ".tmp" and renamed into place, so dest_path is never a partial copy. Writers
-  // are not blocked.
+  // Online backup (sqlite3_backup API) of a consistent snapshot to `dest_path`, a new file.
+  // It is written to a temporary file created exclusively next to it (O_EXCL, a unique name,
+  // removed again only by the call that created it) and linked into place only if dest_path
+  // does not exist, so dest_path is never a partial copy and never overwritten
+  // (AlreadyExists). One backup at a time per store: a second one while it runs is Aborted
+  // ("a backup is running"). Writers are not blocked. Where a backup may go is the caller's
+  // business (Admin.Backup confines it to ServerConfig::backup_dir).
   absl::Status Backup(const std::string& dest_path);
   // PRAGMA integrity_check: "ok", or the problems it lists, one per line.
   absl::StatusOr<std::string> Check();

@@ -712,6 +712,247 @@ TEST_F(StoreTest, BackupOpensWithTheSameResults) {
   for (const TrialResult& r : *b) EXPECT_EQ(BitDiff(r, MakeTrial(1, r.trial, kCheckpoints)), "");
 }
 
+// An empty file is what SQLite would take for a new database; a store that was ever opened is
+// never empty, so an empty one is refused, and left as it was.
+TEST_F(StoreTest, AnEmptyFileIsRefusedUnlessThisOpenCreatedIt) {
+  for (bool with_wal : {false, true}) {
+    SCOPED_TRACE(with_wal ? "with a -wal beside it" : "alone");
+    { std::ofstream f(path_, std::ios::binary | std::ios::trunc); }
+    if (with_wal) std::ofstream(path_ + "-wal", std::ios::binary) << std::string(100, 'w');
+    absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path_);
+    ASSERT_FALSE(s.ok());
+    EXPECT_EQ(s.status().code(), absl::StatusCode::kDataLoss) << s.status();
+    EXPECT_THAT(std::string(s.status().message()), HasSubstr(path_));
+    EXPECT_THAT(std::string(s.status().message()), HasSubstr("empty"));
+    EXPECT_EQ(fs::file_size(path_), 0u);
+    fs::remove(path_ + "-wal");
+  }
+  // Absent: created, and a store from then on (reopened, it is not empty).
+  fs::remove(path_);
+  { ASSERT_NE(OpenOrDie(path_), nullptr); }
+  EXPECT_GT(fs::file_size(path_), 0u);
+  EXPECT_NE(OpenOrDie(path_), nullptr);
+  // An Open that creates the file and then fails leaves no empty file behind to be refused.
+  const std::string in_missing_dir = (fs::path(dir_) / "nope" / "x.db").string();
+  EXPECT_FALSE(Store::Open(in_missing_dir).ok());
+  EXPECT_FALSE(fs::exists(in_missing_dir));
+}
+
+TEST_F(StoreTest, DeleteJobRemovesItsRowLabelsResultsAndConflicts) {
+  auto store = OpenOrDie(path_);
+  const std::string gone = store->CreateJob(NewJob("gone", {"suite=a", "x=1"}))->id;
+  const std::string kept = store->CreateJob(NewJob("kept", {"suite=a"}))->id;
+  for (const std::string& j : {gone, kept}) {
+    ASSERT_TRUE(store->PutResults(j, Trials(0, 0, 10)).get().ok());
+    ASSERT_TRUE(store->PutResults(j, Trials(1, 0, 10)).get().ok());
+    ASSERT_TRUE(store->PutResults(j, Trials(0, 3, 1, /*salt=*/9)).get().ok());  // a conflict
+  }
+  // Unfinished jobs are not deleted; a finished one of each kind is.
+  for (const char* state : {kJobQueued, kJobRunning}) {
+    ASSERT_TRUE(store->SetJobState(gone, state).ok());
+    absl::Status s = store->DeleteJob(gone);
+    EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << state << ": " << s;
+    EXPECT_TRUE(store->GetJob(gone).ok());
+  }
+  ASSERT_TRUE(store->SetJobState(gone, kJobFailed, "boom").ok());
+  ASSERT_TRUE(store->SetJobState(kept, kJobSucceeded).ok());
+  ASSERT_TRUE(store->DeleteJob(gone).ok());
+  EXPECT_EQ(store->GetJob(gone).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->LoadResults(gone).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->DeleteJob(gone).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->DeleteJob("job-nope").code(), absl::StatusCode::kNotFound);
+  // Results for the deleted job are refused afterwards (the writer's id cache forgot it).
+  EXPECT_EQ(store->PutResults(gone, Trials(0, 20, 1)).get().code(), absl::StatusCode::kNotFound);
+  absl::StatusOr<JobPage> by_label = store->ListJobs("", "suite=a", 0, "");
+  ASSERT_TRUE(by_label.ok());
+  ASSERT_EQ(by_label->jobs.size(), 1u);
+  EXPECT_EQ(by_label->jobs[0].id, kept);
+  EXPECT_EQ(store->LoadResults(kept)->size(), 20u);
+  EXPECT_EQ(store->ListDigestConflicts(kept)->size(), 1u);
+  // Nothing of it is left in any table.
+  ASSERT_TRUE(store->Flush().ok());
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(path_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  for (const char* sql :
+       {"SELECT count(*) FROM job_labels", "SELECT count(*) FROM results",
+        "SELECT count(*) FROM digest_conflicts", "SELECT count(*) FROM jobs"}) {
+    sqlite3_stmt* st = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(db, sql, -1, &st, nullptr), SQLITE_OK) << sql;
+    ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+    const int64_t n = sqlite3_column_int64(st, 0);
+    sqlite3_finalize(st);
+    const std::string_view q(sql);
+    const int64_t want = q.find("job_labels") != q.npos ? 1
+                         : q.find("results") != q.npos ? 20
+                         : 1;
+    EXPECT_EQ(n, want) << sql;
+  }
+  sqlite3_close(db);
+}
+
+TEST_F(StoreTest, ListJobsByLabelKeyAndWithinAByteBudget) {
+  auto store = OpenOrDie(path_);
+  std::vector<std::string> ids;  // oldest first
+  const std::vector<std::vector<std::string>> labels = {
+      {"suite=a"}, {"suites=b"}, {"suit=c"}, {"suite=d", "team=t"}, {}, {"suite="}};
+  for (size_t i = 0; i < labels.size(); ++i) {
+    JobRecord j = NewJob(std::string(1000, static_cast<char>('a' + i)), labels[i]);
+    ids.push_back(store->CreateJob(j)->id);
+  }
+  auto list = [&](JobQuery q) {
+    std::vector<std::string> out;
+    for (int pages = 0; pages < 20; ++pages) {
+      absl::StatusOr<JobPage> p = store->ListJobs(q);
+      EXPECT_TRUE(p.ok()) << p.status();
+      if (!p.ok()) break;
+      EXPECT_EQ(p->tokens_after.size(), p->jobs.size());
+      for (const JobRecord& r : p->jobs) out.push_back(r.id);
+      if (p->next_page_token.empty()) break;
+      EXPECT_EQ(p->next_page_token, p->tokens_after.back());
+      q.page_token = p->next_page_token;
+    }
+    return out;
+  };
+  JobQuery has;
+  has.label_key = "suite";
+  EXPECT_EQ(list(has), (std::vector<std::string>{ids[5], ids[3], ids[0]}));
+  has.page_size = 1;
+  EXPECT_EQ(list(has), (std::vector<std::string>{ids[5], ids[3], ids[0]})) << "paged";
+  has.label_key = "suit";
+  EXPECT_EQ(list(has), (std::vector<std::string>{ids[2]}));
+  has.label_key = "team";
+  has.label = "suite=d";
+  EXPECT_EQ(list(has), (std::vector<std::string>{ids[3]}));
+  // A token is bound to its has-filter.
+  JobQuery one;
+  one.label_key = "suite";
+  one.page_size = 1;
+  absl::StatusOr<JobPage> p1 = store->ListJobs(one);
+  ASSERT_TRUE(p1.ok());
+  JobQuery other;
+  other.label_key = "suit";
+  other.page_token = p1->next_page_token;
+  EXPECT_EQ(store->ListJobs(other).status().code(), absl::StatusCode::kInvalidArgument);
+  other.label_key = "";
+  EXPECT_EQ(store->ListJobs(other).status().code(), absl::StatusCode::kInvalidArgument);
+  // A resumed page from the middle (tokens_after) carries on after that row.
+  JobQuery all;
+  absl::StatusOr<JobPage> whole = store->ListJobs(all);
+  ASSERT_TRUE(whole.ok());
+  ASSERT_EQ(whole->jobs.size(), 6u);
+  all.page_token = whole->tokens_after[1];
+  absl::StatusOr<JobPage> rest = store->ListJobs(all);
+  ASSERT_TRUE(rest.ok());
+  ASSERT_EQ(rest->jobs.size(), 4u);
+  EXPECT_EQ(rest->jobs[0].id, ids[3]);
+  // The byte budget: 1000-byte names (and NewJob's specs hold the name too), 2500 bytes a page:
+  // pages of 2 rows of ~2 kB, or of 3 rows of ~1 kB when the spec does not count (the row that
+  // passes the budget is the last), every job once either way.
+  JobQuery budget;
+  budget.max_bytes = 2500;
+  const std::vector<std::string> newest_first = {ids[5], ids[4], ids[3], ids[2], ids[1], ids[0]};
+  EXPECT_EQ(list(budget), newest_first);
+  absl::StatusOr<JobPage> b1 = store->ListJobs(budget);
+  ASSERT_TRUE(b1.ok());
+  EXPECT_EQ(b1->jobs.size(), 2u);
+  budget.count_spec_bytes = false;
+  EXPECT_EQ(list(budget), newest_first);
+  b1 = store->ListJobs(budget);
+  ASSERT_TRUE(b1.ok());
+  EXPECT_EQ(b1->jobs.size(), 3u);
+  budget.max_bytes = 1;  // always one row
+  b1 = store->ListJobs(budget);
+  ASSERT_TRUE(b1.ok());
+  EXPECT_EQ(b1->jobs.size(), 1u);
+  EXPECT_FALSE(b1->next_page_token.empty());
+  JobQuery bad;
+  bad.label_key = "a=b";
+  EXPECT_EQ(store->ListJobs(bad).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
+// Backup never touches a file it did not create, never overwrites, and runs one at a time.
+TEST_F(StoreTest, BackupTouchesOnlyItsOwnFiles) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("b"))->id;
+  ASSERT_TRUE(store->PutResults(job, Trials(0, 0, 200)).get().ok());
+  const std::string dest = (fs::path(dir_) / "copy.db").string();
+  // Planted where the old code put (and first deleted) its temporary files.
+  for (const char* suffix : {".tmp", ".tmp-journal", ".tmp-wal", ".tmp-shm"}) {
+    std::ofstream(dest + suffix) << "someone else's";
+  }
+  ASSERT_TRUE(store->Backup(dest).ok());
+  for (const char* suffix : {".tmp", ".tmp-journal", ".tmp-wal", ".tmp-shm"}) {
+    std::ifstream in(dest + suffix);
+    std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_EQ(content, "someone else's") << suffix;
+  }
+  // An existing destination, whatever it is, is left alone.
+  const std::string other = (fs::path(dir_) / "other.db").string();
+  std::ofstream(other) << "precious";
+  EXPECT_EQ(store->Backup(other).code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(fs::file_size(other), 8u);
+  // Concurrent backups: each one either makes its file or is told a backup is running (or,
+  // for the same destination, that it exists); no I/O error, no temporary file left.
+  std::vector<absl::Status> results(6);
+  std::vector<std::thread> threads;
+  for (size_t i = 0; i < results.size(); ++i) {
+    threads.emplace_back([&, i] {
+      results[i] = store->Backup((fs::path(dir_) / absl::StrCat("c", i % 3, ".db")).string());
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  int made = 0;
+  for (const absl::Status& s : results) {
+    if (s.ok()) {
+      ++made;
+      continue;
+    }
+    EXPECT_TRUE(s.code() == absl::StatusCode::kAborted ||
+                s.code() == absl::StatusCode::kAlreadyExists)
+        << s;
+    if (s.code() == absl::StatusCode::kAborted) {
+      EXPECT_THAT(std::string(s.message()), HasSubstr("a backup is running"));
+    }
+  }
+  EXPECT_GE(made, 1);
+  EXPECT_LE(made, 3);
+  for (const auto& e : fs::directory_iterator(dir_)) {
+    const std::string name = e.path().filename().string();
+    EXPECT_EQ(name.find(".tmp-") != std::string::npos && name.rfind("copy.db.tmp-", 0) != 0, false)
+        << "left behind: " << name;
+  }
+  for (int i = 0; i < 3; ++i) {
+    const std::string c = (fs::path(dir_) / absl::StrCat("c", i, ".db")).string();
+    if (!fs::exists(c)) continue;
+    auto copy = OpenOrDie(c);
+    ASSERT_NE(copy, nullptr);
+    EXPECT_EQ(copy->LoadResults(job)->size(), 200u);
+  }
+}
+
+// PRAGMA max_page_count makes the file "full": SQLITE_FULL is ResourceExhausted, nothing of
+// the failed call is stored, and with room again the same call succeeds.
+TEST_F(StoreTest, AFullDatabaseIsResourceExhaustedAndRecovers) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("full"))->id;
+  ASSERT_TRUE(store->SetMaxPageCountForTesting(1).ok());
+  absl::Status s = store->PutResults(job, Trials(0, 0, 100)).get();
+  EXPECT_EQ(s.code(), absl::StatusCode::kResourceExhausted) << s;
+  EXPECT_THAT(std::string(s.message()), HasSubstr("full"));
+  EXPECT_EQ(store->LoadResults(job)->size(), 0u);
+  ASSERT_TRUE(store->SetMaxPageCountForTesting(-1).ok());
+  EXPECT_TRUE(store->PutResults(job, Trials(0, 0, 100)).get().ok());
+  EXPECT_EQ(store->LoadResults(job)->size(), 100u);
+  // The same with the limit set at Open.
+  store.reset();
+  StoreOptions opts;
+  opts.max_page_count = 1;  // below the file's size: SQLite keeps the current size
+  store = OpenOrDie(path_, opts);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->PutResults(job, Trials(1, 0, 100)).get().code(),
+            absl::StatusCode::kResourceExhausted);
+}
+
 TEST_F(StoreTest, CheckSaysOk) {
   auto store = OpenOrDie(path_);
   const std::string job = store->CreateJob(NewJob("k"))->id;
