@@ -14,6 +14,7 @@ add_library(alicebench_service STATIC
   server.cc
   spec_guard.cc
   task_queue.cc
+  watch_hub.cc
 )
 target_include_directories(alicebench_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_service

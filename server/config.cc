@@ -22,6 +22,10 @@ constexpr int64_t kMaxBlockSize = 1'000'000;
 constexpr int kMaxReadConnections = 64;
 // 1 TiB: far beyond any machine this runs on; the bound keeps MiB -> bytes from overflowing.
 constexpr int64_t kMaxResultsCacheMb = int64_t{1} << 20;
+// Open WatchJob streams: each costs about 100 KiB (hostile_watch_test measures 106 KiB per stream
+// for client and server in one process), so a million is already 100 GB; a typo should not
+// allow more.
+constexpr int64_t kMaxWatchStreams = 1'000'000;
 // gRPC's message sizes are ints; 2 GiB - 1 is the most it can take.
 constexpr int64_t kMaxRequestBytesLimit = (int64_t{1} << 31) - 1;
 // A request must hold at least a small spec and its envelope.
@@ -80,7 +84,9 @@ const std::map<std::string, std::map<std::string, Setter>>& Keys() {
         {"max_request_bytes", IntSetter(&ServerConfig::max_request_bytes)},
         {"max_spec_text_bytes", IntSetter(&ServerConfig::max_spec_text_bytes)},
         {"max_wait_ms", IntSetter(&ServerConfig::max_wait_ms)},
-        {"watch_interval_ms", IntSetter(&ServerConfig::watch_interval_ms)}}},
+        {"watch_interval_ms", IntSetter(&ServerConfig::watch_interval_ms)},
+        {"max_watch_streams", IntSetter(&ServerConfig::max_watch_streams)},
+        {"max_watch_streams_per_peer", IntSetter(&ServerConfig::max_watch_streams_per_peer)}}},
       {"store",
        {{"read_connections", IntSetter(&ServerConfig::read_connections)},
         {"sync_results", BoolSetter(&ServerConfig::sync_results)},
@@ -132,6 +138,16 @@ absl::Status ValidateServerConfig(const ServerConfig& c) {
   }
   if (c.max_wait_ms < 0) return absl::InvalidArgumentError("limits.max_wait_ms: negative");
   if (c.watch_interval_ms < 0) return absl::InvalidArgumentError("limits.watch_interval_ms: negative");
+  if (c.max_watch_streams < 1 || c.max_watch_streams > kMaxWatchStreams) {
+    return absl::InvalidArgumentError(absl::StrCat("limits.max_watch_streams: ",
+                                                   c.max_watch_streams, " is outside [1, ",
+                                                   kMaxWatchStreams, "]"));
+  }
+  if (c.max_watch_streams_per_peer < 1 || c.max_watch_streams_per_peer > c.max_watch_streams) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "limits.max_watch_streams_per_peer: ", c.max_watch_streams_per_peer,
+        " is outside [1, limits.max_watch_streams = ", c.max_watch_streams, "]"));
+  }
   if (c.read_connections < 1 || c.read_connections > kMaxReadConnections) {
     return absl::InvalidArgumentError(absl::StrCat("store.read_connections: ", c.read_connections,
                                                    " is outside [1, ", kMaxReadConnections, "]"));

@@ -32,7 +32,7 @@ namespace {
 // solve per distinct A_t (a drifting A has one per step), so the jobs being looked at should
 // not pay it on every query; a handful covers a researcher's working set.
 constexpr size_t kExperimentCacheSize = 8;
-// How often a blocked WaitJob/WatchJob looks whether its caller went away.
+// How often a blocked WaitJob looks whether its caller went away.
 constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
 // AIP-155 request ids and labels: bounded and plain, so they can be logged and stored safely.
 constexpr size_t kMaxRequestIdLength = 64;
@@ -224,6 +224,25 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
   if (absl::Status s = ValidateServerConfig(config); !s.ok()) return s;
   std::unique_ptr<JobManager> m(new JobManager(store, config));
   JobManager* raw = m.get();
+  // Before Resume: the jobs it activates are watched like any other.
+  WatchHub::Options watch;
+  watch.interval = std::chrono::milliseconds(config.watch_interval_ms);
+  watch.max_streams = config.max_watch_streams;
+  watch.max_streams_per_peer = config.max_watch_streams_per_peer;
+  m->watch_hub_ = std::make_unique<WatchHub>(
+      watch,
+      [raw](const std::string& id) -> absl::StatusOr<v1::JobProgress> {
+        absl::StatusOr<v1::Job> job = raw->GetJob(id, v1::BASIC);
+        if (!job.ok()) return job.status();
+        v1::JobProgress p = job->progress();
+        p.set_state(job->state());
+        p.set_cancel_requested(job->cancel_requested());
+        return p;
+      },
+      [raw](const std::string& id) {
+        std::lock_guard<std::mutex> lock(raw->mu_);
+        return raw->active_.find(id) != raw->active_.end();
+      });
   m->executor_ = std::make_unique<LocalExecutor>(
       m->queue_.get(), config.EffectiveThreads(), [raw](const Task& t) { raw->RunTask(t); });
   m->finisher_ = std::thread([raw] { raw->FinisherLoop(); });
@@ -841,6 +860,7 @@ void JobManager::Finish(const std::string& id) {
 void JobManager::Touch() {
   ++version_;
   changed_.notify_all();
+  if (watch_hub_ != nullptr) watch_hub_->Notify();
 }
 
 absl::StatusOr<std::shared_ptr<const Experiment>> JobManager::ExperimentOf(
@@ -937,57 +957,11 @@ absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Durat
   }
 }
 
-absl::Status JobManager::WatchJob(const std::string& name,
-                                  const std::function<bool(const v1::JobProgress&)>& send,
-                                  const std::function<bool()>& abandoned) {
+absl::Status JobManager::WatchJob(const std::string& name, const std::string& peer,
+                                  WatchHub::Stream* stream) {
   absl::StatusOr<std::string> id = JobIdFromName(name, "name");
   if (!id.ok()) return id.status();
-  const auto interval = std::chrono::milliseconds(config_.watch_interval_ms);
-  std::string last;
-  for (;;) {
-    // Taken before the state is read, as in WaitJob: a change in between is not lost (a job
-    // that ended there would otherwise leave the stream waiting for a change that never comes).
-    uint64_t seen;
-    {
-      std::lock_guard<std::mutex> lock(mu_);
-      seen = version_;
-    }
-    absl::StatusOr<v1::Job> job = GetJob(name, v1::BASIC);
-    if (!job.ok()) return job.status();
-    v1::JobProgress p = job->progress();
-    p.set_state(job->state());
-    p.set_cancel_requested(job->cancel_requested());
-    // Change detection ignores the rate, ETA and timestamp (they move on every look).
-    v1::JobProgress key = p;
-    key.clear_trials_per_second();
-    key.clear_eta_seconds();
-    key.clear_update_time();
-    std::string k = key.SerializeAsString();
-    const bool terminal = IsTerminal(job->state());
-    if (k != last || terminal) {
-      if (!send(p)) return absl::OkStatus();
-      last = std::move(k);
-    }
-    if (terminal) return absl::OkStatus();
-    const auto next = std::chrono::steady_clock::now() + interval;
-    std::unique_lock<std::mutex> lock(mu_);
-    // Wait for a change, but send no more often than `interval`; except the end of the job,
-    // which is sent at once (the interval held `alicebench run`'s final message back by up to
-    // 200 ms). A job that is no longer active has ended (Finish), or was never active here:
-    // either way the next look reads its stored state.
-    for (;;) {
-      if (shutting_down_) {
-        return WithReason(absl::UnavailableError("the server is shutting down"),
-                          kReasonShuttingDown);
-      }
-      if (abandoned && abandoned()) return absl::OkStatus();
-      const auto now = std::chrono::steady_clock::now();
-      if (version_ != seen && (now >= next || active_.find(*id) == active_.end())) break;
-      changed_.wait_for(lock, version_ != seen ? std::min<std::chrono::steady_clock::duration>(
-                                                     next - now, kAbandonPoll)
-                                               : kAbandonPoll);
-    }
-  }
+  return watch_hub_->Open(*id, peer, stream);
 }
 
 int64_t JobManager::ActiveJobs() {
@@ -1003,6 +977,7 @@ void JobManager::BeginShutdown() {
     (void)id;
     a->stop.store(true);
   }
+  watch_hub_->BeginShutdown();
   Touch();
 }
 
@@ -1019,6 +994,9 @@ void JobManager::Shutdown() {
     changed_.notify_all();
   }
   if (finisher_.joinable()) finisher_.join();
+  // Last: ServiceServer shuts gRPC down before this, and its reactors need the dispatcher
+  // until then.
+  watch_hub_->Stop();
 }
 
 }  // namespace alicebench

@@ -36,6 +36,7 @@
 #include "server/config.h"
 #include "server/store.h"
 #include "server/task_queue.h"
+#include "server/watch_hub.h"
 #include "worker/experiment.h"
 
 namespace alicebench {
@@ -62,12 +63,17 @@ class JobManager {
   // `*abandoned` becomes true (the caller went away); then the job as it is.
   absl::StatusOr<v1::Job> WaitJob(const std::string& name, absl::Duration timeout,
                                   const std::function<bool()>& abandoned);
-  // Calls `send` with the current progress, then on each change (at most once per
-  // config.watch_interval_ms), and returns after the terminal message. Stops early (OK) when
-  // `send` returns false or `abandoned()` is true; Unavailable when the server shuts down.
-  absl::Status WatchJob(const std::string& name,
-                        const std::function<bool(const v1::JobProgress&)>& send,
-                        const std::function<bool()>& abandoned);
+  // Validates the name and registers `stream` with the watch hub (server/watch_hub.h), which
+  // writes the current progress to it at once, then a message on each change (at most once per
+  // config.watch_interval_ms), the terminal message at once and then ends it OK; it ends it
+  // UNAVAILABLE when the server shuts down. ResourceExhausted (LIMIT_EXCEEDED) beyond
+  // config.max_watch_streams open streams or config.max_watch_streams_per_peer from `peer`'s
+  // host, Unavailable after BeginShutdown, InvalidArgument for a bad name: then `stream` is
+  // not registered and the caller ends it. No thread waits for the stream.
+  absl::Status WatchJob(const std::string& name, const std::string& peer,
+                        WatchHub::Stream* stream);
+  // Where the streams of WatchJob report their completed writes and cancellations.
+  WatchHub* watch_hub() { return watch_hub_.get(); }
 
   // The experiment of a job (validated and derived once, cached), for the result queries.
   absl::StatusOr<std::shared_ptr<const Experiment>> ExperimentOf(const std::string& job_id);
@@ -148,6 +154,8 @@ class JobManager {
 
   std::thread finisher_;
   std::atomic<bool> stopped_{false};
+  // WatchJob's streams and their dispatcher thread (created first, stopped last).
+  std::unique_ptr<WatchHub> watch_hub_;
 };
 
 }  // namespace alicebench

@@ -29,7 +29,39 @@ absl::Duration ToAbsl(const google::protobuf::Duration& d) {
   return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
 }
 
-class JobsImpl final : public v1::Jobs::Service {
+// One WatchJob stream. The watch hub (server/watch_hub.h) drives it from its dispatcher thread
+// (Send, SendLast, End: one write in flight at most, End or SendLast exactly once); gRPC's
+// reactions report back to the hub. gRPC calls OnDone once End/SendLast has completed and every
+// write has seen OnWriteDone (after OnCancel, if any), and only then: it deletes the stream,
+// which the hub has let go of by then.
+class WatchStream final : public grpc::ServerWriteReactor<v1::JobProgress>,
+                          public WatchHub::Stream {
+ public:
+  explicit WatchStream(WatchHub* hub) : hub_(hub) {}
+
+  void Send(const v1::JobProgress& p) override {
+    message_ = p;  // read by gRPC until OnWriteDone
+    StartWrite(&message_);
+  }
+  void SendLast(const v1::JobProgress& p) override {
+    message_ = p;
+    StartWriteAndFinish(&message_, grpc::WriteOptions(), grpc::Status::OK);
+  }
+  void End(const absl::Status& s) override { Finish(ToGrpcStatus(s)); }
+
+  void OnWriteDone(bool ok) override { hub_->WriteDone(this, ok); }
+  // A stream the hub has already let go of (or never took) is ignored there.
+  void OnCancel() override { hub_->Cancel(this); }
+  void OnDone() override { delete this; }
+
+ private:
+  WatchHub* const hub_;
+  v1::JobProgress message_;
+};
+
+// WatchJob is callback-based (an open stream holds no thread: 4000 streams once made 2389
+// threads and 2.5 GB); the other methods are synchronous.
+class JobsImpl final : public v1::Jobs::WithCallbackMethod_WatchJob<v1::Jobs::Service> {
  public:
   explicit JobsImpl(JobManager* jobs) : jobs_(jobs) {}
 
@@ -65,11 +97,14 @@ class JobsImpl final : public v1::Jobs::Service {
     return Reply(jobs_->WaitJob(req->name(), timeout, [ctx] { return ctx->IsCancelled(); }),
                  resp);
   }
-  grpc::Status WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,
-                        grpc::ServerWriter<v1::JobProgress>* writer) override {
-    return ToGrpcStatus(jobs_->WatchJob(
-        req->name(), [writer](const v1::JobProgress& p) { return writer->Write(p); },
-        [ctx] { return ctx->IsCancelled(); }));
+  grpc::ServerWriteReactor<v1::JobProgress>* WatchJob(grpc::CallbackServerContext* ctx,
+                                                      const v1::WatchJobRequest* req) override {
+    auto* stream = new WatchStream(jobs_->watch_hub());
+    // Refused (a bad name, a limit, the shutdown): not registered, so it is ended here.
+    if (absl::Status s = jobs_->WatchJob(req->name(), ctx->peer(), stream); !s.ok()) {
+      stream->End(s);
+    }
+    return stream;
   }
 
  private:
