@@ -12,7 +12,6 @@ add_library(alicebench_service STATIC
   job_manager.cc
   results.cc
   server.cc
-  spec_guard.cc
   task_queue.cc
   watch_hub.cc
 )

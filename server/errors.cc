@@ -1,13 +1,14 @@
 #include "server/errors.h"
 
 #include <cctype>
-#include "absl/types/optional.h"
 #include <string>
 
 #include "absl/status/status.h"
 #include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
+#include "absl/types/optional.h"
 #include "grpcpp/support/status.h"
+#include "worker/quote.h"
 
 namespace alicebench {
 namespace {
@@ -42,6 +43,18 @@ absl::optional<M> GetPayloadMessage(const absl::Status& s, const char* type_url)
   M m;
   if (!m.ParseFromString(std::string(*cord))) return absl::nullopt;
   return m;
+}
+
+// Every text of an error on the wire: the message (grpc-message, percent-encoded, up to 3x) and
+// the same text again in the details (ErrorInfo, BadRequest; base64, 4/3x). gRPC clients refuse
+// more than 8 KiB of metadata by default, so each text is bounded well below a quarter of it;
+// an engine message is a field path and a sentence, far shorter.
+constexpr size_t kMaxErrorTextBytes = 512;
+// A field path (BadRequest.field) is made of field names and indices: shorter still.
+constexpr size_t kMaxFieldBytes = 200;
+
+std::string Safe(absl::string_view s, size_t max_bytes = kMaxErrorTextBytes) {
+  return SanitizeText(std::string_view(s.data(), s.size()), max_bytes);
 }
 
 bool IsPathChar(char c) {
@@ -109,7 +122,7 @@ absl::Status InRequestField(absl::Status s, absl::string_view prefix, absl::stri
 v1::RpcStatus ToRpcStatus(const absl::Status& s) {
   v1::RpcStatus st;
   st.set_code(static_cast<int>(s.code()));
-  st.set_message(std::string(s.message()));
+  st.set_message(Safe(s.message()));
   if (s.ok()) return st;
   absl::optional<v1::ErrorInfo> info = GetPayloadMessage<v1::ErrorInfo>(s, kErrorInfoTypeUrl);
   if (!info) {
@@ -117,6 +130,8 @@ v1::RpcStatus ToRpcStatus(const absl::Status& s) {
     info->set_reason(DefaultReason(s.code()));
     info->set_domain(kErrorDomain);
   }
+  // Metadata values may carry input (a limit's requested value): valid UTF-8 and bounded too.
+  for (auto& [k, v] : *info->mutable_metadata()) v = Safe(v, kMaxFieldBytes);
   auto* any = st.add_details();
   any->set_type_url(kErrorInfoTypeUrl);
   any->set_value(info->SerializeAsString());
@@ -131,6 +146,10 @@ v1::RpcStatus ToRpcStatus(const absl::Status& s) {
     }
   }
   if (bad) {
+    for (auto& v : *bad->mutable_field_violations()) {
+      v.set_field(Safe(v.field(), kMaxFieldBytes));
+      v.set_description(Safe(v.description()));
+    }
     auto* b = st.add_details();
     b->set_type_url(kBadRequestTypeUrl);
     b->set_value(bad->SerializeAsString());
@@ -142,7 +161,7 @@ grpc::Status ToGrpcStatus(const absl::Status& s) {
   if (s.ok()) return grpc::Status::OK;
   // absl and gRPC share the canonical code numbering (0..16).
   const auto code = static_cast<grpc::StatusCode>(static_cast<int>(s.code()));
-  return grpc::Status(code, std::string(s.message()), ToRpcStatus(s).SerializeAsString());
+  return grpc::Status(code, Safe(s.message()), ToRpcStatus(s).SerializeAsString());
 }
 
 }  // namespace alicebench

@@ -17,8 +17,8 @@
 #include "google/protobuf/util/time_util.h"
 #include "server/errors.h"
 #include "server/job_filter.h"
-#include "server/spec_guard.h"
 #include "worker/runner.h"
+#include "worker/quote.h"
 #include "worker/spec_io.h"
 
 #ifndef ALICEBENCH_CODE_VERSION
@@ -171,7 +171,7 @@ absl::StatusOr<std::string> JobIdFromName(const std::string& name, const std::st
   if (!ok) {
     return WithField(
         WithReason(absl::InvalidArgumentError(absl::StrCat(
-                       field, ": \"", name.substr(0, 140), "\" is not a job name (jobs/<id>)")),
+                       field, ": ", QuoteInput(name), " is not a job name (jobs/<id>)")),
                    kReasonInvalidRequest),
         field);
   }
@@ -259,7 +259,7 @@ absl::Status JobManager::Resume() {
     v1::ExperimentSpec spec;
     absl::StatusOr<std::shared_ptr<const Experiment>> exp =
         spec.ParseFromString(rec.spec_bytes)
-            ? Experiment::Create(spec)
+            ? Experiment::Create(spec, /*prepare=*/false)
             : absl::DataLossError("the stored spec does not parse");
     if (!exp.ok()) {
       // The spec was valid when the job was created; a newer build may be stricter. The job
@@ -331,7 +331,8 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   return absl::OkStatus();
 }
 
-absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req) {
+absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
+                                              const std::function<bool()>& abandoned) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (shutting_down_) {
@@ -351,12 +352,11 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req) {
     const std::string& text = req.spec_text().text();
     const SpecFormat format =
         req.spec_text().format() == v1::SpecText::JSON ? SpecFormat::kJson : SpecFormat::kToml;
-    if (absl::Status s = RefuseFileReferences(text, format); !s.ok()) {
-      return InRequestField(s, prefix, kReasonInvalidSpec);
-    }
-    // A base directory that does not exist: nothing in a request resolves against the
-    // server's working directory.
-    absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpec(text, format, "/nonexistent");
+    // File resolution off: the server opens no file a request names, whatever the spelling of
+    // the key (the parser refuses every field marked (file_reference) in spec.proto).
+    ParseOptions parse;
+    parse.resolve_files = false;
+    absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpec(text, format, parse);
     if (!parsed.ok()) {
       return InRequestField(parsed.status(), prefix,
                             parsed.status().code() == absl::StatusCode::kResourceExhausted
@@ -372,7 +372,10 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req) {
   }
 
   // The one validation, at the edge.
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  // Without Prepare(): the per-step work of a drifting schedule is the job's, not the handler's
+  // (Experiment::Create bounds it and checks what the spec itself holds).
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp =
+      Experiment::Create(spec, /*prepare=*/false);
   if (!exp.ok()) {
     return InRequestField(exp.status(), prefix,
                           exp.status().code() == absl::StatusCode::kResourceExhausted
@@ -394,6 +397,10 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req) {
         {{"limit", "max_trial_steps_per_job"},
          {"value", absl::StrCat(config_.max_trial_steps_per_job)},
          {"requested", absl::StrCat(trial_steps)}});
+  }
+
+  if (abandoned && abandoned()) {
+    return absl::CancelledError("CreateJob: the call was cancelled or its deadline passed");
   }
 
   JobRecord rec;
@@ -698,6 +705,17 @@ void JobManager::RunTask(const Task& task) {
       return;
     }
   }
+  // The per-step dynamics of a drifting schedule, computed by the job's first task (the others
+  // wait for it); a step with no LQR comparator fails the job, naming the field and the step.
+  if (absl::Status s = a->exp->Prepare(); !s.ok()) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (a->failure.ok()) {
+      a->failure = absl::InvalidArgumentError(absl::StrCat("spec.", s.message()));
+    }
+    a->stop.store(true);
+    TaskFinished(a, 1);
+    return;
+  }
   // Block b of every algorithm is queued side by side, so they share its SharedBlock.
   const std::shared_ptr<const SharedBlock> shared = a->shared->Get(task.first, task.count);
   std::vector<TrialResult> results =
@@ -893,7 +911,9 @@ absl::StatusOr<std::shared_ptr<const Experiment>> JobManager::ExperimentOf(
   if (!spec.ParseFromString(rec->spec_bytes)) {
     return absl::DataLossError(absl::StrCat("job ", job_id, ": the stored spec does not parse"));
   }
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  // Queries read J* and the schedule's kind, never the per-step dynamics: no Prepare().
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp =
+      Experiment::Create(spec, /*prepare=*/false);
   if (!exp.ok()) {
     return absl::FailedPreconditionError(
         absl::StrCat("job ", job_id, ": the stored spec no longer validates: ",

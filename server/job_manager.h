@@ -19,6 +19,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <functional>
 #include <cstdint>
 #include <deque>
 #include <list>
@@ -55,7 +56,10 @@ class JobManager {
                                                             const ServerConfig& config);
   ~JobManager();  // Shutdown()
 
-  absl::StatusOr<v1::Job> CreateJob(const v1::CreateJobRequest& req);
+  // `abandoned` (the call's deadline passed or the client went away) is asked once the request
+  // is validated, before anything is stored: a job is stored only for a caller still waiting.
+  absl::StatusOr<v1::Job> CreateJob(const v1::CreateJobRequest& req,
+                                    const std::function<bool()>& abandoned = nullptr);
   absl::StatusOr<v1::Job> GetJob(const std::string& name, v1::JobView view);
   absl::StatusOr<v1::ListJobsResponse> ListJobs(const v1::ListJobsRequest& req);
   absl::StatusOr<v1::Job> CancelJob(const std::string& name);

@@ -65,9 +65,9 @@ class JobsImpl final : public v1::Jobs::WithCallbackMethod_WatchJob<v1::Jobs::Se
  public:
   explicit JobsImpl(JobManager* jobs) : jobs_(jobs) {}
 
-  grpc::Status CreateJob(grpc::ServerContext*, const v1::CreateJobRequest* req,
+  grpc::Status CreateJob(grpc::ServerContext* ctx, const v1::CreateJobRequest* req,
                          v1::Job* resp) override {
-    return Reply(jobs_->CreateJob(*req), resp);
+    return Reply(jobs_->CreateJob(*req, [ctx] { return ctx->IsCancelled(); }), resp);
   }
   grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* resp) override {
     return Reply(jobs_->GetJob(req->name(), req->view()), resp);

@@ -42,5 +42,25 @@ TEST(PythonClientTest, SubmitsReadsCurvesAndSeesHealthServing) {
   EXPECT_EQ(jobs->jobs(0).state(), v1::Job::SUCCEEDED);
 }
 
+// Every refusal of tests/data/bad_specs and tests/data/hostile_specs decodes in the Python
+// client (details included) and fits gRPC's default 8 KiB of metadata (python_errors.py).
+TEST(PythonClientTest, EveryRefusalDecodesAndFitsTheDefaultMetadataLimit) {
+  testing::TempDir dir;
+  ServerConfig c;
+  c.listen = "127.0.0.1:0";
+  c.db = dir.File("py_errors.db");
+  c.threads = 1;
+  absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
+  ASSERT_TRUE(server.ok()) << server.status();
+  const std::string src = ALICEBENCH_SOURCE_DIR;
+  const std::string cmd = absl::StrCat(
+      ALICEBENCH_PYTHON, " ", src, "/tests/e2e/python_errors.py --address ", (*server)->address(),
+      " --proto-dir ", src, "/proto --work ", dir.path().string(), " ", src,
+      "/tests/data/bad_specs ", src, "/tests/data/hostile_specs");
+  const int rc = std::system(cmd.c_str());
+  ASSERT_TRUE(WIFEXITED(rc)) << cmd;
+  EXPECT_EQ(WEXITSTATUS(rc), 0) << cmd;
+}
+
 }  // namespace
 }  // namespace alicebench
