@@ -147,6 +147,26 @@ absl::StatusOr<v1::Job> ServiceClient::CancelJob(const std::string& name) {
       req, deadline_);
 }
 
+absl::Status ServiceClient::DeleteJob(const std::string& name) {
+  v1::DeleteJobRequest req;
+  req.set_name(name);
+  return Call<v1::DeleteJobRequest, google::protobuf::Empty>(
+             [this](grpc::ClientContext* c, const v1::DeleteJobRequest& r,
+                    google::protobuf::Empty* o) { return jobs_->DeleteJob(c, r, o); },
+             req, deadline_)
+      .status();
+}
+
+absl::StatusOr<v1::Job> ServiceClient::ResumeJob(const std::string& name) {
+  v1::ResumeJobRequest req;
+  req.set_name(name);
+  return Call<v1::ResumeJobRequest, v1::Job>(
+      [this](grpc::ClientContext* c, const v1::ResumeJobRequest& r, v1::Job* o) {
+        return jobs_->ResumeJob(c, r, o);
+      },
+      req, deadline_);
+}
+
 absl::StatusOr<v1::Job> ServiceClient::WaitJob(const std::string& name, absl::Duration timeout) {
   v1::WaitJobRequest req;
   req.set_name(name);

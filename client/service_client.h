@@ -42,6 +42,8 @@ class ServiceClient {
   absl::StatusOr<v1::Job> GetJob(const std::string& name, v1::JobView view = v1::BASIC);
   absl::StatusOr<v1::ListJobsResponse> ListJobs(const v1::ListJobsRequest& req);
   absl::StatusOr<v1::Job> CancelJob(const std::string& name);
+  absl::Status DeleteJob(const std::string& name);
+  absl::StatusOr<v1::Job> ResumeJob(const std::string& name);
   absl::StatusOr<v1::Job> WaitJob(const std::string& name, absl::Duration timeout);
   // Streams progress to `on_progress` until the job is terminal (the last message carries the
   // terminal state); returns that last message.

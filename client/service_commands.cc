@@ -303,6 +303,25 @@ int JobsCancel(const JobsFlags& f) {
   return kExitOk;
 }
 
+int JobsDelete(const JobsFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("jobs delete", std::string(client.status().message()));
+  const std::string name = absl::StartsWith(f.job, "jobs/") ? f.job : "jobs/" + f.job;
+  if (absl::Status s = (*client)->DeleteJob(name); !s.ok()) return RpcError("jobs delete", s);
+  std::cout << name << " deleted\n";
+  return kExitOk;
+}
+
+int JobsResume(const JobsFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("jobs resume", std::string(client.status().message()));
+  absl::StatusOr<v1::Job> job = (*client)->ResumeJob(f.job);
+  if (!job.ok()) return RpcError("jobs resume", job.status());
+  std::cout << job->name() << " " << StateName(job->state()) << " "
+            << job->progress().trials_done() << "/" << job->progress().trials_total() << "\n";
+  return kExitOk;
+}
+
 int JobsWait(const JobsFlags& f) {
   absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
   if (!client.ok()) return InputError("jobs wait", std::string(client.status().message()));
@@ -601,10 +620,9 @@ struct AdminFlags {
 int AdminBackup(const AdminFlags& f) {
   absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
   if (!client.ok()) return InputError("admin backup", std::string(client.status().message()));
-  // The path is on the server's host; relative paths mean the client's directory, which is the
-  // same host in the usual loopback setup.
-  const std::string dest = std::filesystem::absolute(f.destination).string();
-  absl::StatusOr<v1::BackupResponse> r = (*client)->Backup(dest);
+  // A file name: the server writes it into its backup directory (server.backup_dir) and
+  // refuses a path.
+  absl::StatusOr<v1::BackupResponse> r = (*client)->Backup(f.destination);
   if (!r.ok()) return RpcError("admin backup", r.status());
   std::cout << r->destination() << " " << r->bytes() << " bytes\n";
   return kExitOk;
@@ -808,7 +826,8 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code) {
     cmd->callback([f, exit_code] { *exit_code = Submit(*f); });
   }
   {
-    CLI::App* jobs = app.add_subcommand("jobs", "List, inspect, wait for, watch or cancel jobs");
+    CLI::App* jobs =
+        app.add_subcommand("jobs", "List, inspect, wait for, watch, cancel, resume or delete jobs");
     jobs->require_subcommand(1);
     {
       auto f = std::make_shared<JobsFlags>();
@@ -837,6 +856,22 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code) {
       cmd->add_option("job", f->job, "jobs/ID or ID")->required();
       AddCommon(cmd, &f->common);
       cmd->callback([f, exit_code] { *exit_code = JobsCancel(*f); });
+    }
+    {
+      auto f = std::make_shared<JobsFlags>();
+      CLI::App* cmd = jobs->add_subcommand(
+          "delete", "Delete a finished job and its results (not undoable)");
+      cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = JobsDelete(*f); });
+    }
+    {
+      auto f = std::make_shared<JobsFlags>();
+      CLI::App* cmd = jobs->add_subcommand(
+          "resume", "Run a FAILED job's missing trials again (e.g. after a full disk)");
+      cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = JobsResume(*f); });
     }
     {
       auto f = std::make_shared<JobsFlags>();
@@ -924,7 +959,9 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code) {
     {
       auto f = std::make_shared<AdminFlags>();
       CLI::App* cmd = admin->add_subcommand("backup", "Online backup of the database");
-      cmd->add_option("destination", f->destination, "New file on the server's host")->required();
+      cmd->add_option("name", f->destination,
+                      "File name of the new backup, in the server's backup directory")
+          ->required();
       AddCommon(cmd, &f->common);
       cmd->callback([f, exit_code] { *exit_code = AdminBackup(*f); });
     }

@@ -17,7 +17,7 @@ namespace {
 constexpr size_t kMaxFilterLength = 1024;
 
 struct Token {
-  enum Kind { kWord, kString, kEquals } kind;
+  enum Kind { kWord, kString, kEquals, kHas } kind;
   std::string text;
   size_t pos;
 };
@@ -38,6 +38,12 @@ absl::StatusOr<std::vector<Token>> Tokenize(const std::string& s) {
       ++i;
     } else if (c == '=') {
       out.push_back({Token::kEquals, "=", i});
+      ++i;
+    } else if (c == ':') {
+      out.push_back({Token::kHas, ":", i});
+      ++i;
+    } else if (c == '*') {
+      out.push_back({Token::kWord, "*", i});
       ++i;
     } else if (c == '"') {
       const size_t start = i++;
@@ -91,15 +97,28 @@ absl::StatusOr<JobFilter> ParseJobFilter(const std::string& filter) {
     }
     if (t[i].kind != Token::kWord) return FilterError(t[i].pos, "expected a field name");
     const Token& field = t[i];
-    if (i + 1 >= t.size() || t[i + 1].kind != Token::kEquals) {
+    if (i + 1 >= t.size() || (t[i + 1].kind != Token::kEquals && t[i + 1].kind != Token::kHas)) {
       return FilterError(i + 1 < t.size() ? t[i + 1].pos : filter.size(),
-                         "expected '=' (the only operator supported)");
+                         "expected '=' or ':' (the only operators supported)");
     }
-    if (i + 2 >= t.size() || t[i + 2].kind == Token::kEquals) {
+    const bool has = t[i + 1].kind == Token::kHas;
+    if (i + 2 >= t.size() || t[i + 2].kind == Token::kEquals || t[i + 2].kind == Token::kHas) {
       return FilterError(i + 2 < t.size() ? t[i + 2].pos : filter.size(), "expected a value");
     }
     const Token& value = t[i + 2];
-    if (field.text == "state") {
+    if (value.kind == Token::kWord && value.text == "*" && !has) {
+      return FilterError(value.pos, "'*' is only a value after ':' (labels.KEY:*)");
+    }
+    if (has) {
+      if (!absl::StartsWith(field.text, "labels.") || field.text.size() <= 7) {
+        return FilterError(field.pos, "':' applies to labels.KEY only (labels.KEY:*)");
+      }
+      if (value.kind != Token::kWord || value.text != "*") {
+        return FilterError(value.pos, "expected '*' after ':' (labels.KEY:* has the label)");
+      }
+      if (!f.label_key.empty()) return FilterError(field.pos, "at most one labels.KEY:* term");
+      f.label_key = field.text.substr(7);
+    } else if (field.text == "state") {
       if (!f.state.empty()) return FilterError(field.pos, "at most one state term");
       if (!IsValidJobState(value.text)) {
         return FilterError(value.pos, absl::StrCat("\"", value.text,

@@ -17,6 +17,8 @@
 #include "google/protobuf/util/time_util.h"
 #include "server/errors.h"
 #include "server/job_filter.h"
+#include "nlohmann/json.hpp"
+#include "toml++/toml.h"
 #include "worker/runner.h"
 #include "worker/quote.h"
 #include "worker/spec_io.h"
@@ -38,6 +40,17 @@ constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
 constexpr size_t kMaxRequestIdLength = 64;
 constexpr int kMaxLabels = 32;
 constexpr size_t kMaxLabelKeyLength = 63;
+// The strings of a job (CheckRequestSizes). Each is stored with the job and returned by
+// GetJob/ListJobs, so an unbounded one makes every listing that reaches it fail (a 5 MB name
+// broke ListJobs for clients with gRPC's default 4 MB receive limit).
+// spec.name is every job's display_name, one line of `jobs list`: a title, not a document.
+constexpr size_t kMaxSpecNameBytes = 256;
+// spec.description comes back with the spec (view FULL): a paragraph or two.
+constexpr size_t kMaxSpecDescriptionBytes = 4096;
+// A ListJobs reply holds at most this many bytes of serialised jobs (and always one job), well
+// under the 4 MiB every gRPC client accepts by default, whatever the jobs hold; the page is
+// then short and carries a next_page_token (AIP-158 allows short pages).
+constexpr int64_t kMaxListJobsReplyBytes = int64_t{1} << 20;
 
 std::atomic<JobManager::RunningWriteHook> g_running_write_hook{nullptr};
 
@@ -133,6 +146,95 @@ absl::StatusOr<std::vector<std::string>> EncodeLabels(
   }
   std::sort(out.begin(), out.end());
   return out;
+}
+
+// The sizes of the top-level name and description of a spec text (-1 when absent or not a
+// string, or when the text does not parse: the spec parser then reports it).
+std::pair<int64_t, int64_t> SpecTextStringSizes(const std::string& text, bool json) {
+  std::pair<int64_t, int64_t> sizes{-1, -1};
+  if (json) {
+    const nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+    if (!j.is_object()) return sizes;
+    for (auto [key, out] : {std::pair{"name", &sizes.first}, {"description", &sizes.second}}) {
+      auto it = j.find(key);
+      if (it != j.end() && it->is_string()) {
+        *out = static_cast<int64_t>(it->get_ref<const std::string&>().size());
+      }
+    }
+    return sizes;
+  }
+  try {
+    const toml::table root = toml::parse(std::string_view(text), std::string_view("spec.toml"));
+    if (const auto* n = root.get_as<std::string>("name")) sizes.first = n->get().size();
+    if (const auto* d = root.get_as<std::string>("description")) sizes.second = d->get().size();
+  } catch (const toml::parse_error&) {
+  }
+  return sizes;
+}
+
+absl::Status TooLong(const std::string& field, size_t size, size_t limit, const char* reason) {
+  return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
+                                  field, ": ", size, " bytes; at most ", limit)),
+                              reason),
+                   field);
+}
+
+// Every size and string length of a CreateJob request, checked before anything is parsed or
+// copied: the spec text (limits.max_spec_text_bytes, RESOURCE_EXHAUSTED), the spec's name and
+// description however the spec comes, and the labels (count, key and value lengths).
+absl::Status CheckRequestSizes(const v1::CreateJobRequest& req, const ServerConfig& config) {
+  int64_t name = -1, description = -1;
+  std::string prefix = "spec.";
+  if (req.has_spec_text()) {
+    prefix = "spec_text.";
+    const std::string& text = req.spec_text().text();
+    if (static_cast<int64_t>(text.size()) > config.max_spec_text_bytes) {
+      return WithField(
+          WithReason(absl::ResourceExhaustedError(absl::StrCat(
+                         "spec_text.text: ", text.size(), " bytes; the server parses at most ",
+                         config.max_spec_text_bytes,
+                         " (limits.max_spec_text_bytes); parse larger specs on the client and "
+                         "send `spec` (alicebench submit does)")),
+                     kReasonLimitExceeded,
+                     {{"limit", "max_spec_text_bytes"},
+                      {"value", absl::StrCat(config.max_spec_text_bytes)},
+                      {"requested", absl::StrCat(text.size())}}),
+          "spec_text.text");
+    }
+    // Only a text longer than a limit can hold a string longer than it.
+    if (text.size() > kMaxSpecNameBytes) {
+      std::tie(name, description) =
+          SpecTextStringSizes(text, req.spec_text().format() == v1::SpecText::JSON);
+    }
+  } else if (req.has_spec()) {
+    name = static_cast<int64_t>(req.spec().name().size());
+    description = static_cast<int64_t>(req.spec().description().size());
+  }
+  if (name > static_cast<int64_t>(kMaxSpecNameBytes)) {
+    return TooLong(prefix + "name", name, kMaxSpecNameBytes, kReasonInvalidSpec);
+  }
+  if (description > static_cast<int64_t>(kMaxSpecDescriptionBytes)) {
+    return TooLong(prefix + "description", description, kMaxSpecDescriptionBytes,
+                   kReasonInvalidSpec);
+  }
+  if (req.labels().size() > static_cast<size_t>(kMaxLabels)) {
+    return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
+                                    "labels: ", req.labels().size(), " labels; at most ",
+                                    kMaxLabels)),
+                                kReasonInvalidRequest),
+                     "labels");
+  }
+  for (const auto& [k, v] : req.labels()) {
+    // The key is quoted in the field path: cut it, so a hostile key is not echoed whole.
+    const std::string field = absl::StrCat("labels[\"", k.substr(0, kMaxLabelKeyLength), "\"]");
+    if (k.size() > kMaxLabelKeyLength) {
+      return TooLong(field, k.size(), kMaxLabelKeyLength, kReasonInvalidRequest);
+    }
+    if (v.size() > static_cast<size_t>(kMaxLabelLength)) {
+      return TooLong(field, v.size(), kMaxLabelLength, kReasonInvalidRequest);
+    }
+  }
+  return absl::OkStatus();
 }
 
 // The missing trial indices of one algorithm as blocks of consecutive indices.
@@ -333,6 +435,7 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
 
 absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
                                               const std::function<bool()>& abandoned) {
+  if (absl::Status s = CheckRequestSizes(req, config_); !s.ok()) return s;
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (shutting_down_) {
@@ -590,8 +693,17 @@ absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequ
                                 kReasonInvalidRequest),
                      "page_size");
   }
-  absl::StatusOr<JobPage> page =
-      store_->ListJobs(filter->state, filter->label, req.page_size(), req.page_token());
+  JobQuery query;
+  query.state = filter->state;
+  query.label = filter->label;
+  query.label_key = filter->label_key;
+  query.page_size = req.page_size();
+  query.page_token = req.page_token();
+  // The store stops reading rows once their bytes pass the reply's budget (the spec only counts
+  // when it is sent), so a page of large jobs is not read into memory only to be cut below.
+  query.max_bytes = kMaxListJobsReplyBytes;
+  query.count_spec_bytes = req.view() == v1::FULL;
+  absl::StatusOr<JobPage> page = store_->ListJobs(query);
   if (!page.ok()) {
     absl::Status s = page.status();
     if (s.code() == absl::StatusCode::kInvalidArgument) {
@@ -601,13 +713,132 @@ absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequ
     return s;
   }
   v1::ListJobsResponse resp;
-  for (const JobRecord& rec : page->jobs) {
-    absl::StatusOr<v1::Job> job = JobFromRecord(rec, req.view());
+  int64_t bytes = 0;
+  for (size_t i = 0; i < page->jobs.size(); ++i) {
+    absl::StatusOr<v1::Job> job = JobFromRecord(page->jobs[i], req.view());
     if (!job.ok()) return job.status();
+    // The job's bytes in the reply: the message and its field tag and length (at most 6 bytes).
+    const int64_t b = static_cast<int64_t>(job->ByteSizeLong()) + 6;
+    if (i > 0 && bytes + b > kMaxListJobsReplyBytes) {
+      resp.set_next_page_token(page->tokens_after[i - 1]);  // a short page
+      return resp;
+    }
+    bytes += b;
     *resp.add_jobs() = std::move(*job);
   }
   resp.set_next_page_token(page->next_page_token);
   return resp;
+}
+
+absl::Status JobManager::DeleteJob(const std::string& name) {
+  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
+  if (!id.ok()) return id.status();
+  // create_mu_: no finisher, cancel or resume changes the job between the check and the delete.
+  std::lock_guard<std::mutex> create_lock(create_mu_);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = active_.find(*id);
+    if (it != active_.end()) {
+      // A cancelled job stays here until its running tasks have returned.
+      return WithReason(
+          absl::FailedPreconditionError(absl::StrCat(
+              "job ", *id, ": is ", it->second->state,
+              it->second->cancel_requested ? " (cancel requested)" : "",
+              "; cancel it and let it end before deleting it")),
+          kReasonFailedPrecondition, {{"job", JobName(*id)}});
+    }
+  }
+  absl::Status s = store_->DeleteJob(*id);
+  if (s.code() == absl::StatusCode::kNotFound) {
+    return WithReason(s, kReasonJobNotFound, {{"job", JobName(*id)}});
+  }
+  if (s.code() == absl::StatusCode::kFailedPrecondition) {
+    return WithReason(s, kReasonFailedPrecondition, {{"job", JobName(*id)}});
+  }
+  if (!s.ok()) return s;
+  {
+    std::lock_guard<std::mutex> lock(cache_mu_);
+    for (auto it = cache_.begin(); it != cache_.end(); ++it) {
+      if (it->first == *id) {
+        cache_.erase(it);
+        break;
+      }
+    }
+  }
+  std::lock_guard<std::mutex> lock(results_mu_);
+  for (auto it = results_.begin(); it != results_.end(); ++it) {
+    if (it->job_id == *id) {
+      results_bytes_ -= it->bytes;
+      results_.erase(it);
+      break;
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
+  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
+  if (!id.ok()) return id.status();
+  std::lock_guard<std::mutex> create_lock(create_mu_);
+  int64_t unfinished = 0;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shutting_down_) {
+      return WithReason(absl::UnavailableError("the server is shutting down"),
+                        kReasonShuttingDown);
+    }
+    auto it = active_.find(*id);
+    if (it != active_.end()) {
+      return WithReason(absl::FailedPreconditionError(absl::StrCat(
+                            "job ", *id, ": is ", it->second->state, " already")),
+                        kReasonFailedPrecondition, {{"job", JobName(*id)}});
+    }
+    for (const auto& [other, a] : active_) {
+      (void)other;
+      if (!a->finishing) ++unfinished;
+    }
+  }
+  absl::StatusOr<JobRecord> rec = store_->GetJob(*id);
+  if (!rec.ok()) {
+    if (rec.status().code() == absl::StatusCode::kNotFound) {
+      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(*id)}});
+    }
+    return rec.status();
+  }
+  // FAILED, or QUEUED/RUNNING in the store without being run here (its end could not be
+  // stored, e.g. on a full disk). A cancel was the user's decision; a success has nothing left.
+  if (rec->state == kJobSucceeded || rec->state == kJobCancelled) {
+    return WithReason(absl::FailedPreconditionError(absl::StrCat(
+                          "job ", *id, ": is ", rec->state,
+                          "; only a FAILED job (or one left unfinished) resumes")),
+                      kReasonFailedPrecondition, {{"job", JobName(*id)}});
+  }
+  if (unfinished >= config_.max_queued_jobs) {
+    return WithReason(
+        absl::ResourceExhaustedError(absl::StrCat(
+            unfinished, " jobs are queued or running; the limit is ", config_.max_queued_jobs,
+            " (limits.max_queued_jobs)")),
+        kReasonLimitExceeded,
+        {{"limit", "max_queued_jobs"}, {"value", absl::StrCat(config_.max_queued_jobs)}});
+  }
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = ExperimentOf(*id);
+  if (!exp.ok()) {
+    return WithReason(absl::FailedPreconditionError(absl::StrCat(
+                          "job ", *id, ": cannot resume: ", exp.status().message())),
+                      kReasonFailedPrecondition, {{"job", JobName(*id)}});
+  }
+  std::vector<std::vector<int64_t>> done((*exp)->algorithms().size());
+  for (size_t a = 0; a < done.size(); ++a) {
+    absl::StatusOr<std::vector<int64_t>> d = store_->DoneTrials(*id, static_cast<int>(a));
+    if (!d.ok()) return d.status();
+    done[a] = std::move(*d);
+  }
+  // Durable first: a crash from here on resumes the job at the next start like any other.
+  if (absl::Status s = store_->SetJobState(*id, kJobQueued); !s.ok()) return s;
+  rec->state = kJobQueued;
+  rec->error.clear();
+  if (absl::Status s = Activate(*rec, *exp, done, /*resumed=*/true); !s.ok()) return s;
+  return JobFromRecord(*rec, v1::BASIC);
 }
 
 void JobManager::SetRunningWriteHookForTesting(RunningWriteHook hook) {
@@ -832,6 +1063,13 @@ void JobManager::Finish(const std::string& id) {
     } else if (!a->failure.ok()) {
       state = kJobFailed;
       error = std::string(a->failure.message());
+      // A full disk (SQLITE_FULL), an I/O error or any other store failure is not the job's
+      // fault: every stored trial is kept, and ResumeJob runs the missing ones once the store
+      // works again. (InvalidArgument is the spec's: a step without a comparator.)
+      if (a->failure.code() != absl::StatusCode::kInvalidArgument) {
+        absl::StrAppend(&error, " (resumable once the store has space: alicebench jobs resume ",
+                        JobName(id), ")");
+      }
     } else if (done == total) {
       state = kJobSucceeded;
     } else if (shutting_down_) {

@@ -63,6 +63,15 @@ class JobManager {
   absl::StatusOr<v1::Job> GetJob(const std::string& name, v1::JobView view);
   absl::StatusOr<v1::ListJobsResponse> ListJobs(const v1::ListJobsRequest& req);
   absl::StatusOr<v1::Job> CancelJob(const std::string& name);
+  // AIP-135: deletes a finished job and its results (service.proto's DeleteJob).
+  // FailedPrecondition while it is queued or running (a cancelled one until its tasks have
+  // returned), NotFound when absent.
+  absl::Status DeleteJob(const std::string& name);
+  // Runs a FAILED job (or one unfinished in the store that this process does not run) again
+  // from its stored trials: QUEUED on return, then only the missing trials run.
+  // FailedPrecondition for a running, succeeded or cancelled job or a spec that no longer
+  // validates; ResourceExhausted beyond config.max_queued_jobs.
+  absl::StatusOr<v1::Job> ResumeJob(const std::string& name);
   // Blocks until the job is terminal, `timeout` passes (capped at config.max_wait_ms), or
   // `*abandoned` becomes true (the caller went away); then the job as it is.
   absl::StatusOr<v1::Job> WaitJob(const std::string& name, absl::Duration timeout,

@@ -1,5 +1,6 @@
 #include "server/server.h"
 
+#include <cctype>
 #include <chrono>
 #include <filesystem>
 #include <string>
@@ -7,6 +8,7 @@
 #include <utility>
 
 #include "absl/status/status.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
@@ -20,10 +22,35 @@
 namespace alicebench {
 namespace {
 
-// A spec with an explicit disturbance sequence of 10^6 steps x 3 coordinates is ~24 MB of
-// doubles; results of a long trial (GetTrial) are of the same order. gRPC's 4 MB default would
-// refuse both.
+// Replies: results of a long trial (GetTrial) or curves of many checkpoints are tens of MB;
+// gRPC's 4 MB default would refuse them. Requests are bounded by limits.max_request_bytes.
 constexpr int kMaxMessageBytes = 256 << 20;
+// Admin.Backup's destination is a file name in the backup directory: short, and plain enough to
+// be neither a path nor a hidden or special name.
+constexpr size_t kMaxBackupNameLength = 128;
+
+absl::Status ValidateBackupName(const std::string& name) {
+  auto refuse = [](const std::string& what) {
+    return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat("destination: ", what)),
+                                kReasonInvalidRequest),
+                     "destination");
+  };
+  if (name.empty()) return refuse("empty; give a file name for the server's backup directory");
+  if (name.size() > kMaxBackupNameLength) {
+    return refuse(absl::StrCat(name.size(), " characters; at most ", kMaxBackupNameLength));
+  }
+  if (name.find('/') != std::string::npos) {
+    return refuse("a file name, not a path: backups go to the server's backup directory "
+                  "(server.backup_dir)");
+  }
+  if (name[0] == '.') return refuse("may not start with '.' (nor be \".\" or \"..\")");
+  for (char c : name) {
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '_' && c != '-') {
+      return refuse("only letters, digits and . _ - are allowed");
+    }
+  }
+  return absl::OkStatus();
+}
 
 absl::Duration ToAbsl(const google::protobuf::Duration& d) {
   return absl::Seconds(d.seconds()) + absl::Nanoseconds(d.nanos());
@@ -79,6 +106,14 @@ class JobsImpl final : public v1::Jobs::WithCallbackMethod_WatchJob<v1::Jobs::Se
   grpc::Status CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* req,
                          v1::Job* resp) override {
     return Reply(jobs_->CancelJob(req->name()), resp);
+  }
+  grpc::Status DeleteJob(grpc::ServerContext*, const v1::DeleteJobRequest* req,
+                         google::protobuf::Empty*) override {
+    return ToGrpcStatus(jobs_->DeleteJob(req->name()));
+  }
+  grpc::Status ResumeJob(grpc::ServerContext*, const v1::ResumeJobRequest* req,
+                         v1::Job* resp) override {
+    return Reply(jobs_->ResumeJob(req->name()), resp);
   }
   grpc::Status WaitJob(grpc::ServerContext* ctx, const v1::WaitJobRequest* req,
                        v1::Job* resp) override {
@@ -152,24 +187,31 @@ class AdminImpl final : public v1::Admin::Service {
  public:
   AdminImpl(Store* store, std::string db) : store_(store), db_(std::move(db)) {}
 
+  // Set by ServiceServer::Start: the one directory Backup writes to (ServerConfig::BackupDir).
+  void set_backup_dir(std::string dir) { backup_dir_ = std::move(dir); }
+
   grpc::Status Backup(grpc::ServerContext*, const v1::BackupRequest* req,
                       v1::BackupResponse* resp) override {
-    const std::filesystem::path dest(req->destination());
-    if (req->destination().empty() || !dest.is_absolute()) {
-      return ToGrpcStatus(WithField(
-          absl::InvalidArgumentError("destination: an absolute path on the server's host"),
-          "destination"));
-    }
+    namespace fs = std::filesystem;
+    if (absl::Status s = ValidateBackupName(req->destination()); !s.ok()) return ToGrpcStatus(s);
     std::error_code ec;
-    if (std::filesystem::exists(dest, ec)) {
-      return ToGrpcStatus(WithField(
-          absl::AlreadyExistsError(absl::StrCat("destination: ", dest.string(),
-                                                " exists; a backup never overwrites")),
-          "destination"));
+    const fs::path dir = fs::absolute(backup_dir_, ec);
+    // Made on first use, readable by the server's user only (a backup holds every job).
+    if (fs::create_directories(dir, ec)) {
+      fs::permissions(dir, fs::perms::owner_all, fs::perm_options::replace, ec);
     }
-    if (absl::Status s = store_->Backup(dest.string()); !s.ok()) return ToGrpcStatus(s);
-    resp->set_destination(dest.string());
-    resp->set_bytes(static_cast<int64_t>(std::filesystem::file_size(dest, ec)));
+    if (ec || !fs::is_directory(dir)) {
+      return ToGrpcStatus(absl::FailedPreconditionError(absl::StrCat(
+          "server.backup_dir: ", dir.string(), " is not a directory the server can create",
+          ec ? absl::StrCat(" (", ec.message(), ")") : "")));
+    }
+    const std::string dest = (dir / req->destination()).string();
+    if (absl::Status s = store_->Backup(dest); !s.ok()) {
+      if (s.code() == absl::StatusCode::kAlreadyExists) s = WithField(s, "destination");
+      return ToGrpcStatus(s);
+    }
+    resp->set_destination(dest);
+    resp->set_bytes(static_cast<int64_t>(fs::file_size(dest, ec)));
     return grpc::Status::OK;
   }
 
@@ -195,6 +237,7 @@ class AdminImpl final : public v1::Admin::Service {
 
  private:
   Store* store_;
+  std::string backup_dir_;
   std::string db_;
 };
 
@@ -224,13 +267,19 @@ absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const Server
   srv->jobs_ = std::move(*jobs);
   srv->services_ =
       std::make_unique<ServiceImpls>(srv->store_.get(), srv->jobs_.get(), config.db);
+  srv->services_->admin.set_backup_dir(config.BackupDir());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
-  builder.SetMaxReceiveMessageSize(kMaxMessageBytes);
+  // gRPC sets SO_REUSEPORT by default: another socket may then bind the same port and serve
+  // (an ephemeral 127.0.0.1:0 listener got a second, unannounced port serving the API). Only
+  // the socket announced here may serve.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  // Requests are read whole before any handler runs: the cap is what bounds a hostile one.
+  builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_request_bytes));
   builder.SetMaxSendMessageSize(kMaxMessageBytes);
   builder.RegisterService(&srv->services_->jobs);
   builder.RegisterService(&srv->services_->results);
@@ -242,9 +291,14 @@ absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const Server
         absl::StrCat("server.listen: cannot listen on \"", config.listen, "\""));
   }
   srv->port_ = port;
-  std::string host = config.listen.substr(0, config.listen.rfind(':'));
-  if (host.empty() || host == "0.0.0.0" || host == "[::]") host = "127.0.0.1";
-  srv->address_ = absl::StrCat(host, ":", port);
+  srv->address_ = BoundAddress(config.listen, port);
+  if (!IsLoopbackListen(config.listen)) {
+    std::fprintf(stderr,
+                 "alicebench-server: warning: listening on %s, which is not a loopback address: "
+                 "the service has no authentication, so whoever reaches it can submit, delete "
+                 "and back up jobs (bind 127.0.0.1, or put an authenticating proxy in front)\n",
+                 srv->address_.c_str());
+  }
   srv->server_->GetHealthCheckService()->SetServingStatus(true);
   return srv;
 }
@@ -264,6 +318,24 @@ void ServiceServer::Shutdown(absl::Duration grace) {
 }
 
 void ServiceServer::Wait() { server_->Wait(); }
+
+std::string BoundAddress(const std::string& listen, int port) {
+  const size_t colon = listen.rfind(':');
+  std::string host = colon == std::string::npos ? listen : listen.substr(0, colon);
+  // ":PORT" binds every interface, as "[::]" does (IPv4 too, on a dual-stack host).
+  if (host.empty()) host = "[::]";
+  return absl::StrCat(host, ":", port);
+}
+
+bool IsLoopbackListen(const std::string& listen) {
+  const size_t colon = listen.rfind(':');
+  std::string host = colon == std::string::npos ? listen : listen.substr(0, colon);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.") ||
+         absl::StartsWith(listen, "unix:");
+}
 
 ServiceServer::~ServiceServer() {
   if (server_ != nullptr) Shutdown(absl::Milliseconds(config_.shutdown_grace_ms));

@@ -59,6 +59,13 @@ class ServiceServer {
   bool shut_down_ = false;
 };
 
+// "host:port" as bound: the host of `listen` ("0.0.0.0", "[::]", a name) with the port gRPC
+// chose; ":PORT" (every interface) gives "[::]:PORT".
+std::string BoundAddress(const std::string& listen, int port);
+// Whether `listen` binds loopback only (127.0.0.0/8, ::1, localhost, a unix socket): anything
+// else exposes an unauthenticated service, and Start() warns about it on stderr.
+bool IsLoopbackListen(const std::string& listen);
+
 }  // namespace alicebench
 
 #endif  // ALICEBENCH_SERVER_SERVER_H_

@@ -52,6 +52,8 @@ target_compile_definitions(restart_test PRIVATE ALICEBENCH_SERVER_BIN="$<TARGET_
 add_dependencies(restart_test alicebench-server)
 ab_gtest(bad_input_test e2e/bad_input_test.cc)
 target_link_libraries(bad_input_test PRIVATE alicebench_cli alicebench_service)
+ab_gtest(hostile_sizes_test e2e/hostile_sizes_test.cc)
+target_link_libraries(hostile_sizes_test PRIVATE alicebench_cli alicebench_service)
 ab_gtest(python_client_test e2e/python_client_test.cc)
 target_link_libraries(python_client_test PRIVATE alicebench_cli alicebench_service)
 ab_gtest(dean_estimation_test worker/dean_estimation_test.cc)

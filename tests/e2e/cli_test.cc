@@ -134,9 +134,13 @@ TEST_F(CliTest, SubmitWatchAndQueryCommands) {
   EXPECT_EQ(lines.size(), 1u + 24) << "header + every trial, across pages";
 
   // Admin.
-  r = Cli(absl::StrCat("admin backup ", dir_.File("copy.db")));
+  r = Cli("admin backup copy.db");  // into the server's backup directory
   ASSERT_EQ(r.code, 0) << r.err;
-  EXPECT_TRUE(std::filesystem::exists(dir_.File("copy.db")));
+  EXPECT_TRUE(std::filesystem::exists(dir_.File("backups/copy.db"))) << r.out;
+  r = Cli(absl::StrCat("admin backup ", dir_.File("elsewhere.db")));  // a path is refused
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.err, "destination")) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_.File("elsewhere.db")));
   r = Cli("admin check");
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_TRUE(absl::StartsWith(r.out, "ok")) << r.out;

@@ -599,13 +599,14 @@ TEST_F(ServiceTest, ErrorPathsCarryCodeReasonAndField) {
               "page_token", "garbled trial token");
 
   // Admin.
-  ExpectError(client_->Backup("relative.db").status(), absl::StatusCode::kInvalidArgument, "",
-              "destination", "relative backup path");
-  const std::string dest = dir_.File("backup.db");
-  absl::StatusOr<v1::BackupResponse> b = client_->Backup(dest);
+  ExpectError(client_->Backup(dir_.File("backup.db")).status(),
+              absl::StatusCode::kInvalidArgument, "", "destination",
+              "a path, not a name in the backup directory");
+  absl::StatusOr<v1::BackupResponse> b = client_->Backup("backup.db");
   ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_EQ(b->destination(), (dir_.path() / "backups" / "backup.db").string());
   EXPECT_GT(b->bytes(), 0);
-  ExpectError(client_->Backup(dest).status(), absl::StatusCode::kAlreadyExists, "",
+  ExpectError(client_->Backup("backup.db").status(), absl::StatusCode::kAlreadyExists, "",
               "destination", "backup over a file");
   absl::StatusOr<v1::CheckResponse> chk = client_->Check();
   ASSERT_TRUE(chk.ok()) << chk.status();

@@ -40,6 +40,33 @@ TEST(JobFilterTest, AcceptsTheDocumentedTerms) {
   EXPECT_EQ(f->label, "team=b");
 }
 
+// AIP-160's "has" on a label: labels.KEY:* (service.proto documents it for ListJobs).
+TEST(JobFilterTest, AcceptsHasLabelTerms) {
+  for (const std::string& text : {std::string("labels.suite:*"), std::string("labels.suite : *"),
+                                  std::string("  labels.suite:*  ")}) {
+    absl::StatusOr<JobFilter> f = ParseJobFilter(text);
+    ASSERT_TRUE(f.ok()) << text << ": " << f.status();
+    EXPECT_EQ(f->label_key, "suite") << text;
+    EXPECT_EQ(f->label, "") << text;
+    EXPECT_EQ(f->state, "") << text;
+  }
+  absl::StatusOr<JobFilter> f =
+      ParseJobFilter(R"(labels.team-a:* AND state = FAILED AND labels.suite = "x y")");
+  ASSERT_TRUE(f.ok()) << f.status();
+  EXPECT_EQ(f->label_key, "team-a");
+  EXPECT_EQ(f->label, "suite=x y");
+  EXPECT_EQ(f->state, "FAILED");
+  for (const std::string& bad :
+       {"labels.suite:", "labels.suite:x", "labels.suite:\"*\"", "state:*", "labels.:*", ":*",
+        "labels.suite = *", "labels.a:* AND labels.b:*", "labels.suite::*", "labels.suite:**",
+        "* = x"}) {
+    absl::StatusOr<JobFilter> r = ParseJobFilter(bad);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_TRUE(absl::StartsWith(r.status().message(), "filter: at character ")) << r.status();
+  }
+}
+
 TEST(JobFilterTest, RejectsEverythingElseNamingTheFilter) {
   for (const std::string& bad : std::vector<std::string>{"state", "state =", "= RUNNING", "state = DONE", "state == RUNNING", "state != RUNNING",
         "state = RUNNING OR state = QUEUED", "state = RUNNING AND", "AND state = RUNNING",
