@@ -25,6 +25,7 @@
 #include "absl/cleanup/cleanup.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "server/trial_codec.h"
@@ -1274,8 +1275,11 @@ absl::Status Store::Flush() {
 
 namespace {
 
+// Rows (algorithm, trial, series): decoded into *out. A blob that does not decode fails the
+// whole load with DataLoss naming the trial, or, with `damaged`, is listed there and skipped.
 absl::Status LoadInto(Stmt& st, std::vector<TrialResult>* out, const std::string& job_id,
-                      uint32_t fields = kAllTrialFields) {
+                      uint32_t fields = kAllTrialFields,
+                      std::vector<DamagedTrial>* damaged = nullptr) {
   for (;;) {
     STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) return absl::OkStatus();
@@ -1283,12 +1287,47 @@ absl::Status LoadInto(Stmt& st, std::vector<TrialResult>* out, const std::string
     r.algorithm = static_cast<int>(st.Int(0));
     r.trial = st.Int(1);
     absl::Status s = DecodeTrialSeries(st.Blob(2), &r, fields);
+    if (!s.ok() && damaged != nullptr) {
+      damaged->push_back({job_id, r.algorithm, r.trial, std::string(s.message())});
+      continue;
+    }
     if (!s.ok()) {
       return absl::DataLossError(absl::StrCat("store: job ", job_id, " algorithm ", r.algorithm,
-                                              " trial ", r.trial, ": ", s.message()));
+                                              " trial ", r.trial, ": ", s.message(),
+                                              " (admin repair recomputes it)"));
     }
     out->push_back(std::move(r));
   }
+}
+
+// Empty when the stored row is sound; otherwise what is wrong with it. The blob is checked as
+// a decode checks it (length, checksum, then structure; a decode that fills nothing allocates
+// nothing), and the row's own columns against the blob's header: ListTrials shows those
+// columns, so a damaged digest or outcome there is damage too.
+std::string RowProblem(std::string_view blob, int64_t outcome, int64_t failure_step,
+                       int64_t checkpoints, uint64_t digest) {
+  TrialResult header;
+  if (absl::Status s = DecodeTrialSeries(blob, &header, /*fields=*/0); !s.ok()) {
+    return std::string(s.message());
+  }
+  absl::StatusOr<int64_t> n = PeekTrialCheckpoints(blob);
+  if (header.digest != digest) {
+    return absl::StrFormat("row digest %016x differs from the blob's %016x", digest,
+                           header.digest);
+  }
+  if (static_cast<int64_t>(header.outcome) != outcome) {
+    return absl::StrCat("row outcome ", outcome, " differs from the blob's ",
+                        static_cast<int>(header.outcome));
+  }
+  if (header.failure_step != failure_step) {
+    return absl::StrCat("row failure_step ", failure_step, " differs from the blob's ",
+                        header.failure_step);
+  }
+  if (!n.ok() || *n != checkpoints) {
+    return absl::StrCat("row checkpoints ", checkpoints, " differs from the blob's ",
+                        n.ok() ? *n : -1);
+  }
+  return "";
 }
 
 }  // namespace
@@ -1307,6 +1346,12 @@ absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& j
 
 absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& job_id,
                                                             int algorithm, uint32_t fields) {
+  return LoadResults(job_id, algorithm, fields, nullptr);
+}
+
+absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& job_id,
+                                                            int algorithm, uint32_t fields,
+                                                            std::vector<DamagedTrial>* damaged) {
   static constexpr char kAll[] =
       "SELECT algorithm, trial, series FROM results WHERE job_seq = ?1 "
       "ORDER BY algorithm, trial";
@@ -1331,7 +1376,7 @@ absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& j
   STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(algorithm < 0 ? kAll : kOne));
   st.Bind(1, seq);
   if (algorithm >= 0) st.Bind(2, int64_t{algorithm});
-  STORE_RETURN_IF_ERROR(LoadInto(st, &out, job_id, fields));
+  STORE_RETURN_IF_ERROR(LoadInto(st, &out, job_id, fields, damaged));
   return out;
 }
 
@@ -1378,7 +1423,7 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
   }
   static constexpr char kSql[] =
       "SELECT algorithm, trial, outcome, failure_step, checkpoints, final_cost, "
-      "final_comparator_cost, final_x_norm2, digest FROM results "
+      "final_comparator_cost, final_x_norm2, digest, series FROM results "
       "WHERE job_seq = ?1 AND (?2 < 0 OR algorithm = ?2) AND (algorithm, trial) > (?3, ?4) "
       "ORDER BY algorithm, trial LIMIT ?5";
   Impl::Lease lease(impl_.get());
@@ -1404,7 +1449,8 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
     t.final_comparator_cost = st.Real(6);
     t.final_x_norm2 = st.Real(7);
     t.digest = st.U64(8);
-    page.trials.push_back(t);
+    t.problem = RowProblem(st.Blob(9), st.Int(2), t.failure_step, t.checkpoints, t.digest);
+    page.trials.push_back(std::move(t));
   }
   return page;
 }
@@ -1535,11 +1581,117 @@ absl::Status Store::Backup(const std::string& dest_path) {
   return s;
 }
 
-absl::StatusOr<std::string> Store::Check() {
+absl::StatusOr<std::string> Store::IntegrityCheck() {
   Impl::Lease lease(impl_.get());
   STORE_ASSIGN_OR_RETURN(std::vector<std::string> rows,
                          lease.conn().QueryColumn("PRAGMA integrity_check"));
   return absl::StrJoin(rows, "\n");
+}
+
+absl::StatusOr<ResultsCheck> Store::VerifyResults(
+    const std::string& job_id, const std::function<void(const ResultsCheck&)>& progress) {
+  // Keyed on the primary key (job_seq, algorithm, trial), so each chunk starts where the last
+  // one ended without an OFFSET scan, and rows stored meanwhile are neither missed before the
+  // cursor nor read twice.
+  static constexpr char kAll[] =
+      "SELECT r.job_seq, j.id, r.algorithm, r.trial, r.outcome, r.failure_step, r.checkpoints, "
+      "r.digest, r.series FROM results r JOIN jobs j ON j.seq = r.job_seq "
+      "WHERE (r.job_seq, r.algorithm, r.trial) > (?1, ?2, ?3) "
+      "ORDER BY r.job_seq, r.algorithm, r.trial LIMIT ?4";
+  static constexpr char kOne[] =
+      "SELECT r.job_seq, j.id, r.algorithm, r.trial, r.outcome, r.failure_step, r.checkpoints, "
+      "r.digest, r.series FROM results r JOIN jobs j ON j.seq = r.job_seq "
+      "WHERE r.job_seq = ?1 AND (r.algorithm, r.trial) > (?2, ?3) "
+      "ORDER BY r.algorithm, r.trial LIMIT ?4";
+  int64_t seq = -1;
+  if (!job_id.empty()) {
+    Impl::Lease lease(impl_.get());
+    STORE_ASSIGN_OR_RETURN(seq, Impl::JobSeq(lease.conn(), job_id));
+  }
+  ResultsCheck out;
+  int64_t cursor_seq = seq, cursor_alg = -1, cursor_trial = -1;
+  for (;;) {
+    int64_t rows = 0;
+    {
+      // One chunk: one statement, so one short read transaction, on a leased connection that
+      // goes back to the pool before the next chunk (queries are not starved meanwhile).
+      Impl::Lease lease(impl_.get());
+      STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(seq < 0 ? kAll : kOne));
+      if (seq < 0) {
+        st.Bind(1, cursor_seq).Bind(2, cursor_alg).Bind(3, cursor_trial);
+      } else {
+        st.Bind(1, seq).Bind(2, cursor_alg).Bind(3, cursor_trial);
+      }
+      st.Bind(4, int64_t{kVerifyChunkRows});
+      for (;;) {
+        absl::StatusOr<bool> row = st.Step();
+        if (!row.ok()) {
+          return absl::Status(row.status().code(),
+                              absl::StrCat("store: reading the results after job seq ",
+                                           cursor_seq, " algorithm ", cursor_alg, " trial ",
+                                           cursor_trial, ": ", row.status().message()));
+        }
+        if (!*row) break;
+        ++rows;
+        cursor_seq = st.Int(0);
+        cursor_alg = st.Int(2);
+        cursor_trial = st.Int(3);
+        const std::string_view blob = st.Blob(8);
+        ++out.blobs;
+        out.bytes += static_cast<int64_t>(blob.size());
+        std::string problem = RowProblem(blob, st.Int(4), st.Int(5), st.Int(6), st.U64(7));
+        if (problem.empty()) continue;
+        ++out.damaged_total;
+        if (static_cast<int64_t>(out.damaged.size()) < kMaxReportedDamage) {
+          out.damaged.push_back({st.Text(1), static_cast<int>(cursor_alg), cursor_trial,
+                                 std::move(problem)});
+        }
+      }
+    }
+    if (progress) progress(out);
+    if (rows < kVerifyChunkRows) return out;
+  }
+}
+
+absl::StatusOr<std::string> Store::Check() {
+  STORE_ASSIGN_OR_RETURN(const std::string integrity, IntegrityCheck());
+  STORE_ASSIGN_OR_RETURN(const ResultsCheck results, VerifyResults());
+  if (integrity == "ok" && results.damaged_total == 0) return std::string("ok");
+  std::vector<std::string> lines;
+  if (integrity != "ok") lines.push_back(integrity);
+  for (const DamagedTrial& d : results.damaged) {
+    lines.push_back(absl::StrCat("job ", d.job_id, " algorithm ", d.algorithm, " trial ", d.trial,
+                                 ": ", d.problem));
+  }
+  if (results.damaged_total > static_cast<int64_t>(results.damaged.size())) {
+    lines.push_back(absl::StrCat(results.damaged_total - results.damaged.size(),
+                                 " more damaged trials not listed"));
+  }
+  return absl::StrJoin(lines, "\n");
+}
+
+absl::StatusOr<int64_t> Store::ReopenForRepair(
+    const std::string& job_id, const std::vector<std::pair<int, int64_t>>& trials) {
+  int64_t deleted = 0;
+  absl::Status s = impl_->RunWrite([&](Conn& c) -> absl::Status {
+    static constexpr char kDelete[] =
+        "DELETE FROM results WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
+    static constexpr char kState[] =
+        "UPDATE jobs SET state = 'RUNNING', error = '', update_time_ms = ?2 WHERE seq = ?1";
+    deleted = 0;
+    STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(c, job_id));
+    for (const auto& [algorithm, trial] : trials) {
+      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
+      st.Bind(1, seq).Bind(2, int64_t{algorithm}).Bind(3, trial);
+      STORE_RETURN_IF_ERROR(st.Run());
+      deleted += sqlite3_changes(c.db());
+    }
+    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
+    st.Bind(1, seq).Bind(2, NowMs());
+    return st.Run();
+  });
+  if (!s.ok()) return s;
+  return deleted;
 }
 
 }  // namespace alicebench

@@ -15,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -87,12 +88,38 @@ struct TrialSummary {
   double final_comparator_cost = 0.0;
   double final_x_norm2 = 0.0;
   uint64_t digest = 0;
+  // Empty, or what is wrong with the stored row (it is a DamagedTrial; the other fields are
+  // then the row's columns as stored, not to be trusted).
+  std::string problem;
 };
 
 struct TrialPage {
   std::vector<TrialSummary> trials;
   std::string next_page_token;
 };
+
+// A stored result that failed verification: its blob does not decode (checksum, length,
+// structure), or the row's own columns (digest, outcome, failure step, checkpoint count)
+// disagree with the blob's header. The trial is a function of (spec, algorithm, index), so
+// recomputing it (Store::ReopenForRepair, then the job's tasks) restores it exactly.
+struct DamagedTrial {
+  std::string job_id;
+  int algorithm = 0;
+  int64_t trial = 0;
+  std::string problem;  // e.g. "trial blob: checksum mismatch"
+};
+
+// What Store::VerifyResults read and found.
+struct ResultsCheck {
+  int64_t blobs = 0;  // result rows verified
+  int64_t bytes = 0;  // their blob bytes
+  int64_t damaged_total = 0;  // may exceed damaged.size() (kMaxReportedDamage)
+  std::vector<DamagedTrial> damaged;  // in (job, algorithm, trial) order
+};
+
+// At most this many damaged trials are listed by VerifyResults (the rest are only counted): a
+// file damaged throughout must still give an answer that fits one RPC and one terminal.
+inline constexpr int64_t kMaxReportedDamage = 10000;
 
 struct StoreOptions {
   // Read-only connections for queries (each query holds one for its duration).
@@ -232,12 +259,19 @@ class Store {
   // cost of a large load (bench/store_bench.cc).
   absl::StatusOr<std::vector<TrialResult>> LoadResults(const std::string& job_id, int algorithm,
                                                        uint32_t fields);
+  // The same, but a stored blob that does not decode is skipped and listed in *damaged
+  // (appended, in (algorithm, trial) order) instead of failing the whole load: one damaged
+  // trial must not make the rest of a job unreadable.
+  absl::StatusOr<std::vector<TrialResult>> LoadResults(const std::string& job_id, int algorithm,
+                                                       uint32_t fields,
+                                                       std::vector<DamagedTrial>* damaged);
   // algorithm -> number of stored trials (algorithms without results are absent).
   absl::StatusOr<std::map<int, int64_t>> CountResults(const std::string& job_id);
   // Sorted trial indices stored for (job, algorithm): what a resumed job need not run again.
   absl::StatusOr<std::vector<int64_t>> DoneTrials(const std::string& job_id, int algorithm);
   // Trials ordered by (algorithm, trial); algorithm < 0 means every algorithm. Paging as
-  // ListJobs (the token is bound to job_id and the algorithm filter).
+  // ListJobs (the token is bound to job_id and the algorithm filter). Every row's blob is
+  // verified as VerifyResults does; a damaged one has TrialSummary::problem set.
   absl::StatusOr<TrialPage> ListTrials(const std::string& job_id, int algorithm, int page_size,
                                        const std::string& page_token);
   // NotFound("job <id> algorithm <a> trial <t>: not found") when absent.
@@ -263,8 +297,34 @@ class Store {
   // ("a backup is running"). Writers are not blocked. Where a backup may go is the caller's
   // business (Admin.Backup confines it to ServerConfig::backup_dir).
   absl::Status Backup(const std::string& dest_path);
-  // PRAGMA integrity_check: "ok", or the problems it lists, one per line.
+  // PRAGMA integrity_check (the b-trees and indexes; it reads no blob's content): "ok", or the
+  // problems it lists, one per line.
+  absl::StatusOr<std::string> IntegrityCheck();
+  // Verifies every stored result of `job_id` (every job when empty) as a decode would: length,
+  // checksum and structure of the blob, and the row's digest, outcome, failure step and
+  // checkpoint count against the blob's header. Streams: rows are read kVerifyChunkRows at a
+  // time, each chunk in its own short read transaction, and nothing of a blob is kept, so
+  // memory stays flat and writers and checkpoints are not held back on a large file.
+  // `progress`, when set, is called after each chunk with the totals so far. NotFound for an
+  // unknown job; DataLoss only when SQLite itself cannot read the rows.
+  absl::StatusOr<ResultsCheck> VerifyResults(
+      const std::string& job_id = "",
+      const std::function<void(const ResultsCheck&)>& progress = nullptr);
+  // IntegrityCheck, then VerifyResults of every job: "ok", or one line per problem (SQLite's,
+  // then "job J algorithm A trial T: PROBLEM" per damaged trial).
   absl::StatusOr<std::string> Check();
+
+  // Repair: deletes the result rows of `trials` ((algorithm, trial) pairs) of the job and sets
+  // it RUNNING, in one transaction, so that the job's tasks can store them again and a crash
+  // in between resumes the job like any unfinished one. Returns the number of rows deleted.
+  // NotFound for an unknown job. The caller (JobManager::RepairTrials) makes sure the job is
+  // not running.
+  absl::StatusOr<int64_t> ReopenForRepair(const std::string& job_id,
+                                          const std::vector<std::pair<int, int64_t>>& trials);
+
+  // Rows per read transaction of VerifyResults: 256 blobs of a 1000-checkpoint trial are about
+  // 8 MB, a few milliseconds of reading, so no transaction holds the WAL back for long.
+  static constexpr int kVerifyChunkRows = 256;
 
   static constexpr int kDefaultPageSize = 50;
   static constexpr int kMaxPageSize = 1000;

@@ -12,12 +12,15 @@
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <map>
 #include <random>
 #include <set>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -1059,6 +1062,237 @@ TEST_F(StoreTest, AcknowledgedResultsSurviveKill9) {
     std::printf("[ crash    ] iteration %d: %zu acknowledged, %zu stored\n", iter,
                 acknowledged.size(), present.size());
   }
+}
+
+// ---- Damaged results: what SQLite cannot see (its pages are sound; a blob's bytes are not).
+
+// Overwrites `n` bytes of the stored blob of (job, algorithm, trial) at `offset` (from the end
+// when negative) through a raw SQLite connection, each byte XOR 0xA5 so every byte changes.
+// Returns the blob's size.
+int DamageBlob(const std::string& path, const std::string& job, int algorithm, int64_t trial,
+               int offset, int n) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db,
+                               "SELECT r.rowid FROM results r JOIN jobs j ON j.seq = r.job_seq "
+                               "WHERE j.id = ?1 AND r.algorithm = ?2 AND r.trial = ?3",
+                               -1, &st, nullptr),
+            SQLITE_OK);
+  sqlite3_bind_text(st, 1, job.c_str(), -1, SQLITE_TRANSIENT);
+  sqlite3_bind_int(st, 2, algorithm);
+  sqlite3_bind_int64(st, 3, trial);
+  EXPECT_EQ(sqlite3_step(st), SQLITE_ROW) << "no row for algorithm " << algorithm << " trial "
+                                          << trial;
+  const sqlite3_int64 rowid = sqlite3_column_int64(st, 0);
+  sqlite3_finalize(st);
+  sqlite3_blob* blob = nullptr;
+  EXPECT_EQ(sqlite3_blob_open(db, "main", "results", "series", rowid, 1, &blob), SQLITE_OK);
+  const int size = sqlite3_blob_bytes(blob);
+  const int at = offset < 0 ? size + offset : offset;
+  EXPECT_TRUE(at >= 0 && at + n <= size) << at << "+" << n << " outside " << size;
+  std::string bytes(n, '\0');
+  EXPECT_EQ(sqlite3_blob_read(blob, bytes.data(), n, at), SQLITE_OK);
+  for (char& c : bytes) c = static_cast<char>(c ^ 0xA5);
+  EXPECT_EQ(sqlite3_blob_write(blob, bytes.data(), n, at), SQLITE_OK);
+  sqlite3_blob_close(blob);
+  sqlite3_close(db);
+  return size;
+}
+
+// Runs one statement on a raw connection (for damage to a row's own columns).
+void RawExec(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* err = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &err), SQLITE_OK) << err;
+  sqlite3_free(err);
+  sqlite3_close(db);
+}
+
+// 8 bytes of damage at a place of each kind: (algorithm, trial, offset).
+struct Damage {
+  int algorithm;
+  int64_t trial;
+  int offset;
+  const char* where;
+};
+constexpr int kDamageBytes = 8;
+const Damage kDamages[] = {
+    {0, 2, 8, "header: checkpoint count and reserved word"},
+    {0, 5, 32, "header: the digest"},
+    {1, 0, 200, "series payload"},
+    {1, 9, -8, "the checksum itself"},
+    {1, 4, -13, "across the last counter bytes and the checksum"},
+};
+
+class DamagedStoreTest : public StoreTest {
+ protected:
+  // A job of 2 algorithms x 10 trials, closed (so the damage lands in the file), damaged.
+  void SetUp() override {
+    StoreTest::SetUp();
+    {
+      auto store = OpenOrDie(path_);
+      job_ = store->CreateJob(NewJob("damaged"))->id;
+      for (int a = 0; a < 2; ++a) ASSERT_TRUE(store->PutResults(job_, Trials(a, 0, 10)).get().ok());
+      // A second, undamaged job: nothing of it may be named.
+      other_ = store->CreateJob(NewJob("intact"))->id;
+      ASSERT_TRUE(store->PutResults(other_, Trials(0, 0, 10)).get().ok());
+    }
+    for (const Damage& d : kDamages) {
+      ASSERT_GT(DamageBlob(path_, job_, d.algorithm, d.trial, d.offset, kDamageBytes), 200 + 8);
+    }
+  }
+  static bool IsDamaged(int algorithm, int64_t trial) {
+    for (const Damage& d : kDamages) {
+      if (d.algorithm == algorithm && d.trial == trial) return true;
+    }
+    return false;
+  }
+  std::string job_, other_;
+};
+
+TEST_F(DamagedStoreTest, CheckNamesTheJobAlgorithmAndTrialOfEveryDamagedBlob) {
+  auto store = OpenOrDie(path_);  // start-up's quick_check reads no blob: it opens
+  ASSERT_NE(store, nullptr);
+  ASSERT_EQ(*store->IntegrityCheck(), "ok") << "SQLite's own checks cannot see this damage";
+  absl::StatusOr<std::string> check = store->Check();
+  ASSERT_TRUE(check.ok()) << check.status();
+  ASSERT_NE(*check, "ok");
+  const std::vector<std::string> lines = absl::StrSplit(*check, '\n');
+  EXPECT_EQ(lines.size(), std::size(kDamages)) << *check;
+  for (const Damage& d : kDamages) {
+    const std::string name =
+        absl::StrCat("job ", job_, " algorithm ", d.algorithm, " trial ", d.trial, ": ");
+    EXPECT_THAT(*check, HasSubstr(name)) << d.where;
+  }
+  EXPECT_THAT(*check, ::testing::Not(HasSubstr(other_)));
+}
+
+TEST_F(DamagedStoreTest, VerifyResultsListsExactlyTheDamagedTrials) {
+  auto store = OpenOrDie(path_);
+  for (const std::string& job : {std::string(), job_}) {
+    absl::StatusOr<ResultsCheck> c = store->VerifyResults(job);
+    ASSERT_TRUE(c.ok()) << c.status();
+    EXPECT_EQ(c->blobs, job.empty() ? 30 : 20);
+    EXPECT_GT(c->bytes, c->blobs * kCheckpoints);
+    ASSERT_EQ(c->damaged_total, static_cast<int64_t>(std::size(kDamages)));
+    ASSERT_EQ(c->damaged.size(), std::size(kDamages));
+    for (size_t i = 0; i < c->damaged.size(); ++i) {
+      const DamagedTrial& d = c->damaged[i];
+      EXPECT_EQ(d.job_id, job_);
+      EXPECT_TRUE(IsDamaged(d.algorithm, d.trial)) << d.algorithm << " " << d.trial;
+      EXPECT_FALSE(d.problem.empty());
+      if (i > 0) {  // (algorithm, trial) order
+        EXPECT_LT(std::pair(c->damaged[i - 1].algorithm, c->damaged[i - 1].trial),
+                  std::pair(d.algorithm, d.trial));
+      }
+    }
+  }
+  absl::StatusOr<ResultsCheck> intact = store->VerifyResults(other_);
+  ASSERT_TRUE(intact.ok());
+  EXPECT_EQ(intact->blobs, 10);
+  EXPECT_EQ(intact->damaged_total, 0);
+  EXPECT_EQ(store->VerifyResults("job-none").status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(DamagedStoreTest, OneDamagedTrialLeavesTheRestOfTheJobReadable) {
+  auto store = OpenOrDie(path_);
+  // Without a list of the damage, a load still fails as a whole (and names the trial).
+  absl::StatusOr<std::vector<TrialResult>> strict = store->LoadResults(job_);
+  ASSERT_EQ(strict.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(strict.status().message(), HasSubstr(absl::StrCat("job ", job_, " algorithm 0 trial 2")));
+
+  std::vector<DamagedTrial> damaged;
+  absl::StatusOr<std::vector<TrialResult>> all =
+      store->LoadResults(job_, -1, kAllTrialFields, &damaged);
+  ASSERT_TRUE(all.ok()) << all.status();
+  EXPECT_EQ(all->size(), 20 - std::size(kDamages));
+  EXPECT_EQ(damaged.size(), std::size(kDamages));
+  for (const TrialResult& r : *all) {
+    EXPECT_FALSE(IsDamaged(r.algorithm, r.trial));
+    EXPECT_EQ(BitDiff(r, MakeTrial(r.algorithm, r.trial, kCheckpoints)), "");
+  }
+
+  absl::StatusOr<TrialPage> page = store->ListTrials(job_, -1, 100, "");
+  ASSERT_TRUE(page.ok()) << page.status();
+  ASSERT_EQ(page->trials.size(), 20u);
+  for (const TrialSummary& t : page->trials) {
+    EXPECT_EQ(t.problem.empty(), !IsDamaged(t.algorithm, t.trial))
+        << t.algorithm << " " << t.trial << ": " << t.problem;
+  }
+  EXPECT_EQ(store->GetTrial(job_, 1, 0).status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_TRUE(store->GetTrial(job_, 1, 1).ok());
+}
+
+TEST_F(StoreTest, CheckNamesARowWhoseColumnsDisagreeWithItsBlob) {
+  std::string job;
+  {
+    auto store = OpenOrDie(path_);
+    job = store->CreateJob(NewJob("row"))->id;
+    ASSERT_TRUE(store->PutResults(job, Trials(0, 0, 4)).get().ok());
+  }
+  // ListTrials shows these columns without decoding the blob.
+  RawExec(path_, "UPDATE results SET digest = ~digest WHERE trial = 1");
+  RawExec(path_, "UPDATE results SET outcome = 2 WHERE trial = 3");
+  auto store = OpenOrDie(path_);
+  absl::StatusOr<std::string> check = store->Check();
+  ASSERT_TRUE(check.ok()) << check.status();
+  EXPECT_THAT(*check, HasSubstr(absl::StrCat("job ", job, " algorithm 0 trial 1: row digest")));
+  EXPECT_THAT(*check, HasSubstr(absl::StrCat("job ", job, " algorithm 0 trial 3: row outcome")));
+  const std::vector<std::string> lines = absl::StrSplit(*check, '\n');
+  EXPECT_EQ(lines.size(), 2u) << *check;
+}
+
+TEST_F(StoreTest, VerifyResultsStreamsInChunksAndFindsDamageInEachChunk) {
+  constexpr int kTrials = 3 * Store::kVerifyChunkRows + 5;  // four chunks
+  std::string job;
+  {
+    auto store = OpenOrDie(path_);
+    job = store->CreateJob(NewJob("big"))->id;
+    ASSERT_TRUE(store->PutResults(job, Trials(0, 0, kTrials)).get().ok());
+  }
+  const std::vector<int64_t> damaged = {0, Store::kVerifyChunkRows - 1, Store::kVerifyChunkRows,
+                                        2 * Store::kVerifyChunkRows + 7, kTrials - 1};
+  for (int64_t t : damaged) DamageBlob(path_, job, 0, t, 100, kDamageBytes);
+  auto store = OpenOrDie(path_);
+  std::vector<int64_t> progress;
+  absl::StatusOr<ResultsCheck> c =
+      store->VerifyResults("", [&](const ResultsCheck& so_far) { progress.push_back(so_far.blobs); });
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->blobs, kTrials);
+  std::vector<int64_t> found;
+  for (const DamagedTrial& d : c->damaged) found.push_back(d.trial);
+  EXPECT_EQ(found, damaged);
+  ASSERT_EQ(progress.size(), 4u);
+  EXPECT_EQ(progress.front(), Store::kVerifyChunkRows);
+  EXPECT_EQ(progress.back(), kTrials);
+}
+
+TEST_F(DamagedStoreTest, ReopenForRepairDeletesExactlyTheGivenRowsAndReopensTheJob) {
+  auto store = OpenOrDie(path_);
+  ASSERT_TRUE(store->SetJobState(job_, kJobSucceeded).ok());
+  std::vector<std::pair<int, int64_t>> trials;
+  for (const Damage& d : kDamages) trials.emplace_back(d.algorithm, d.trial);
+  trials.emplace_back(0, 99);  // not stored: nothing to delete
+  absl::StatusOr<int64_t> deleted = store->ReopenForRepair(job_, trials);
+  ASSERT_TRUE(deleted.ok()) << deleted.status();
+  EXPECT_EQ(*deleted, static_cast<int64_t>(std::size(kDamages)));
+  EXPECT_EQ(store->GetJob(job_)->state, kJobRunning);
+  EXPECT_EQ(*store->Check(), "ok");
+  absl::StatusOr<std::map<int, int64_t>> counts = store->CountResults(job_);
+  ASSERT_TRUE(counts.ok());
+  EXPECT_EQ((*counts)[0] + (*counts)[1], 20 - static_cast<int64_t>(std::size(kDamages)));
+  EXPECT_EQ(store->CountResults(other_)->at(0), 10);
+  // The recomputed trials go in as any result does.
+  for (const Damage& d : kDamages) {
+    ASSERT_TRUE(store->PutResults(job_, {MakeTrial(d.algorithm, d.trial, kCheckpoints)}).get().ok());
+  }
+  absl::StatusOr<std::vector<TrialResult>> all = store->LoadResults(job_);
+  ASSERT_TRUE(all.ok()) << all.status();
+  EXPECT_EQ(all->size(), 20u);
+  EXPECT_EQ(store->ReopenForRepair("job-none", trials).status().code(),
+            absl::StatusCode::kNotFound);
 }
 
 }  // namespace
