@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <fstream>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -24,6 +25,7 @@
 #include "server/config.h"
 #include "server/errors.h"
 #include "server/server.h"
+#include "server/watch_hub.h"
 #include "tests/e2e/e2e_util.h"
 
 namespace alicebench {
@@ -381,6 +383,246 @@ TEST(WatchLimitsConfig, KeysParseAndAreRangeChecked) {
     EXPECT_EQ(b.status().code(), absl::StatusCode::kInvalidArgument) << bad;
     EXPECT_TRUE(absl::StrContains(b.status().message(), "limits.max_watch_streams")) << b.status();
   }
+}
+
+// The hub alone, with streams that record what the dispatcher asks of them: the lifetime rules
+// (End or SendLast exactly once, never while a write is in flight, nothing after) and the
+// pacing, without gRPC's timing in the way.
+class FakeStream : public WatchHub::Stream {
+ public:
+  FakeStream(WatchHub* hub, bool complete_writes) : hub_(hub), complete_(complete_writes) {}
+  void Send(const v1::JobProgress& p) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (ended_ || writing_) violation_ = true;
+    sends_.push_back(p.trials_done());
+    if (complete_) {
+      hub_->WriteDone(this, true);  // as an OnWriteDone on another thread would
+    } else {
+      writing_ = true;
+    }
+  }
+  void SendLast(const v1::JobProgress& p) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (ended_ || writing_) violation_ = true;
+    ended_ = true;
+    last_state_ = p.state();
+  }
+  void End(const absl::Status& s) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (ended_ || writing_) violation_ = true;
+    ended_ = true;
+    end_status_ = s;
+  }
+  // Completes the write in flight (the test plays gRPC's OnWriteDone).
+  void CompleteWrite(bool ok) {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      writing_ = false;
+    }
+    hub_->WriteDone(this, ok);
+  }
+  int sends() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return static_cast<int>(sends_.size());
+  }
+  bool ended() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return ended_;
+  }
+  absl::Status end_status() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return end_status_;
+  }
+  v1::Job::State last_state() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return last_state_;
+  }
+  bool violation() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return violation_;
+  }
+
+ private:
+  WatchHub* const hub_;
+  const bool complete_;
+  std::mutex mu_;
+  std::vector<int64_t> sends_;  // trials_done of each message
+  bool writing_ = false;
+  bool ended_ = false;
+  bool violation_ = false;
+  absl::Status end_status_;
+  v1::Job::State last_state_ = v1::Job::STATE_UNSPECIFIED;
+};
+
+// A job whose progress the test moves; counts the hub's lookups.
+struct FakeJob {
+  std::atomic<int64_t> done{0};
+  std::atomic<int> state{v1::Job::RUNNING};
+  std::atomic<bool> active{true};
+  std::atomic<int> lookups{0};
+  std::mutex mu;
+  std::vector<Clock::time_point> lookup_times;  // guarded by mu
+  WatchHub::Lookup lookup() {
+    return [this](const std::string& id) -> absl::StatusOr<v1::JobProgress> {
+      lookups.fetch_add(1);
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        lookup_times.push_back(Clock::now());
+      }
+      if (id != "j") return absl::NotFoundError("no such job");
+      v1::JobProgress p;
+      p.set_job("jobs/j");
+      p.set_state(static_cast<v1::Job::State>(state.load()));
+      p.set_trials_done(done.load());
+      p.set_trials_per_second(static_cast<double>(lookups.load()));  // not a change
+      return p;
+    };
+  }
+  WatchHub::IsActive is_active() {
+    return [this](const std::string&) { return active.load(); };
+  }
+};
+
+WatchHub::Options HubOptions(std::chrono::milliseconds interval, int64_t max_streams = 1000) {
+  WatchHub::Options o;
+  o.interval = interval;
+  o.max_streams = max_streams;
+  o.max_streams_per_peer = max_streams;
+  return o;
+}
+
+// How long the fake tests wait for the dispatcher to do what it should do at once.
+constexpr auto kHubPrompt = std::chrono::seconds(10);
+
+TEST(WatchHub, EndsAStreamWithAWriteInFlightOnlyOnceTheWriteCompletes) {
+  FakeJob job;
+  WatchHub hub(HubOptions(std::chrono::milliseconds(10)), job.lookup(), job.is_active());
+  FakeStream cancelled(&hub, false), shut(&hub, false);
+  ASSERT_TRUE(hub.Open("j", "ipv4:127.0.0.1:1", &cancelled).ok());
+  ASSERT_TRUE(hub.Open("j", "ipv4:127.0.0.1:2", &shut).ok());
+  ASSERT_TRUE(Watches::WaitFor([&] { return cancelled.sends() == 1 && shut.sends() == 1; },
+                               kHubPrompt));
+  // The client cancels while the first write is in flight; the job moves on meanwhile.
+  hub.Cancel(&cancelled);
+  job.done = 5;
+  hub.Notify();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_FALSE(cancelled.ended()) << "ended with its write in flight";
+  EXPECT_EQ(cancelled.sends(), 1) << "a second write while one was in flight";
+  cancelled.CompleteWrite(false);
+  ASSERT_TRUE(Watches::WaitFor([&] { return cancelled.ended(); }, kHubPrompt));
+  EXPECT_EQ(hub.OpenStreams(), 1);
+
+  // The shutdown, likewise: UNAVAILABLE once the write completes; new streams are refused.
+  hub.BeginShutdown();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_FALSE(shut.ended());
+  shut.CompleteWrite(true);
+  ASSERT_TRUE(Watches::WaitFor([&] { return shut.ended(); }, kHubPrompt));
+  EXPECT_EQ(shut.end_status().code(), absl::StatusCode::kUnavailable) << shut.end_status();
+  EXPECT_EQ(ErrorReason(shut.end_status()), kReasonShuttingDown);
+  FakeStream late(&hub, true);
+  EXPECT_EQ(hub.Open("j", "ipv4:127.0.0.1:3", &late).code(), absl::StatusCode::kUnavailable);
+  // Reactions after the end (OnCancel, a stray OnWriteDone) are ignored.
+  hub.Cancel(&shut);
+  hub.WriteDone(&shut, false);
+  hub.Stop();
+  EXPECT_FALSE(cancelled.violation());
+  EXPECT_FALSE(shut.violation());
+  EXPECT_EQ(shut.sends(), 1);
+  EXPECT_FALSE(late.ended()) << "a refused stream is the caller's to end";
+}
+
+TEST(WatchHub, TheEndAtOnceChangesAtMostOncePerInterval) {
+  constexpr auto kInterval = std::chrono::milliseconds(300);
+  FakeJob job;
+  WatchHub hub(HubOptions(kInterval), job.lookup(), job.is_active());
+  FakeStream s(&hub, true);
+  ASSERT_TRUE(hub.Open("j", "ipv4:127.0.0.1:1", &s).ok());
+  ASSERT_TRUE(Watches::WaitFor([&] { return s.sends() == 1; }, kHubPrompt));
+  // Changes right after the first message: the next one waits for the interval.
+  for (int i = 1; i <= 3; ++i) {
+    job.done = i;
+    hub.Notify();
+  }
+  ASSERT_TRUE(Watches::WaitFor([&] { return s.sends() == 2; }, kHubPrompt));
+  // A rate-only difference is no change: nothing more while the job stands still.
+  hub.Notify();
+  std::this_thread::sleep_for(2 * kInterval);
+  EXPECT_EQ(s.sends(), 2);
+  job.done = 10;
+  hub.Notify();
+  ASSERT_TRUE(Watches::WaitFor([&] { return s.sends() == 3; }, kHubPrompt));
+  {
+    // While the job is active, the stream is looked at no sooner than `interval` after its
+    // previous look (the next look is scheduled after the lookup returns).
+    std::lock_guard<std::mutex> lock(job.mu);
+    ASSERT_GE(job.lookup_times.size(), 3u);
+    for (size_t i = 1; i < job.lookup_times.size(); ++i) {
+      EXPECT_GE(job.lookup_times[i] - job.lookup_times[i - 1], kInterval) << "look " << i;
+    }
+  }
+  // The end, right after a message, comes at once whatever the interval.
+  job.state = v1::Job::SUCCEEDED;
+  job.active = false;
+  const auto ended_at = Clock::now();
+  hub.Notify();
+  ASSERT_TRUE(Watches::WaitFor([&] { return s.ended(); }, kHubPrompt));
+  EXPECT_LT(Clock::now() - ended_at, kInterval) << "the end waited for the interval";
+  EXPECT_EQ(s.last_state(), v1::Job::SUCCEEDED);
+  EXPECT_EQ(hub.OpenStreams(), 0);
+  EXPECT_FALSE(s.violation());
+}
+
+TEST(WatchHub, StreamsOfOneJobShareItsLookups) {
+  constexpr int kStreams = 200;
+  constexpr auto kInterval = std::chrono::milliseconds(100);
+  constexpr auto kChanging = std::chrono::seconds(1);
+  FakeJob job;
+  WatchHub hub(HubOptions(kInterval), job.lookup(), job.is_active());
+  std::vector<std::unique_ptr<FakeStream>> streams;
+  for (int i = 0; i < kStreams; ++i) {
+    streams.push_back(std::make_unique<FakeStream>(&hub, true));
+    ASSERT_TRUE(hub.Open("j", "ipv4:127.0.0.1:1", streams.back().get()).ok());
+  }
+  ASSERT_TRUE(Watches::WaitFor(
+      [&] {
+        return std::all_of(streams.begin(), streams.end(),
+                           [](const auto& s) { return s->sends() >= 1; });
+      },
+      kHubPrompt));
+  // The job changes continuously for a while.
+  const int lookups_before = job.lookups.load();
+  const auto start = Clock::now();
+  while (Clock::now() - start < kChanging) {
+    job.done.fetch_add(1);
+    hub.Notify();
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  const int lookups = job.lookups.load() - lookups_before;
+  // At most one lookup per tick of the look grid, shared by every stream (one per stream per
+  // interval would be kStreams x 10), plus the pass in progress.
+  const int ticks = static_cast<int>(kChanging / kInterval) * WatchHub::kTicksPerInterval;
+  EXPECT_LE(lookups, ticks + 2);
+  int most = 0;
+  for (const auto& s : streams) most = std::max(most, s->sends());
+  EXPECT_GE(most, 2) << "no stream saw the changes";
+  EXPECT_LE(most, static_cast<int>(kChanging / kInterval) + 2);
+  hub.Stop();
+  for (const auto& s : streams) {
+    EXPECT_TRUE(s->ended());
+    EXPECT_FALSE(s->violation());
+  }
+}
+
+TEST(WatchHub, ALookupErrorEndsTheStreamWithIt) {
+  FakeJob job;
+  WatchHub hub(HubOptions(std::chrono::milliseconds(10)), job.lookup(), job.is_active());
+  FakeStream s(&hub, true);
+  ASSERT_TRUE(hub.Open("gone", "ipv4:127.0.0.1:1", &s).ok());
+  ASSERT_TRUE(Watches::WaitFor([&] { return s.ended(); }, kHubPrompt));
+  EXPECT_EQ(s.end_status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(s.sends(), 0);
 }
 
 TEST(WatchHubPeer, HostWithoutThePort) {
