@@ -33,6 +33,10 @@ namespace {
 // Every call has a deadline (docs/cli.md): long enough for GetCurves of a large job on a busy
 // server, short enough that a dead server is reported promptly.
 constexpr double kDefaultDeadlineSeconds = 30.0;
+// `run`'s in-process server reads requests up to this size, as before limits.max_request_bytes
+// existed: it serves only this process, and a spec with an explicit disturbance sequence (a CSV
+// of 10^6 steps x 3 is 24 MB) must reach it. A shared server keeps its 4 MiB default.
+constexpr int64_t kRunMaxRequestBytes = int64_t{256} << 20;
 // CreateJob is retried on UNAVAILABLE with the same request_id (AIP-155 makes that safe).
 constexpr int kCreateAttempts = 3;
 constexpr auto kCreateBackoff = std::chrono::milliseconds(500);
@@ -194,7 +198,7 @@ int Submit(const SubmitFlags& f) {
 struct JobsFlags {
   Common common;
   std::string job;
-  std::string state, label, page_token, output = "table";
+  std::string state, label, has_label, page_token, output = "table";
   int page_size = 0;
   bool all = false;
   bool spec = false;
@@ -247,6 +251,7 @@ int JobsList(const JobsFlags& f) {
     }
     terms.push_back(absl::StrCat("labels.", f.label.substr(0, eq), " = \"", quoted, "\""));
   }
+  if (!f.has_label.empty()) terms.push_back(absl::StrCat("labels.", f.has_label, ":*"));
   req.set_filter(absl::StrJoin(terms, " AND "));
   req.set_page_size(f.page_size);
   req.set_page_token(f.page_token);
@@ -670,6 +675,7 @@ absl::StatusOr<std::unique_ptr<ServiceRun>> ServiceRun::Start(const v1::Experime
   if (o.server.empty()) {
     ServerConfig c;
     c.listen = "127.0.0.1:0";
+    c.max_request_bytes = kRunMaxRequestBytes;
     c.db = o.db.empty() ? DefaultRunDatabase() : o.db;
     db_path = c.db;
     const std::filesystem::path parent = std::filesystem::path(c.db).parent_path();
@@ -834,6 +840,7 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code) {
       CLI::App* cmd = jobs->add_subcommand("list", "Jobs, newest first");
       cmd->add_option("--state", f->state, "QUEUED, RUNNING, SUCCEEDED, FAILED or CANCELLED");
       cmd->add_option("--label", f->label, "KEY=VALUE");
+      cmd->add_option("--has-label", f->has_label, "KEY: jobs with a label KEY, any value");
       cmd->add_option("--page-size", f->page_size, "Jobs per page")->check(CLI::NonNegativeNumber);
       cmd->add_option("--page-token", f->page_token, "From a previous page");
       cmd->add_flag("--all", f->all, "Follow every page");

@@ -164,6 +164,35 @@ TEST_F(CliTest, SubmitWatchAndQueryCommands) {
   }
 }
 
+TEST_F(CliTest, JobsDeleteResumeAndHasLabel) {
+  Result r = Cli(absl::StrCat("submit ", spec_, " --watch -q --label suite=a"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string job(absl::StripAsciiWhitespace(r.out));
+  r = Cli(absl::StrCat("submit ", spec_, " --watch -q --label other=b"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string other(absl::StripAsciiWhitespace(r.out));
+  r = Cli("jobs list --has-label suite -o json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.out, job)) << r.out;
+  EXPECT_FALSE(absl::StrContains(r.out, other)) << r.out;
+  // A succeeded job does not resume; it is deleted, then gone.
+  r = Cli(absl::StrCat("jobs resume ", job));
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.err, "FAILED_PRECONDITION")) << r.err;
+  r = Cli(absl::StrCat("jobs delete ", job));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.out, absl::StrCat(job, " deleted\n"));
+  r = Cli(absl::StrCat("jobs get ", job));
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_TRUE(absl::StrContains(r.err, "NOT_FOUND")) << r.err;
+  r = Cli(absl::StrCat("jobs delete ", job));
+  EXPECT_EQ(r.code, 2) << r.err;
+  r = Cli("jobs list -o json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_FALSE(absl::StrContains(r.out, job)) << r.out;
+  EXPECT_TRUE(absl::StrContains(r.out, other)) << r.out;
+}
+
 TEST_F(CliTest, ExitCodesAndErrors) {
   // 2: an RPC error, with the code and the reason on stderr.
   Result r = Cli("jobs get jobs/job-0000000000000000");
