@@ -8,6 +8,7 @@ add_library(alicebench_engine STATIC
   estimation.cc
   experiment.cc
   nominal.cc
+  numpy_random.cc
   ofu.cc
   quote.cc
   riccati.cc
@@ -23,6 +24,9 @@ add_library(alicebench_engine STATIC
   ts.cc
   validate.cc
 )
+# numpy's legacy generator is replayed bit for bit: no fused multiply-adds there (numpy's own
+# build for the baseline ISA has none), whatever -march a developer passes.
+set_source_files_properties(numpy_random.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 target_include_directories(alicebench_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_engine
   PUBLIC alicebench_proto Eigen3::Eigen TBB::tbb absl::status absl::statusor absl::strings

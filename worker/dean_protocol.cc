@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "worker/numpy_random.h"
 #include "worker/riccati.h"
 
 namespace alicebench {
@@ -20,6 +21,9 @@ constexpr double kDefaultExcitation = 1.0;
 constexpr double kWeightSymmetryTol = 1e-10;
 // A prime is precomputed per trial (L x (2n + m) doubles): cap what one trial may allocate.
 constexpr int64_t kMaxPrimeLength = 1'000'000;
+// NUMPY_LEGACY draws are made while the spec is validated (the draws replace explicit ones): a
+// replay of a published prime (their notebook's is 100 x 6 draws), so a few milliseconds at most.
+constexpr int64_t kMaxNumpyPrimeDraws = 1'000'000;
 
 absl::Status CheckMatrix(const v1::Matrix& M, int rows, int cols, const std::string& field) {
   if (static_cast<int>(M.rows()) != rows || static_cast<int>(M.cols()) != cols ||
@@ -94,6 +98,43 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
       return st;
     plan->excitation_draws_ = FromProto(pr.excitation_draws());
     plan->noise_draws_ = FromProto(pr.noise_draws());
+  }
+  if (!v1::PrimeRollout::Generator_IsValid(pr.generator())) {
+    return absl::InvalidArgumentError(absl::StrCat("protocol.prime.generator: unknown value ",
+                                                   static_cast<int>(pr.generator())));
+  }
+  if (pr.generator() == v1::PrimeRollout::NUMPY_LEGACY) {
+    if (pr.has_excitation_draws()) {
+      return absl::InvalidArgumentError(
+          "protocol.prime.generator: NUMPY_LEGACY draws g_s and h_s itself; give it or "
+          "explicit draws, not both");
+    }
+    if (!plan->shared_) {
+      return absl::InvalidArgumentError(
+          "protocol.prime.generator: NUMPY_LEGACY replays one shared prime; it needs seeding "
+          "SHARED");
+    }
+    if (!pr.has_seed() || pr.seed() > 0xffffffffULL) {
+      return absl::InvalidArgumentError(
+          "protocol.prime.seed: NUMPY_LEGACY needs a seed in [0, 2^32) (numpy's RandomState)");
+    }
+    const int64_t draws = plan->length_ * (n + m);
+    if (draws > kMaxNumpyPrimeDraws) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          "protocol.prime.length: NUMPY_LEGACY makes length x (n + m) = ", draws,
+          " draws while the spec is validated; the limit is ", kMaxNumpyPrimeDraws,
+          " (kMaxNumpyPrimeDraws)"));
+    }
+    // Their AdaptiveMethod.prime(): per step, rng.normal(size=(m,)) for the excitation, then
+    // rng.normal(size=(n,)) for the process noise (normal(0, 1) is standard_normal() exactly).
+    NumpyRandomState rng(static_cast<uint32_t>(pr.seed()));
+    const int L = static_cast<int>(plan->length_);
+    plan->excitation_draws_.resize(L, m);
+    plan->noise_draws_.resize(L, n);
+    for (int s = 0; s < L; ++s) {
+      for (int j = 0; j < m; ++j) plan->excitation_draws_(s, j) = rng.StandardNormal();
+      for (int i = 0; i < n; ++i) plan->noise_draws_(s, i) = rng.StandardNormal();
+    }
   }
 
   // K_init: explicit, or the LQR design on the true A_0 of each schedule (their set_up_example).

@@ -13,6 +13,7 @@
 #include "tests/worker/dean_test_util.h"
 #include "worker/controller.h"
 #include "worker/nominal.h"
+#include "worker/numpy_random.h"
 #include "worker/riccati.h"
 #include "worker/runner.h"
 
@@ -57,7 +58,10 @@ TEST(DeanProtocolTest, KInitIsTheirs) {
 }
 
 TEST(DeanProtocolTest, PrimeFollowsTheDynamicsFromItsOwnStream) {
-  auto e = Create(Reduced(3, 5));
+  // The PHILOX generator (the preset's is NUMPY_LEGACY, checked below and in numpy_random_test).
+  v1::ExperimentSpec spec = Reduced(3, 5);
+  spec.mutable_protocol()->mutable_prime()->set_generator(v1::PrimeRollout::PHILOX);
+  auto e = Create(spec);
   const PrimePlan& p = *e->prime();
   EXPECT_EQ(p.length(), 100);
   EXPECT_EQ(p.excitation(), 1.0);
@@ -81,6 +85,25 @@ TEST(DeanProtocolTest, PrimeFollowsTheDynamicsFromItsOwnStream) {
     }
   }
   EXPECT_EQ(d.design_step, 100u);
+}
+
+// The preset's prime: their notebook's draws, numpy's RandomState(45727), g_s then h_s per step.
+TEST(DeanProtocolTest, PresetPrimeIsNumpysRandomState45727) {
+  auto e = Create(Reduced(3, 5));
+  const PrimePlan& p = *e->prime();
+  PriorData d;
+  p.Run(0, 0, &d);
+  ASSERT_EQ(d.length(), 100);
+  const Mat A = dean_test::DeanA();
+  NumpyRandomState numpy(45727);
+  Vec g(3), h(3);
+  for (int s = 0; s < 100; ++s) {
+    for (int j = 0; j < 3; ++j) g(j) = numpy.StandardNormal();
+    for (int i = 0; i < 3; ++i) h(i) = numpy.StandardNormal();
+    const Vec x = d.X.row(s).transpose(), u = d.U.row(s).transpose();
+    EXPECT_LT((u - p.K_init(0) * x - g).norm(), 1e-13) << s;
+    EXPECT_LT((d.X_next.row(s).transpose() - A * x - u - h).norm(), 1e-12) << s;
+  }
 }
 
 TEST(DeanProtocolTest, SharedPrimeIsTheSameForEveryTrialPerTrialIsNot) {
