@@ -304,7 +304,7 @@ TEST_F(HostileWatchTest, TwoThousandOpenWatchesCostNoThreadsAndLeaveGetJobFast) 
   absl::StatusOr<v1::JobProgress> refused = client_->WatchJob(jobs[0], nullptr);
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted) << refused.status();
   EXPECT_EQ(ErrorReason(refused.status()), kReasonLimitExceeded) << refused.status();
-  EXPECT_TRUE(absl::StrContains(refused.status().message(), "limits.max_watch_streams"))
+  EXPECT_TRUE(absl::StrContains(refused.status().message(), "(limits.max_watch_streams)"))
       << refused.status();
   EXPECT_EQ(server_->jobs()->watch_hub()->OpenStreams(), kWatches);
 
@@ -348,7 +348,7 @@ TEST_F(HostileWatchTest, PerPeerCapAndCancelReleasesTheStream) {
   absl::StatusOr<v1::JobProgress> refused = client_->WatchJob(job, nullptr);
   EXPECT_EQ(refused.status().code(), absl::StatusCode::kResourceExhausted) << refused.status();
   EXPECT_EQ(ErrorReason(refused.status()), kReasonLimitExceeded) << refused.status();
-  EXPECT_TRUE(absl::StrContains(refused.status().message(), "limits.max_watch_streams_per_peer"))
+  EXPECT_TRUE(absl::StrContains(refused.status().message(), "(limits.max_watch_streams_per_peer)"))
       << refused.status();
 
   // The client cancels one: its stream ends and its place is free again.
@@ -376,12 +376,19 @@ TEST(WatchLimitsConfig, KeysParseAndAreRangeChecked) {
   ASSERT_TRUE(c.ok()) << c.status();
   EXPECT_EQ(c->max_watch_streams, 50);
   EXPECT_EQ(c->max_watch_streams_per_peer, 7);
-  for (const char* bad : {"[limits]\nmax_watch_streams = 0\n",
-                          "[limits]\nmax_watch_streams_per_peer = 0\n",
-                          "[limits]\nmax_watch_streams = 5\nmax_watch_streams_per_peer = 6\n"}) {
-    absl::StatusOr<ServerConfig> b = ParseServerConfig(bad, "test.toml");
-    EXPECT_EQ(b.status().code(), absl::StatusCode::kInvalidArgument) << bad;
-    EXPECT_TRUE(absl::StrContains(b.status().message(), "limits.max_watch_streams")) << b.status();
+  struct Bad {
+    const char* text;
+    const char* key;  // the key the message starts with (after the file name)
+  };
+  for (const Bad& bad : {Bad{"[limits]\nmax_watch_streams = 0\n", "limits.max_watch_streams:"},
+                         Bad{"[limits]\nmax_watch_streams_per_peer = 0\n",
+                             "limits.max_watch_streams_per_peer:"},
+                         Bad{"[limits]\nmax_watch_streams = 5\nmax_watch_streams_per_peer = 6\n",
+                             "limits.max_watch_streams_per_peer:"}}) {
+    absl::StatusOr<ServerConfig> b = ParseServerConfig(bad.text, "test.toml");
+    EXPECT_EQ(b.status().code(), absl::StatusCode::kInvalidArgument) << bad.text;
+    EXPECT_TRUE(absl::StrContains(b.status().message(), absl::StrCat("test.toml: ", bad.key)))
+        << b.status();
   }
 }
 
