@@ -610,7 +610,10 @@ TEST_F(HostileTest, TheServerListensOnTheAnnouncedPortOnly) {
   const std::multiset<int> before = OwnListeningPorts();
   Start();
   std::multiset<int> after = OwnListeningPorts();
-  for (int p : before) after.erase(after.find(p));
+  for (int p : before) {
+    auto it = after.find(p);
+    if (it != after.end()) after.erase(it);
+  }
   EXPECT_EQ(after, (std::multiset<int>{server_->port()}))
       << "one listening socket, on the port " << server_->address() << " announces";
   EXPECT_EQ(server_->address(), absl::StrCat("127.0.0.1:", server_->port()));
