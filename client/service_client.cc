@@ -252,12 +252,26 @@ absl::StatusOr<v1::BackupResponse> ServiceClient::Backup(const std::string& dest
       req, deadline_);
 }
 
-absl::StatusOr<v1::CheckResponse> ServiceClient::Check() {
+absl::StatusOr<v1::CheckResponse> ServiceClient::Check(const std::string& job) {
+  v1::CheckRequest req;
+  req.set_job(job);
   return Call<v1::CheckRequest, v1::CheckResponse>(
       [this](grpc::ClientContext* c, const v1::CheckRequest& r, v1::CheckResponse* o) {
         return admin_->Check(c, r, o);
       },
-      {}, deadline_);
+      req, deadline_);
+}
+
+absl::StatusOr<v1::RepairJobResponse> ServiceClient::RepairJob(const std::string& job,
+                                                               bool validate_only) {
+  v1::RepairJobRequest req;
+  req.set_job(job);
+  req.set_validate_only(validate_only);
+  return Call<v1::RepairJobRequest, v1::RepairJobResponse>(
+      [this](grpc::ClientContext* c, const v1::RepairJobRequest& r, v1::RepairJobResponse* o) {
+        return admin_->RepairJob(c, r, o);
+      },
+      req, deadline_);
 }
 
 }  // namespace alicebench

@@ -56,7 +56,9 @@ class ServiceClient {
   absl::StatusOr<v1::CompareResponse> Compare(const v1::CompareRequest& req);
 
   absl::StatusOr<v1::BackupResponse> Backup(const std::string& destination);
-  absl::StatusOr<v1::CheckResponse> Check();
+  // Every job's results and PRAGMA integrity_check, or (`job` set) that job's results only.
+  absl::StatusOr<v1::CheckResponse> Check(const std::string& job = "");
+  absl::StatusOr<v1::RepairJobResponse> RepairJob(const std::string& job, bool validate_only);
 
  private:
   std::shared_ptr<grpc::Channel> channel_;

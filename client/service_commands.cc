@@ -9,6 +9,7 @@
 #include <fstream>
 #include <iostream>
 #include <random>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -442,6 +443,7 @@ int Curves(const CurvesFlags& f) {
     std::cerr << "note: " << resp->job() << " is " << StateName(resp->job_state())
               << ": the curves cover the trials stored so far\n";
   }
+  for (const std::string& w : resp->warnings()) std::cerr << "warning: " << w << "\n";
   if (f.output == "csv") {
     if (absl::Status s = WriteCurvesCsv(std::cout, **e, {mc}); !s.ok()) {
       return InputError("curves", std::string(s.message()));
@@ -487,6 +489,7 @@ int CompareCmd(const CompareFlags& f) {
   req.set_bootstrap_seed(f.seed);
   absl::StatusOr<v1::CompareResponse> r = (*client)->Compare(req);
   if (!r.ok()) return RpcError("compare", r.status());
+  for (const std::string& w : r->warnings()) std::cerr << "warning: " << w << "\n";
   if (f.output == "json") {
     std::cout << Json(*r) << "\n";
     return kExitOk;
@@ -566,6 +569,10 @@ int Trials(const TrialsFlags& f) {
           Num(t.final_cum_cost()), Num(t.final_regret_path()), Num(t.final_regret_avg()),
           Num(t.final_x_norm2()), t.digest());
     }
+    if (!t.problem().empty()) {
+      std::cerr << "warning: " << t.algorithm() << " trial " << t.trial() << ": " << t.problem()
+                << " (alicebench admin repair " << f.job << " recomputes it)\n";
+    }
   }
   return kExitOk;
 }
@@ -620,7 +627,17 @@ int Plot(const PlotFlags& f) {
 struct AdminFlags {
   Common common;
   std::string destination;
+  std::string job;  // check: only this job's results; repair: the job
+  bool validate_only = false;
+  bool no_wait = false;
+  double timeout = 0.0;  // repair: how long to wait for the recomputed trials (0: no limit)
 };
+
+// `admin check` reads every stored result on the server: on a large file that takes minutes
+// (docs/storage.md measures it), far past the 30 s default of other calls.
+constexpr double kCheckDeadlineSeconds = 3600.0;
+// `admin repair` waits for the job in WaitJob calls of this length (the server caps each).
+constexpr absl::Duration kRepairWaitSlice = absl::Seconds(60);
 
 int AdminBackup(const AdminFlags& f) {
   absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
@@ -636,14 +653,63 @@ int AdminBackup(const AdminFlags& f) {
 int AdminCheck(const AdminFlags& f) {
   absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
   if (!client.ok()) return InputError("admin check", std::string(client.status().message()));
-  absl::StatusOr<v1::CheckResponse> r = (*client)->Check();
+  absl::StatusOr<v1::CheckResponse> r = (*client)->Check(f.job);
   if (!r.ok()) return RpcError("admin check", r.status());
+  std::cerr << r->blobs_checked() << " stored results (" << r->blob_bytes()
+            << " bytes) verified in " << absl::StrFormat("%.2f", r->seconds()) << " s\n";
   if (r->ok()) {
     std::cout << "ok (" << r->database_bytes() << " bytes)\n";
     return kExitOk;
   }
   for (const std::string& p : r->problems()) std::cout << p << "\n";
+  if (r->damaged_total() > 0) {
+    std::set<std::string> jobs;
+    for (const v1::DamagedTrial& d : r->damaged()) jobs.insert(d.job());
+    for (const std::string& j : jobs) {
+      std::cerr << "to recompute the damaged trials: alicebench admin repair " << j << "\n";
+    }
+  }
   return kExitJobUnsuccessful;
+}
+
+int AdminRepair(const AdminFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("admin repair", std::string(client.status().message()));
+  absl::StatusOr<v1::RepairJobResponse> r = (*client)->RepairJob(f.job, f.validate_only);
+  if (!r.ok()) return RpcError("admin repair", r.status());
+  for (const v1::DamagedTrial& d : r->repaired()) {
+    std::cout << (f.validate_only ? "damaged " : "recomputing ") << d.job() << " algorithm "
+              << d.algorithm() << " trial " << d.trial() << ": " << d.problem() << "\n";
+  }
+  if (r->repaired_size() == 0) {
+    std::cout << r->job().name() << ": no damaged trial\n";
+    return kExitOk;
+  }
+  if (r->damaged_total() > r->repaired_size()) {
+    std::cerr << r->damaged_total() - r->repaired_size()
+              << " more damaged trials: run the repair again once this one is done\n";
+  }
+  if (f.validate_only || f.no_wait) return kExitOk;
+  // Until the job has ended: then it is back in its earlier state with every trial stored.
+  const auto start = std::chrono::steady_clock::now();
+  for (;;) {
+    absl::StatusOr<v1::Job> job = (*client)->WaitJob(r->job().name(), kRepairWaitSlice);
+    if (!job.ok()) return RpcError("admin repair", job.status());
+    if (IsTerminal(job->state())) {
+      std::cout << job->name() << " " << StateName(job->state()) << " "
+                << job->progress().trials_done() << "/" << job->progress().trials_total()
+                << "\n";
+      return kExitOk;
+    }
+    const double waited =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (f.timeout > 0.0 && waited >= f.timeout) {
+      std::cout << job->name() << " " << StateName(job->state()) << " "
+                << job->progress().trials_done() << "/" << job->progress().trials_total()
+                << " (still repairing)\n";
+      return kExitOk;
+    }
+  }
 }
 
 }  // namespace
@@ -779,6 +845,9 @@ absl::StatusOr<std::vector<MetricCurves>> FetchCurves(ServiceClient& client,
     req.set_ci_level(ci_level);
     absl::StatusOr<v1::GetCurvesResponse> resp = client.GetCurves(req);
     if (!resp.ok()) return resp.status();
+    if (out.empty()) {  // the same trials are left out of every metric: say it once
+      for (const std::string& w : resp->warnings()) std::cerr << "warning: " << w << "\n";
+    }
     MetricCurves mc;
     mc.request.metric = MetricFromProtoLocal(resp->metric());
     mc.request.quantiles = quantiles;
@@ -974,9 +1043,26 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code) {
     }
     {
       auto f = std::make_shared<AdminFlags>();
-      CLI::App* cmd = admin->add_subcommand("check", "PRAGMA integrity_check");
+      f->common.deadline = kCheckDeadlineSeconds;
+      CLI::App* cmd = admin->add_subcommand(
+          "check", "PRAGMA integrity_check, then every stored result's checksum");
+      cmd->add_option("--job", f->job, "Verify only this job's results (no integrity_check)");
       AddCommon(cmd, &f->common);
       cmd->callback([f, exit_code] { *exit_code = AdminCheck(*f); });
+    }
+    {
+      auto f = std::make_shared<AdminFlags>();
+      f->common.deadline = kCheckDeadlineSeconds;  // the repair verifies the job's results first
+      CLI::App* cmd = admin->add_subcommand(
+          "repair", "Recompute a finished job's damaged trials (deleted and run again)");
+      cmd->add_option("job", f->job, "jobs/ID or ID")->required();
+      cmd->add_flag("--validate-only", f->validate_only,
+                    "List the damaged trials, change nothing");
+      cmd->add_flag("--no-wait", f->no_wait, "Return once the trials are queued");
+      cmd->add_option("--timeout", f->timeout, "Wait at most this long, seconds (0: no limit)")
+          ->check(CLI::NonNegativeNumber);
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = AdminRepair(*f); });
     }
   }
 }

@@ -257,6 +257,38 @@ void AppendBlocks(const std::string& job_id, int algorithm, int64_t trials,
   }
 }
 
+// Trial indices of one algorithm (sorted, distinct) as tasks of consecutive indices, at most
+// block_size each.
+void AppendTrialBlocks(const std::string& job_id, int algorithm,
+                       const std::vector<int64_t>& trials, int64_t block_size,
+                       std::vector<Task>* out) {
+  for (size_t i = 0; i < trials.size();) {
+    size_t j = i + 1;
+    while (j < trials.size() && trials[j] == trials[j - 1] + 1 &&
+           static_cast<int64_t>(j - i) < block_size) {
+      ++j;
+    }
+    out->push_back(Task{job_id, algorithm, trials[i], static_cast<int64_t>(j - i)});
+    i = j;
+  }
+}
+
+// Block b of every algorithm, then block b + 1: algorithms progress together (a partial job
+// has comparable trial sets), and the tasks of one block share its draws.
+std::vector<Task> Interleave(std::vector<std::vector<Task>> per_algorithm) {
+  std::vector<Task> tasks;
+  for (size_t b = 0;; ++b) {
+    bool any = false;
+    for (std::vector<Task>& alg : per_algorithm) {
+      if (b < alg.size()) {
+        tasks.push_back(std::move(alg[b]));
+        any = true;
+      }
+    }
+    if (!any) return tasks;
+  }
+}
+
 }  // namespace
 
 const char* CodeVersion() { return ALICEBENCH_CODE_VERSION; }
@@ -302,6 +334,13 @@ struct JobManager::Active {
   std::vector<TrialResult> kept;
   // The draws and comparators its algorithms share, per block (worker/runner.h).
   std::unique_ptr<SharedBlocks> shared;
+  // Set by RepairTrials: once `repair_target` trials are stored the job goes back to
+  // `restore_state` (and `restore_error`) instead of being judged by its trial count, since a
+  // repaired CANCELLED or FAILED job is rightly incomplete.
+  bool repairing = false;
+  int64_t repair_target = 0;
+  std::string restore_state;
+  std::string restore_error;
 };
 
 namespace {
@@ -406,17 +445,7 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
     a->done[alg] = static_cast<int64_t>(d.size());
     AppendBlocks(rec.id, alg, exp->trials(), d, config_.block_size, &per_algorithm[alg]);
   }
-  std::vector<Task> tasks;
-  for (size_t b = 0;; ++b) {
-    bool any = false;
-    for (int alg = 0; alg < algorithms; ++alg) {
-      if (b < per_algorithm[alg].size()) {
-        tasks.push_back(per_algorithm[alg][b]);
-        any = true;
-      }
-    }
-    if (!any) break;
-  }
+  std::vector<Task> tasks = Interleave(std::move(per_algorithm));
   const int64_t n = static_cast<int64_t>(tasks.size());
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -431,6 +460,96 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   queue_->Push(std::move(tasks));
   executor_->Notify(n);
   return absl::OkStatus();
+}
+
+absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
+                                                 std::vector<std::pair<int, int64_t>> trials) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shutting_down_) {
+      return WithReason(absl::UnavailableError("the server is shutting down"),
+                        kReasonShuttingDown);
+    }
+  }
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = ExperimentOf(job_id);
+  if (!exp.ok()) return exp.status();
+  const int algorithms = static_cast<int>((*exp)->algorithms().size());
+  for (size_t i = 0; i < trials.size(); ++i) {
+    const auto [alg, trial] = trials[i];
+    if (alg < 0 || alg >= algorithms || trial < 0 || trial >= (*exp)->trials()) {
+      return WithReason(absl::InvalidArgumentError(absl::StrCat(
+                            "trials[", i, "]: algorithm ", alg, " trial ", trial,
+                            " is outside the job (", algorithms, " algorithms x ",
+                            (*exp)->trials(), " trials)")),
+                        kReasonInvalidRequest);
+    }
+  }
+  std::sort(trials.begin(), trials.end());
+  trials.erase(std::unique(trials.begin(), trials.end()), trials.end());
+
+  // create_mu_: against a CancelJob or a finisher deciding this job's state, and a second
+  // repair of it; the job is active before it is released.
+  std::lock_guard<std::mutex> create_lock(create_mu_);
+  bool active;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    active = active_.count(job_id) > 0;
+  }
+  absl::StatusOr<JobRecord> rec = store_->GetJob(job_id);
+  if (!rec.ok()) return rec.status();
+  if (active || !IsTerminalJobState(rec->state)) {
+    return WithReason(
+        absl::FailedPreconditionError(absl::StrCat(
+            "job ", job_id, " is ", active ? "queued, running or being repaired" : rec->state,
+            "; repair it once it has ended (jobs wait, or jobs cancel)")),
+        kReasonFailedPrecondition, {{"job", JobName(job_id)}});
+  }
+  if (trials.empty()) return JobFromRecord(*rec, v1::BASIC);
+
+  absl::StatusOr<int64_t> deleted = store_->ReopenForRepair(job_id, trials);
+  if (!deleted.ok()) return deleted.status();
+  auto a = std::make_shared<Active>();
+  a->id = job_id;
+  a->exp = *exp;
+  a->shared = std::make_unique<SharedBlocks>(**exp);
+  a->state = kJobRunning;  // stored by ReopenForRepair
+  a->trials = (*exp)->trials();
+  a->repairing = true;
+  a->restore_state = rec->state;
+  a->restore_error = rec->error;
+  a->done.assign(algorithms, 0);
+  absl::StatusOr<std::map<int, int64_t>> counts = store_->CountResults(job_id);
+  if (!counts.ok()) return counts.status();
+  int64_t stored = 0;
+  for (const auto& [alg, count] : *counts) {
+    if (alg >= 0 && alg < algorithms) a->done[alg] = count;
+    stored += count;
+  }
+  a->repair_target = stored + static_cast<int64_t>(trials.size());
+  std::vector<std::vector<Task>> per_algorithm(algorithms);
+  for (int alg = 0; alg < algorithms; ++alg) {
+    std::vector<int64_t> mine;
+    for (const auto& [ta, t] : trials) {
+      if (ta == alg) mine.push_back(t);
+    }
+    AppendTrialBlocks(job_id, alg, mine, config_.block_size, &per_algorithm[alg]);
+  }
+  std::vector<Task> tasks = Interleave(std::move(per_algorithm));
+  const int64_t n = static_cast<int64_t>(tasks.size());
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    a->outstanding = n;
+    active_[job_id] = a;
+    Touch();
+  }
+  queue_->Push(std::move(tasks));
+  executor_->Notify(n);
+  std::fprintf(stderr, "alicebench-server: job %s: repairing %zu trials (%" PRId64
+                       " rows deleted), then back to %s\n",
+               job_id.c_str(), trials.size(), *deleted, rec->state.c_str());
+  absl::StatusOr<JobRecord> now = store_->GetJob(job_id);
+  if (!now.ok()) return now.status();
+  return JobFromRecord(*now, v1::BASIC);
 }
 
 absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
@@ -1070,6 +1189,9 @@ void JobManager::Finish(const std::string& id) {
         absl::StrAppend(&error, " (resumable once the store has space: alicebench jobs resume ",
                         JobName(id), ")");
       }
+    } else if (a->repairing && done == a->repair_target) {
+      state = a->restore_state;
+      error = a->restore_error;
     } else if (done == total) {
       state = kJobSucceeded;
     } else if (shutting_down_) {
@@ -1088,7 +1210,8 @@ void JobManager::Finish(const std::string& id) {
   // checkpoint (up to 0.2 s at the end of alice_exp1). A power loss that rolls this state back
   // rolls back no less than what came after it, so the job is RUNNING with a prefix of its
   // trials and resumes; a kill -9 loses nothing (docs/storage.md, Durability).
-  if (state != kJobCancelled) {
+  // A repair that restores CANCELLED must store it; a cancel stored it already.
+  if (!(state == kJobCancelled && a->cancel_requested)) {
     s = store_->SetJobState(id, state, error, Store::Durability::kProcessCrash);
   }
   std::lock_guard<std::mutex> lock(mu_);

@@ -28,6 +28,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -87,6 +88,19 @@ class JobManager {
                         WatchHub::Stream* stream);
   // Where the streams of WatchJob report their completed writes and cancellations.
   WatchHub* watch_hub() { return watch_hub_.get(); }
+
+  // Repair: recomputes exactly `trials` ((algorithm index, trial index) pairs, e.g. the
+  // damaged ones Store::VerifyResults lists) of a job that has ended, through the job's normal
+  // tasks. Their rows are deleted and the job is RUNNING, in the store too, until they are
+  // stored again; then it returns to the state it had (SUCCEEDED; FAILED with its error;
+  // CANCELLED) with its other trials untouched. A trial is a function of (spec, algorithm,
+  // index), so each recomputed result is bit-identical to the one that was lost. A repair
+  // interrupted by a shutdown or a crash resumes at the next start like any unfinished job
+  // (which completes every missing trial of it). FailedPrecondition when the job is queued or
+  // running (a repair included); InvalidArgument for a pair outside the job; JOB_NOT_FOUND.
+  // Returns the job as it is once the tasks are queued.
+  absl::StatusOr<v1::Job> RepairTrials(const std::string& job_id,
+                                       std::vector<std::pair<int, int64_t>> trials);
 
   // The experiment of a job (validated and derived once, cached), for the result queries.
   absl::StatusOr<std::shared_ptr<const Experiment>> ExperimentOf(const std::string& job_id);

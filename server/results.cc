@@ -29,6 +29,30 @@ constexpr int kMaxResamples = 100'000;
 // One GetCurves response carries quantiles x steps x algorithms doubles; these bound it.
 constexpr int kMaxQuantiles = 101;
 constexpr int kDefaultTrialPageSize = 100;
+// A warning about damaged trials names at most this many of their indices (the response also
+// lists them all in AlgorithmCurve.damaged_trials): enough to see the extent at a glance.
+constexpr size_t kMaxTrialsInWarning = 20;
+
+// "3, 7, 12" (at most kMaxTrialsInWarning of them, then "and N more").
+std::string TrialList(const std::vector<int64_t>& trials) {
+  std::string out;
+  for (size_t i = 0; i < trials.size() && i < kMaxTrialsInWarning; ++i) {
+    absl::StrAppend(&out, i == 0 ? "" : ", ", trials[i]);
+  }
+  if (trials.size() > kMaxTrialsInWarning) {
+    absl::StrAppend(&out, " and ", trials.size() - kMaxTrialsInWarning, " more");
+  }
+  return out;
+}
+
+// The warning for `n` damaged trials of one algorithm that a query left out.
+std::string DamageWarning(const std::string& job_id, const std::string& label,
+                          const std::vector<int64_t>& trials) {
+  return absl::StrCat("algorithm \"", label, "\": ", trials.size(),
+                      trials.size() == 1 ? " stored trial is" : " stored trials are",
+                      " damaged (DATA_LOSS) and left out: trial ", TrialList(trials),
+                      "; `alicebench admin repair ", JobName(job_id), "` recomputes them");
+}
 
 absl::Status Invalid(const std::string& field, const std::string& what) {
   return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(field, ": ", what)),
@@ -168,6 +192,9 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   std::vector<const TrialResult*> view;
   std::vector<TrialResult> results;
   std::shared_ptr<const std::vector<TrialResult>> kept;
+  // Trials whose stored blobs do not decode: left out of the curves, counted and named. (The
+  // kept results are the very ones the tasks computed, so they have none.)
+  std::vector<DamagedTrial> damaged;
   if (*state == v1::Job::SUCCEEDED) kept = jobs_->FinishedResults(*id);
   const uint32_t fields = FieldsOf(creq.metric);
   if (kept && wanted.empty()) {  // the same trials, in the same order, as the store would give
@@ -179,12 +206,12 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
       }
     }
   } else if (wanted.empty()) {
-    absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, -1, fields);
+    absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, -1, fields, &damaged);
     if (!r.ok()) return NotFound(r.status());
     results = std::move(*r);
   } else {
     for (int a : wanted) {
-      absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, a, fields);
+      absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, a, fields, &damaged);
       if (!r.ok()) return NotFound(r.status());
       for (TrialResult& t : *r) results.push_back(std::move(t));
     }
@@ -206,6 +233,8 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   if (order.empty()) {
     for (int a = 0; a < static_cast<int>(curves->size()); ++a) order.push_back(a);
   }
+  std::map<int, std::vector<int64_t>> damaged_by_algorithm;
+  for (const DamagedTrial& d : damaged) damaged_by_algorithm[d.algorithm].push_back(d.trial);
   for (int a : order) {
     const AlgorithmCurve& c = (*curves)[a];
     v1::AlgorithmCurve* out = resp.add_curves();
@@ -223,6 +252,12 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
     }
     out->mutable_median_lo()->Add(c.median_lo.begin(), c.median_lo.end());
     out->mutable_median_hi()->Add(c.median_hi.begin(), c.median_hi.end());
+    auto lost = damaged_by_algorithm.find(a);
+    if (lost != damaged_by_algorithm.end()) {
+      out->mutable_outcomes()->set_data_loss(static_cast<int64_t>(lost->second.size()));
+      out->mutable_damaged_trials()->Add(lost->second.begin(), lost->second.end());
+      resp.add_warnings(DamageWarning(*id, c.label, lost->second));
+    }
   }
   return resp;
 }
@@ -252,6 +287,17 @@ absl::StatusOr<v1::ListTrialsResponse> ResultQueries::ListTrials(const v1::ListT
                          : absl::StrCat("#", t.algorithm));
     s->set_trial(t.trial);
     s->set_job_seed(e.seed());
+    s->set_digest(Hex(t.digest));
+    if (!t.problem.empty()) {  // the row's values are not to be trusted: none is shown
+      s->set_outcome(v1::DATA_LOSS);
+      s->set_problem(t.problem);
+      s->set_failure_step(-1);
+      s->set_final_cum_cost(kNaN);
+      s->set_final_regret_path(kNaN);
+      s->set_final_regret_avg(kNaN);
+      s->set_final_x_norm2(kNaN);
+      continue;
+    }
     s->set_outcome(OutcomeToProto(t.outcome));
     s->set_failure_step(t.failure_step);
     s->set_final_cum_cost(t.final_cost);
@@ -263,7 +309,6 @@ absl::StatusOr<v1::ListTrialsResponse> ResultQueries::ListTrials(const v1::ListT
                             : t.failure_step >= 0 ? kInf
                                                   : t.final_cost - T * dyn.J_star());
     s->set_final_x_norm2(t.final_x_norm2);
-    s->set_digest(Hex(t.digest));
   }
   resp.set_next_page_token(page->next_page_token);
   return resp;
@@ -347,9 +392,13 @@ absl::StatusOr<v1::CompareResponse> ResultQueries::Compare(const v1::CompareRequ
   }
   const uint64_t seed = req.bootstrap_seed() == 0 ? 1 : req.bootstrap_seed();
 
-  absl::StatusOr<std::vector<TrialResult>> ra = store_->LoadResults(*id, *a, FieldsOf(metric));
+  // Damaged trials are left out (their pairs with them), counted and named.
+  std::vector<DamagedTrial> damaged_a, damaged_b;
+  absl::StatusOr<std::vector<TrialResult>> ra =
+      store_->LoadResults(*id, *a, FieldsOf(metric), &damaged_a);
   if (!ra.ok()) return NotFound(ra.status());
-  absl::StatusOr<std::vector<TrialResult>> rb = store_->LoadResults(*id, *b, FieldsOf(metric));
+  absl::StatusOr<std::vector<TrialResult>> rb =
+      store_->LoadResults(*id, *b, FieldsOf(metric), &damaged_b);
   if (!rb.ok()) return NotFound(rb.status());
   // The value a trial contributes; NaN (only from a non-finite state) ranks with the failures.
   auto value = [&](const TrialResult& r) {
@@ -384,6 +433,15 @@ absl::StatusOr<v1::CompareResponse> ResultQueries::Compare(const v1::CompareRequ
   resp.set_bootstrap_seed(seed);
   resp.set_a_lower(a_lower);
   resp.set_b_lower(b_lower);
+  resp.set_damaged_a(static_cast<int64_t>(damaged_a.size()));
+  resp.set_damaged_b(static_cast<int64_t>(damaged_b.size()));
+  for (const auto& [label, list] : {std::pair{&req.algorithm_a(), &damaged_a},
+                                    std::pair{&req.algorithm_b(), &damaged_b}}) {
+    if (list->empty()) continue;
+    std::vector<int64_t> trials;
+    for (const DamagedTrial& damage : *list) trials.push_back(damage.trial);
+    resp.add_warnings(DamageWarning(*id, *label, trials));
+  }
   if (d.empty()) {
     return WithReason(absl::FailedPreconditionError(absl::StrCat(
                           "no trial index is stored for both \"", req.algorithm_a(), "\" and \"",

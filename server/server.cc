@@ -2,6 +2,7 @@
 
 #include <cctype>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 #include <system_error>
@@ -183,9 +184,14 @@ class ResultsImpl final : public v1::Results::Service {
   ResultQueries q_;
 };
 
+// A check that runs longer than this logs its progress on the server's stderr each time (a
+// large file takes minutes; the caller sees only the final answer).
+constexpr auto kCheckProgressInterval = std::chrono::seconds(10);
+
 class AdminImpl final : public v1::Admin::Service {
  public:
-  AdminImpl(Store* store, std::string db) : store_(store), db_(std::move(db)) {}
+  AdminImpl(Store* store, JobManager* jobs, std::string db)
+      : store_(store), jobs_(jobs), db_(std::move(db)) {}
 
   // Set by ServiceServer::Start: the one directory Backup writes to (ServerConfig::BackupDir).
   void set_backup_dir(std::string dir) { backup_dir_ = std::move(dir); }
@@ -215,16 +221,42 @@ class AdminImpl final : public v1::Admin::Service {
     return grpc::Status::OK;
   }
 
-  grpc::Status Check(grpc::ServerContext*, const v1::CheckRequest*,
+  grpc::Status Check(grpc::ServerContext*, const v1::CheckRequest* req,
                      v1::CheckResponse* resp) override {
-    absl::StatusOr<std::string> r = store_->Check();
-    if (!r.ok()) return ToGrpcStatus(r.status());
-    resp->set_ok(*r == "ok");
-    if (!resp->ok()) {
-      for (absl::string_view line : absl::StrSplit(*r, '\n', absl::SkipEmpty())) {
-        resp->add_problems(std::string(line));
+    const auto start = std::chrono::steady_clock::now();
+    std::string job_id;
+    if (!req->job().empty()) {
+      absl::StatusOr<std::string> id = JobIdFromName(req->job(), "job");
+      if (!id.ok()) return ToGrpcStatus(id.status());
+      job_id = *id;
+    } else {
+      absl::StatusOr<std::string> r = store_->IntegrityCheck();
+      if (!r.ok()) return ToGrpcStatus(r.status());
+      if (*r != "ok") {
+        for (absl::string_view line : absl::StrSplit(*r, '\n', absl::SkipEmpty())) {
+          resp->add_problems(std::string(line));
+        }
       }
     }
+    absl::StatusOr<ResultsCheck> results = Verify(job_id, "check");
+    if (!results.ok()) return ToGrpcStatus(results.status());
+    for (const DamagedTrial& d : results->damaged) {
+      v1::DamagedTrial* out = resp->add_damaged();
+      Describe(d, out);
+      resp->add_problems(absl::StrCat(out->job(), " algorithm ", out->algorithm(), " trial ",
+                                      out->trial(), ": ", out->problem()));
+    }
+    const int64_t listed = static_cast<int64_t>(results->damaged.size());
+    if (results->damaged_total > listed) {
+      resp->add_problems(
+          absl::StrCat(results->damaged_total - listed, " more damaged trials not listed"));
+    }
+    resp->set_damaged_total(results->damaged_total);
+    resp->set_blobs_checked(results->blobs);
+    resp->set_blob_bytes(results->bytes);
+    resp->set_ok(resp->problems_size() == 0);
+    resp->set_seconds(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
     std::error_code ec;
     int64_t bytes = 0;
     for (const std::string& f : {db_, db_ + "-wal"}) {
@@ -235,9 +267,75 @@ class AdminImpl final : public v1::Admin::Service {
     return grpc::Status::OK;
   }
 
+  grpc::Status RepairJob(grpc::ServerContext*, const v1::RepairJobRequest* req,
+                         v1::RepairJobResponse* resp) override {
+    absl::StatusOr<std::string> id = JobIdFromName(req->job(), "job");
+    if (!id.ok()) return ToGrpcStatus(id.status());
+    // Refused before the scan when it is plainly running; RepairTrials decides under its lock.
+    absl::StatusOr<v1::Job::State> state = jobs_->StateOf(*id);
+    if (!state.ok()) return ToGrpcStatus(JobNotFound(state.status(), *id));
+    if (*state == v1::Job::QUEUED || *state == v1::Job::RUNNING) {
+      return ToGrpcStatus(WithReason(
+          absl::FailedPreconditionError(absl::StrCat(
+              "job ", *id, " is ", v1::Job::State_Name(*state),
+              "; repair it once it has ended (jobs wait, or jobs cancel)")),
+          kReasonFailedPrecondition, {{"job", JobName(*id)}}));
+    }
+    absl::StatusOr<ResultsCheck> results = Verify(*id, "repair");
+    if (!results.ok()) return ToGrpcStatus(JobNotFound(results.status(), *id));
+    std::vector<std::pair<int, int64_t>> trials;
+    for (const DamagedTrial& d : results->damaged) {
+      trials.emplace_back(d.algorithm, d.trial);
+      Describe(d, resp->add_repaired());
+    }
+    resp->set_damaged_total(results->damaged_total);
+    absl::StatusOr<v1::Job> job = req->validate_only()
+                                      ? jobs_->GetJob(*id, v1::BASIC)
+                                      : jobs_->RepairTrials(*id, std::move(trials));
+    if (!job.ok()) return ToGrpcStatus(job.status());
+    *resp->mutable_job() = std::move(*job);
+    return grpc::Status::OK;
+  }
+
  private:
+  static absl::Status JobNotFound(absl::Status s, const std::string& id) {
+    if (s.code() != absl::StatusCode::kNotFound) return s;
+    return WithField(WithReason(s, kReasonJobNotFound, {{"job", JobName(id)}}), "job");
+  }
+
+  // Store::VerifyResults with a line on stderr every kCheckProgressInterval.
+  absl::StatusOr<ResultsCheck> Verify(const std::string& job_id, const char* what) {
+    const auto start = std::chrono::steady_clock::now();
+    auto next = start + kCheckProgressInterval;
+    return store_->VerifyResults(job_id, [&](const ResultsCheck& so_far) {
+      const auto now = std::chrono::steady_clock::now();
+      if (now < next) return;
+      next = now + kCheckProgressInterval;
+      std::fprintf(stderr,
+                   "alicebench-server: %s: %lld results (%.1f MB) verified in %.0f s, %lld "
+                   "damaged\n",
+                   what, static_cast<long long>(so_far.blobs), so_far.bytes / 1e6,
+                   std::chrono::duration<double>(now - start).count(),
+                   static_cast<long long>(so_far.damaged_total));
+    });
+  }
+
+  // The API form of a damaged trial: the job's name and the algorithm's label.
+  void Describe(const DamagedTrial& d, v1::DamagedTrial* out) {
+    out->set_job(JobName(d.job_id));
+    out->set_algorithm_index(d.algorithm);
+    out->set_trial(d.trial);
+    out->set_problem(d.problem);
+    absl::StatusOr<std::shared_ptr<const Experiment>> e = jobs_->ExperimentOf(d.job_id);
+    const bool known = e.ok() && d.algorithm >= 0 &&
+                       d.algorithm < static_cast<int>((*e)->algorithms().size());
+    out->set_algorithm(known ? (*e)->algorithms()[d.algorithm].label
+                             : absl::StrCat("#", d.algorithm));
+  }
+
   Store* store_;
   std::string backup_dir_;
+  JobManager* jobs_;
   std::string db_;
 };
 
@@ -246,7 +344,7 @@ class AdminImpl final : public v1::Admin::Service {
 class ServiceImpls {
  public:
   ServiceImpls(Store* store, JobManager* jobs, const std::string& db)
-      : jobs(jobs), results(store, jobs), admin(store, db) {}
+      : jobs(jobs), results(store, jobs), admin(store, jobs, db) {}
   JobsImpl jobs;
   ResultsImpl results;
   AdminImpl admin;
