@@ -656,7 +656,7 @@ int AdminCheck(const AdminFlags& f) {
   absl::StatusOr<v1::CheckResponse> r = (*client)->Check(f.job);
   if (!r.ok()) return RpcError("admin check", r.status());
   std::cerr << r->blobs_checked() << " stored results (" << r->blob_bytes()
-            << " bytes) verified in " << absl::StrFormat("%.2f", r->seconds()) << " s\n";
+            << " bytes) verified in " << absl::StrFormat("%.3f", r->seconds()) << " s\n";
   if (r->ok()) {
     std::cout << "ok (" << r->database_bytes() << " bytes)\n";
     return kExitOk;
