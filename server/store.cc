@@ -854,6 +854,13 @@ void Store::Impl::RunBatch(std::vector<WriteOp>& batch) {
     s = c.Exec("SAVEPOINT op");
     if (!s.ok()) break;
     status[i] = op.fn ? op.fn(c) : ApplyResults(c, op);
+    if (!status[i].ok() && sqlite3_get_autocommit(c.db())) {
+      // SQLite rolled the whole transaction back (it may on SQLITE_FULL, an I/O error or out of
+      // memory): every op of the batch is lost, and this op's error is why. Without this, the
+      // others were told "no such savepoint" (the savepoint went with the transaction).
+      s = status[i];
+      break;
+    }
     s = c.Exec(status[i].ok() ? "RELEASE op" : "ROLLBACK TO op; RELEASE op");
   }
   if (s.ok()) s = c.Exec("COMMIT");

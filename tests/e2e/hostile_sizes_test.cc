@@ -379,15 +379,24 @@ TEST_F(HostileTest, AJobThatFailedOnAFullDatabaseResumesToTheSameTrials) {
     if (failed.state() == v1::Job::FAILED || server_->jobs()->ActiveJobs() == 0) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
-  ASSERT_EQ(failed.state(), v1::Job::FAILED) << failed.DebugString();
-  EXPECT_TRUE(absl::StrContains(failed.error().message(), "full")) << failed.error().message();
-  EXPECT_TRUE(absl::StrContains(failed.error().message(), "jobs resume")) << failed.error().message();
+  // FAILED, saying why and that it resumes; or, when the full file refused even that state, left
+  // RUNNING in the store with no task running it (what a restart resumes, and ResumeJob takes).
+  if (failed.state() == v1::Job::FAILED) {
+    EXPECT_TRUE(absl::StrContains(failed.error().message(), "full")) << failed.error().message();
+    EXPECT_TRUE(absl::StrContains(failed.error().message(), "jobs resume"))
+        << failed.error().message();
+  } else {
+    EXPECT_EQ(failed.state(), v1::Job::RUNNING) << failed.DebugString();
+    EXPECT_EQ(server_->jobs()->ActiveJobs(), 0);
+  }
   EXPECT_LT(failed.progress().trials_done(), failed.progress().trials_total());
   // Space again: the job resumes and ends with exactly the reference's trials.
   ASSERT_TRUE(server_->store()->SetMaxPageCountForTesting(-1).ok());
   absl::StatusOr<v1::Job> resumed = client_->ResumeJob(job.name());
   ASSERT_TRUE(resumed.ok()) << resumed.status();
-  EXPECT_EQ(resumed->state(), v1::Job::QUEUED);
+  // QUEUED, or RUNNING when a task has started already.
+  EXPECT_TRUE(resumed->state() == v1::Job::QUEUED || resumed->state() == v1::Job::RUNNING)
+      << resumed->DebugString();
   v1::Job end = WaitDone(job.name());
   ASSERT_EQ(end.state(), v1::Job::SUCCEEDED) << end.DebugString();
   EXPECT_EQ(end.progress().trials_done(), 96);

@@ -943,6 +943,15 @@ TEST_F(StoreTest, AFullDatabaseIsResourceExhaustedAndRecovers) {
   EXPECT_EQ(s.code(), absl::StatusCode::kResourceExhausted) << s;
   EXPECT_THAT(std::string(s.message()), HasSubstr("full"));
   EXPECT_EQ(store->LoadResults(job)->size(), 0u);
+  // Many calls at once share the writer's transactions; when SQLite rolls a whole one back, every
+  // call in it is told the cause (it was "no such savepoint" for all but the first).
+  std::vector<std::future<absl::Status>> many;
+  for (int i = 0; i < 64; ++i) many.push_back(store->PutResults(job, Trials(2, i * 40, 40)));
+  for (auto& f : many) {
+    const absl::Status m = f.get();
+    EXPECT_EQ(m.code(), absl::StatusCode::kResourceExhausted) << m;
+  }
+  EXPECT_EQ(store->LoadResults(job)->size(), 0u);
   ASSERT_TRUE(store->SetMaxPageCountForTesting(-1).ok());
   EXPECT_TRUE(store->PutResults(job, Trials(0, 0, 100)).get().ok());
   EXPECT_EQ(store->LoadResults(job)->size(), 100u);
