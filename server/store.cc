@@ -1438,10 +1438,14 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
   STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq).Bind(2, alg).Bind(3, cursor[0]).Bind(4, cursor[1]).Bind(5, int64_t{size} + 1);
   TrialPage page;
+  // Blob bytes this page has verified; past the budget the page ends short (AIP-158 allows it)
+  // and its token continues the list.
+  const int64_t budget = std::max<int64_t>(1, impl_->opts_.list_trials_verify_bytes);
+  int64_t verified_bytes = 0;
   for (;;) {
     STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
-    if (static_cast<int>(page.trials.size()) == size) {
+    if (static_cast<int>(page.trials.size()) == size || verified_bytes >= budget) {
       const TrialSummary& last = page.trials.back();
       page.next_page_token = EncodePageToken('T', filter, {last.algorithm, last.trial});
       break;
@@ -1456,7 +1460,9 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
     t.final_comparator_cost = st.Real(6);
     t.final_x_norm2 = st.Real(7);
     t.digest = st.U64(8);
-    t.problem = RowProblem(st.Blob(9), st.Int(2), t.failure_step, t.checkpoints, t.digest);
+    const std::string_view blob = st.Blob(9);
+    verified_bytes += static_cast<int64_t>(blob.size());
+    t.problem = RowProblem(blob, st.Int(2), t.failure_step, t.checkpoints, t.digest);
     page.trials.push_back(std::move(t));
   }
   return page;

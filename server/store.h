@@ -155,6 +155,11 @@ struct StoreOptions {
   // under a steady stream of commits.
   int checkpoint_frames = 256;
   int checkpoint_frames_limit = 16000;
+  // ListTrials verifies every blob of its page (Store::VerifyResults' check), which reads the
+  // blobs: a page ends early (a short page, with its next_page_token) once it has verified this
+  // many bytes. 64 MiB is about 35 ms of checksum on the build machine (docs/storage.md), while a
+  // page of 1000 trials of 100000 checkpoints (the spec's cap) would otherwise read ~4 GB.
+  int64_t list_trials_verify_bytes = int64_t{64} << 20;
   // Testing only: PRAGMA max_page_count of the writer connection (0 = SQLite's default), so a
   // test can make the database "full" (SQLITE_FULL, ResourceExhausted) without filling a disk;
   // Store::SetMaxPageCountForTesting changes it on an open store.
@@ -271,7 +276,8 @@ class Store {
   absl::StatusOr<std::vector<int64_t>> DoneTrials(const std::string& job_id, int algorithm);
   // Trials ordered by (algorithm, trial); algorithm < 0 means every algorithm. Paging as
   // ListJobs (the token is bound to job_id and the algorithm filter). Every row's blob is
-  // verified as VerifyResults does; a damaged one has TrialSummary::problem set.
+  // verified as VerifyResults does; a damaged one has TrialSummary::problem set. A page ends
+  // early past StoreOptions::list_trials_verify_bytes of blobs (its token continues the list).
   absl::StatusOr<TrialPage> ListTrials(const std::string& job_id, int algorithm, int page_size,
                                        const std::string& page_token);
   // NotFound("job <id> algorithm <a> trial <t>: not found") when absent.

@@ -1304,5 +1304,24 @@ TEST_F(DamagedStoreTest, ReopenForRepairDeletesExactlyTheGivenRowsAndReopensTheJ
             absl::StatusCode::kNotFound);
 }
 
+TEST_F(StoreTest, ListTrialsEndsAPageEarlyPastItsVerificationBudget) {
+  StoreOptions opts;
+  opts.list_trials_verify_bytes = 1;  // every row exceeds it: one row per page
+  auto store = OpenOrDie(path_, opts);
+  const std::string job = store->CreateJob(NewJob("budget"))->id;
+  ASSERT_TRUE(store->PutResults(job, Trials(0, 0, 7)).get().ok());
+  std::vector<int64_t> seen;
+  std::string token;
+  for (int pages = 0; pages < 20; ++pages) {
+    absl::StatusOr<TrialPage> page = store->ListTrials(job, -1, 100, token);
+    ASSERT_TRUE(page.ok()) << page.status();
+    ASSERT_EQ(page->trials.size(), 1u) << "a page stops after the row that spends the budget";
+    seen.push_back(page->trials[0].trial);
+    token = page->next_page_token;
+    if (token.empty()) break;
+  }
+  EXPECT_EQ(seen, (std::vector<int64_t>{0, 1, 2, 3, 4, 5, 6}));
+}
+
 }  // namespace
 }  // namespace alicebench
