@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <random>
 #include <set>
 #include <sstream>
@@ -362,14 +363,21 @@ struct CurvesFlags {
   double ci_level = 0.95;
 };
 
-void PrintCurvesTable(std::ostream& os, const Experiment& e, const MetricCurves& mc) {
+// `data_loss`: per label, the stored trials left out because they are damaged (GetCurves'
+// outcomes.data_loss), shown beside the other outcomes when there are any.
+void PrintCurvesTable(std::ostream& os, const Experiment& e, const MetricCurves& mc,
+                      const std::map<std::string, int64_t>& data_loss) {
   os << "metric " << MetricName(mc.request.metric) << ", " << ConventionName(e.convention())
      << " cost (" << ConventionFormula(e.convention()) << "), median CI "
      << Num(100 * mc.request.ci_level) << "%\n";
   for (const AlgorithmCurve& c : mc.curves) {
+    auto lost = data_loss.find(c.label);
     os << "\n" << c.label << ": " << c.trials << " trials (ok " << c.outcomes.ok << ", diverged "
-       << c.outcomes.diverged << ", failed " << c.outcomes.algorithm_failed << "); given "
-       << ContractSummary(c.contract) << "\n";
+       << c.outcomes.diverged << ", failed " << c.outcomes.algorithm_failed
+       << (lost == data_loss.end() ? ""
+                                   : absl::StrCat("; ", lost->second,
+                                                  " damaged, left out (DATA_LOSS)"))
+       << "); given " << ContractSummary(c.contract) << "\n";
     os << absl::StrFormat("%10s", "step");
     for (double q : mc.request.quantiles) {
       os << absl::StrFormat(" %14s", q == 0.5 ? std::string("median") : absl::StrCat("q", Num(q)));
@@ -453,7 +461,11 @@ int Curves(const CurvesFlags& f) {
       return InputError("curves", std::string(s.message()));
     }
   } else {
-    PrintCurvesTable(std::cout, **e, mc);
+    std::map<std::string, int64_t> data_loss;
+    for (const v1::AlgorithmCurve& c : resp->curves()) {
+      if (c.outcomes().data_loss() > 0) data_loss[c.label()] = c.outcomes().data_loss();
+    }
+    PrintCurvesTable(std::cout, **e, mc, data_loss);
   }
   return kExitOk;
 }
