@@ -113,6 +113,8 @@ TEST(DeanProtocolTest, SharedPrimeIsTheSameForEveryTrialPerTrialIsNot) {
   shared->prime()->Run(0, 0, &a);
   shared->prime()->Run(0, 2, &b);
   EXPECT_EQ(a.X_next, b.X_next);
+  // A prime per trial comes from the prime streams (numpy's generator replays one shared prime).
+  s.mutable_protocol()->mutable_prime()->set_generator(v1::PrimeRollout::PHILOX);
   s.mutable_protocol()->mutable_prime()->set_seeding(v1::PrimeRollout::PER_TRIAL);
   auto per_trial = Create(s);
   per_trial->prime()->Run(0, 0, &a);
@@ -145,6 +147,7 @@ TEST(DeanProtocolTest, SharedPrimeIsTheSameForEveryTrialPerTrialIsNot) {
 TEST(DeanProtocolTest, ExplicitDrawsReplayAGivenPrime) {
   v1::ExperimentSpec s = Reduced(2, 5);
   v1::PrimeRollout* pr = s.mutable_protocol()->mutable_prime();
+  pr->set_generator(v1::PrimeRollout::PHILOX);  // explicit draws replace the generator's
   pr->set_length(4);
   pr->set_excitation(0.5);
   Mat g(4, 3), h(4, 3);
