@@ -832,7 +832,10 @@ absl::StatusOr<std::shared_ptr<const Experiment>> FetchExperiment(ServiceClient&
   if (!j.ok()) return j.status();
   v1::ExperimentSpec spec = j->spec();
   spec.set_name(absl::StrCat(spec.name(), title_suffix));
-  absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(spec);
+  // For labels only (J*, contracts, the schedule's kind): not the per-step dynamics a trial
+  // needs, which for a drift are one Riccati solution per step.
+  absl::StatusOr<std::shared_ptr<const Experiment>> e =
+      Experiment::Create(spec, /*prepare=*/false);
   if (!e.ok()) {
     return absl::FailedPreconditionError(absl::StrCat(
         j->name(), ": this client cannot rebuild the job's experiment (", e.status().message(),
