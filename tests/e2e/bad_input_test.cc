@@ -24,32 +24,6 @@ using testing::ReadFile;
 using testing::SmallSpec;
 using testing::TempDir;
 
-struct Entry {
-  std::string file;
-  absl::StatusCode code;
-  std::string field;
-};
-
-std::vector<Entry> Manifest(const std::string& dir) {
-  std::vector<Entry> out;
-  std::ifstream in(dir + "/MANIFEST");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::vector<std::string> f = absl::StrSplit(line, ' ', absl::SkipEmpty());
-    if (f.size() != 3) {
-      ADD_FAILURE() << "bad MANIFEST line: " << line;
-      continue;
-    }
-    absl::StatusCode code = absl::StatusCode::kUnknown;
-    if (f[1] == "INVALID_ARGUMENT") code = absl::StatusCode::kInvalidArgument;
-    if (f[1] == "RESOURCE_EXHAUSTED") code = absl::StatusCode::kResourceExhausted;
-    EXPECT_NE(code, absl::StatusCode::kUnknown) << line;
-    out.push_back({f[0], code, f[2]});
-  }
-  return out;
-}
-
 class BadInputTest : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -87,9 +61,9 @@ class BadInputTest : public ::testing::Test {
 
 TEST_F(BadInputTest, CorpusOfMalformedSpecFiles) {
   const std::string dir = std::string(ALICEBENCH_SOURCE_DIR) + "/tests/data/bad_specs";
-  const std::vector<Entry> entries = Manifest(dir);
+  const std::vector<testing::ManifestEntry> entries = testing::ReadManifest(dir);
   ASSERT_GE(entries.size(), 20u);
-  for (const Entry& e : entries) {
+  for (const testing::ManifestEntry& e : entries) {
     v1::CreateJobRequest req;
     req.mutable_spec_text()->set_text(ReadFile(dir + "/" + e.file));
     req.mutable_spec_text()->set_format(absl::EndsWith(e.file, ".json") ? v1::SpecText::JSON

@@ -15,8 +15,11 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <vector>
 
+#include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "alicebench/v1/service.pb.h"
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
@@ -83,6 +86,37 @@ inline std::string ReadFile(const std::string& path) {
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+// One line of a spec corpus's MANIFEST (tests/data/bad_specs, tests/data/hostile_specs): the
+// file, the code CreateJob must answer, and the prefix of the field its BadRequest must name.
+struct ManifestEntry {
+  std::string file;
+  absl::StatusCode code;
+  std::string field;
+};
+
+// "file CODE field [# what it tries]" per line; '#' starts a comment. CODE is
+// INVALID_ARGUMENT or RESOURCE_EXHAUSTED (a bad line is a test failure).
+inline std::vector<ManifestEntry> ReadManifest(const std::string& dir) {
+  std::vector<ManifestEntry> out;
+  std::ifstream in(dir + "/MANIFEST");
+  std::string line;
+  while (std::getline(in, line)) {
+    line = line.substr(0, line.find('#'));
+    std::vector<std::string> f = absl::StrSplit(line, ' ', absl::SkipEmpty());
+    if (f.empty()) continue;
+    if (f.size() != 3) {
+      ADD_FAILURE() << "bad MANIFEST line: " << line;
+      continue;
+    }
+    absl::StatusCode code = absl::StatusCode::kUnknown;
+    if (f[1] == "INVALID_ARGUMENT") code = absl::StatusCode::kInvalidArgument;
+    if (f[1] == "RESOURCE_EXHAUSTED") code = absl::StatusCode::kResourceExhausted;
+    EXPECT_NE(code, absl::StatusCode::kUnknown) << line;
+    out.push_back({f[0], code, f[2]});
+  }
+  return out;
 }
 
 // grpc.health.v1.Health/Check for the whole server (service ""): the ServingStatus number

@@ -61,34 +61,6 @@ bool ValidUtf8(const std::string& s) {
   return google::protobuf::internal::IsStructurallyValidUTF8(s.data(), static_cast<int>(s.size()));
 }
 
-struct Entry {
-  std::string file;
-  grpc::StatusCode code;
-  std::string field;
-};
-
-// MANIFEST: file, code, field prefix, then "# what it tries".
-std::vector<Entry> Manifest(const std::string& dir) {
-  std::vector<Entry> out;
-  std::ifstream in(dir + "/MANIFEST");
-  std::string line;
-  while (std::getline(in, line)) {
-    line = line.substr(0, line.find('#'));
-    std::vector<std::string> f = absl::StrSplit(line, ' ', absl::SkipEmpty());
-    if (f.empty()) continue;
-    if (f.size() != 3) {
-      ADD_FAILURE() << "bad MANIFEST line: " << line;
-      continue;
-    }
-    grpc::StatusCode code = grpc::StatusCode::UNKNOWN;
-    if (f[1] == "INVALID_ARGUMENT") code = grpc::StatusCode::INVALID_ARGUMENT;
-    if (f[1] == "RESOURCE_EXHAUSTED") code = grpc::StatusCode::RESOURCE_EXHAUSTED;
-    EXPECT_NE(code, grpc::StatusCode::UNKNOWN) << line;
-    out.push_back({f[0], code, f[2]});
-  }
-  return out;
-}
-
 // What a default client received for one refused call.
 struct Refusal {
   grpc::StatusCode code = grpc::StatusCode::OK;
@@ -186,13 +158,14 @@ class HostileSpecTest : public ::testing::Test {
 
 TEST_F(HostileSpecTest, CorpusIsRefusedWithTheFieldAndABoundedDecodableError) {
   const std::string dir = std::string(ALICEBENCH_SOURCE_DIR) + "/tests/data/hostile_specs";
-  const std::vector<Entry> entries = Manifest(dir);
+  const std::vector<testing::ManifestEntry> entries = testing::ReadManifest(dir);
   ASSERT_GE(entries.size(), 20u);
-  for (const Entry& e : entries) {
+  for (const testing::ManifestEntry& e : entries) {
     const std::string text = ReadFile(dir + "/" + e.file);
     ASSERT_FALSE(text.empty()) << e.file;
     const Refusal r = Send(Text(text, absl::EndsWith(e.file, ".json")), e.file);
-    EXPECT_EQ(r.code, e.code) << e.file << ": " << r.message;
+    // absl and gRPC share the canonical code numbering.
+    EXPECT_EQ(static_cast<int>(r.code), static_cast<int>(e.code)) << e.file << ": " << r.message;
     EXPECT_THAT(r.field, StartsWith(e.field)) << e.file << ": " << r.message;
     // Nothing of the files named leaked (the first line of /etc/passwd is root's).
     EXPECT_THAT(r.message, ::testing::Not(HasSubstr("root:"))) << e.file;

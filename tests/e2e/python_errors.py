@@ -15,20 +15,13 @@ Exit status 0 when every check passes; otherwise the failures are listed and the
 """
 import argparse
 import os
-import subprocess
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from python_client import generate_stubs  # noqa: E402  (the same stubs, made the same way)
 
 DEADLINE = 30.0  # seconds, on every call
 METADATA_LIMIT = 8 * 1024  # gRPC's default GRPC_ARG_MAX_METADATA_SIZE
-
-
-def generate_stubs(proto_dir, out_dir):
-    protos = [os.path.join(proto_dir, "alicebench", "v1", f)
-              for f in ("spec.proto", "rpc_status.proto", "service.proto")]
-    cmd = ["protoc", "-I", proto_dir, "--python_out=" + out_dir, "--grpc_python_out=" + out_dir,
-           "--plugin=protoc-gen-grpc_python=/usr/bin/grpc_python_plugin"] + protos
-    subprocess.run(cmd, check=True)
-    sys.path.insert(0, out_dir)
 
 
 def manifest(corpus):
