@@ -50,7 +50,7 @@ def main():
 
     channel = grpc.insecure_channel(args.address)  # default options
     stub = service_pb2_grpc.JobsStub(channel)
-    failures, checked = [], 0
+    failures, checked, largest = [], 0, (0, "")
     for corpus in args.corpus:
         for name, code, field in manifest(corpus):
             with open(os.path.join(corpus, name), "rb") as f:
@@ -72,6 +72,7 @@ def main():
                 trailers = err.trailing_metadata() or ()
                 size = len((err.details() or "").encode("utf-8"))
                 size += sum(len(k) + len(v) for k, v in trailers)
+                largest = max(largest, (size, name))
                 if size > METADATA_LIMIT:
                     problems.append("%d bytes of message and trailers" % size)
                 details = [v for k, v in trailers if k == "grpc-status-details-bin"]
@@ -101,7 +102,8 @@ def main():
                     failures.append("%s: %s" % (name, "; ".join(problems)))
     for f in failures:
         print("FAIL", f)
-    print("python_errors: %d refusals checked, %d failed" % (checked, len(failures)))
+    print("python_errors: %d refusals checked, %d failed; the largest reply %d bytes (%s)"
+          % (checked, len(failures), largest[0], largest[1]))
     return 1 if failures or checked == 0 else 0
 
 
