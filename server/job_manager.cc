@@ -17,8 +17,6 @@
 #include "google/protobuf/util/time_util.h"
 #include "server/errors.h"
 #include "server/job_filter.h"
-#include "nlohmann/json.hpp"
-#include "toml++/toml.h"
 #include "worker/runner.h"
 #include "worker/quote.h"
 #include "worker/spec_io.h"
@@ -148,30 +146,6 @@ absl::StatusOr<std::vector<std::string>> EncodeLabels(
   return out;
 }
 
-// The sizes of the top-level name and description of a spec text (-1 when absent or not a
-// string, or when the text does not parse: the spec parser then reports it).
-std::pair<int64_t, int64_t> SpecTextStringSizes(const std::string& text, bool json) {
-  std::pair<int64_t, int64_t> sizes{-1, -1};
-  if (json) {
-    const nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-    if (!j.is_object()) return sizes;
-    for (auto [key, out] : {std::pair{"name", &sizes.first}, {"description", &sizes.second}}) {
-      auto it = j.find(key);
-      if (it != j.end() && it->is_string()) {
-        *out = static_cast<int64_t>(it->get_ref<const std::string&>().size());
-      }
-    }
-    return sizes;
-  }
-  try {
-    const toml::table root = toml::parse(std::string_view(text), std::string_view("spec.toml"));
-    if (const auto* n = root.get_as<std::string>("name")) sizes.first = n->get().size();
-    if (const auto* d = root.get_as<std::string>("description")) sizes.second = d->get().size();
-  } catch (const toml::parse_error&) {
-  }
-  return sizes;
-}
-
 absl::Status TooLong(const std::string& field, size_t size, size_t limit, const char* reason) {
   return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
                                   field, ": ", size, " bytes; at most ", limit)),
@@ -179,14 +153,25 @@ absl::Status TooLong(const std::string& field, size_t size, size_t limit, const 
                    field);
 }
 
-// Every size and string length of a CreateJob request, checked before anything is parsed or
-// copied: the spec text (limits.max_spec_text_bytes, RESOURCE_EXHAUSTED), the spec's name and
-// description however the spec comes, and the labels (count, key and value lengths).
+// The spec's own strings, which every GetJob and ListJobs returns: checked however the spec
+// came (`prefix` "spec." or "spec_text.").
+absl::Status CheckSpecStrings(const v1::ExperimentSpec& spec, const std::string& prefix) {
+  if (spec.name().size() > kMaxSpecNameBytes) {
+    return TooLong(prefix + "name", spec.name().size(), kMaxSpecNameBytes, kReasonInvalidSpec);
+  }
+  if (spec.description().size() > kMaxSpecDescriptionBytes) {
+    return TooLong(prefix + "description", spec.description().size(), kMaxSpecDescriptionBytes,
+                   kReasonInvalidSpec);
+  }
+  return absl::OkStatus();
+}
+
+// Every size and string length of a CreateJob request that can be checked before anything is
+// parsed or copied: the spec text (limits.max_spec_text_bytes, RESOURCE_EXHAUSTED), a `spec`'s
+// name and description (a spec text's are checked once it is parsed, which its cap bounds),
+// and the labels (count, key and value lengths).
 absl::Status CheckRequestSizes(const v1::CreateJobRequest& req, const ServerConfig& config) {
-  int64_t name = -1, description = -1;
-  std::string prefix = "spec.";
   if (req.has_spec_text()) {
-    prefix = "spec_text.";
     const std::string& text = req.spec_text().text();
     if (static_cast<int64_t>(text.size()) > config.max_spec_text_bytes) {
       return WithField(
@@ -201,21 +186,8 @@ absl::Status CheckRequestSizes(const v1::CreateJobRequest& req, const ServerConf
                       {"requested", absl::StrCat(text.size())}}),
           "spec_text.text");
     }
-    // Only a text longer than a limit can hold a string longer than it.
-    if (text.size() > kMaxSpecNameBytes) {
-      std::tie(name, description) =
-          SpecTextStringSizes(text, req.spec_text().format() == v1::SpecText::JSON);
-    }
   } else if (req.has_spec()) {
-    name = static_cast<int64_t>(req.spec().name().size());
-    description = static_cast<int64_t>(req.spec().description().size());
-  }
-  if (name > static_cast<int64_t>(kMaxSpecNameBytes)) {
-    return TooLong(prefix + "name", name, kMaxSpecNameBytes, kReasonInvalidSpec);
-  }
-  if (description > static_cast<int64_t>(kMaxSpecDescriptionBytes)) {
-    return TooLong(prefix + "description", description, kMaxSpecDescriptionBytes,
-                   kReasonInvalidSpec);
+    if (absl::Status s = CheckSpecStrings(req.spec(), "spec."); !s.ok()) return s;
   }
   if (req.labels().size() > static_cast<size_t>(kMaxLabels)) {
     return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
@@ -586,6 +558,7 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
                                 : kReasonInvalidSpec);
     }
     spec = std::move(*parsed);
+    if (absl::Status s = CheckSpecStrings(spec, prefix); !s.ok()) return s;
   } else if (req.has_spec()) {
     spec = req.spec();
   } else {
