@@ -15,24 +15,37 @@
 namespace alicebench {
 namespace {
 
-TEST(PythonClientTest, SubmitsReadsCurvesAndSeesHealthServing) {
-  testing::TempDir dir;
+const std::string kSource = ALICEBENCH_SOURCE_DIR;
+
+// Starts a server on 127.0.0.1:0 with its database in `dir`, then runs the Python `script`
+// (tests/e2e/) against it with --address, --proto-dir and --work, and `args` after them; the
+// script must exit 0.
+std::unique_ptr<ServiceServer> RunScriptAgainstServer(const testing::TempDir& dir, int threads,
+                                                      const std::string& script,
+                                                      const std::string& args = "") {
   ServerConfig c;
   c.listen = "127.0.0.1:0";
   c.db = dir.File("py.db");
-  c.threads = 2;
+  c.threads = threads;
   absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
-  ASSERT_TRUE(server.ok()) << server.status();
-  const std::string src = ALICEBENCH_SOURCE_DIR;
-  const std::string cmd =
-      absl::StrCat(ALICEBENCH_PYTHON, " ", src, "/tests/e2e/python_client.py --address ",
-                   (*server)->address(), " --proto-dir ", src, "/proto --work ", dir.path().string());
+  EXPECT_TRUE(server.ok()) << server.status();
+  if (!server.ok()) return nullptr;
+  const std::string cmd = absl::StrCat(ALICEBENCH_PYTHON, " ", kSource, "/tests/e2e/", script,
+                                       " --address ", (*server)->address(), " --proto-dir ",
+                                       kSource, "/proto --work ", dir.path().string(), " ", args);
   const int rc = std::system(cmd.c_str());
-  ASSERT_TRUE(WIFEXITED(rc)) << cmd;
+  EXPECT_TRUE(WIFEXITED(rc)) << cmd;
   EXPECT_EQ(WEXITSTATUS(rc), 0) << cmd;
+  return *std::move(server);
+}
+
+TEST(PythonClientTest, SubmitsReadsCurvesAndSeesHealthServing) {
+  testing::TempDir dir;
+  const std::unique_ptr<ServiceServer> server = RunScriptAgainstServer(dir, 2, "python_client.py");
+  ASSERT_NE(server, nullptr);
 
   // What the Python client created is visible to this one.
-  auto client = ServiceClient::Connect((*server)->address(), absl::Seconds(10));
+  auto client = ServiceClient::Connect(server->address(), absl::Seconds(10));
   v1::ListJobsRequest req;
   req.set_filter("labels.client = python");
   absl::StatusOr<v1::ListJobsResponse> jobs = client->ListJobs(req);
@@ -46,20 +59,10 @@ TEST(PythonClientTest, SubmitsReadsCurvesAndSeesHealthServing) {
 // client (details included) and fits gRPC's default 8 KiB of metadata (python_errors.py).
 TEST(PythonClientTest, EveryRefusalDecodesAndFitsTheDefaultMetadataLimit) {
   testing::TempDir dir;
-  ServerConfig c;
-  c.listen = "127.0.0.1:0";
-  c.db = dir.File("py_errors.db");
-  c.threads = 1;
-  absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
-  ASSERT_TRUE(server.ok()) << server.status();
-  const std::string src = ALICEBENCH_SOURCE_DIR;
-  const std::string cmd = absl::StrCat(
-      ALICEBENCH_PYTHON, " ", src, "/tests/e2e/python_errors.py --address ", (*server)->address(),
-      " --proto-dir ", src, "/proto --work ", dir.path().string(), " ", src,
-      "/tests/data/bad_specs ", src, "/tests/data/hostile_specs");
-  const int rc = std::system(cmd.c_str());
-  ASSERT_TRUE(WIFEXITED(rc)) << cmd;
-  EXPECT_EQ(WEXITSTATUS(rc), 0) << cmd;
+  EXPECT_NE(RunScriptAgainstServer(dir, 1, "python_errors.py",
+                                   absl::StrCat(kSource, "/tests/data/bad_specs ", kSource,
+                                                "/tests/data/hostile_specs")),
+            nullptr);
 }
 
 }  // namespace

@@ -41,15 +41,19 @@ uint64_t Bits(double x) {
   return b;
 }
 
+// `body` run after `r = np.random.RandomState(seed)`, printing each double's bits in hex.
+std::vector<uint64_t> RandomStateBits(uint32_t seed, const std::string& body) {
+  return NumpyBits(absl::StrCat("import numpy as np\nr = np.random.RandomState(", seed, ")\n",
+                                body));
+}
+
 // Seeds at the ends of numpy's range, their notebook's prime seed, and two others.
 const uint32_t kSeeds[] = {0u, 1u, 45727u, 123456789u, 4294967295u};
 
 TEST(NumpyRandomTest, IntegersMatchNumpy) {
   for (const uint32_t seed : kSeeds) {
-    const std::vector<uint64_t> ref = NumpyBits(absl::StrCat(
-        "import numpy as np\n"
-        "r = np.random.RandomState(", seed, ")\n"
-        "for v in r.randint(0, 2**32, size=1000, dtype=np.uint64): print(\"%x\" % v)"));
+    const std::vector<uint64_t> ref = RandomStateBits(
+        seed, "for v in r.randint(0, 2**32, size=1000, dtype=np.uint64): print(\"%x\" % v)");
     ASSERT_EQ(ref.size(), 1000u) << seed;
     NumpyRandomState rs(seed);
     for (size_t i = 0; i < ref.size(); ++i) ASSERT_EQ(rs.NextUint32(), ref[i]) << seed << " " << i;
@@ -58,10 +62,8 @@ TEST(NumpyRandomTest, IntegersMatchNumpy) {
 
 TEST(NumpyRandomTest, RandomSampleMatchesNumpyBitForBit) {
   for (const uint32_t seed : kSeeds) {
-    const std::vector<uint64_t> ref = NumpyBits(absl::StrCat(
-        "import numpy as np\n"
-        "r = np.random.RandomState(", seed, ")\n"
-        "for v in r.random_sample(777).view(np.uint64): print(\"%x\" % v)"));
+    const std::vector<uint64_t> ref =
+        RandomStateBits(seed, "for v in r.random_sample(777).view(np.uint64): print(\"%x\" % v)");
     ASSERT_EQ(ref.size(), 777u) << seed;
     NumpyRandomState rs(seed);
     for (size_t i = 0; i < ref.size(); ++i) {
@@ -74,9 +76,8 @@ TEST(NumpyRandomTest, StandardNormalMatchesNumpyBitForBit) {
   for (const uint32_t seed : kSeeds) {
     for (const int length : {1, 2, 7, 600, 1001}) {
       // normal(size=k) in pieces, as their prime draws it, and standard_normal in one go.
-      const std::vector<uint64_t> ref = NumpyBits(absl::StrCat(
-          "import numpy as np\n"
-          "r = np.random.RandomState(", seed, ")\n"
+      const std::vector<uint64_t> ref = RandomStateBits(
+          seed, absl::StrCat(
           "a = [r.normal(size=3) for _ in range(", length / 3, ")]\n"
           "b = r.standard_normal(", length % 3, ")\n"
           "for v in np.concatenate(a + [b]).view(np.uint64): print(\"%x\" % v)"));
