@@ -1,3 +1,9 @@
+# alicebench_common: the few helpers every layer shares (one hash, one pair of status macros,
+# one clock). Header-only; server/ and client/ reach it through the engine's include path.
+add_library(alicebench_common INTERFACE)
+target_include_directories(alicebench_common INTERFACE ${PROJECT_SOURCE_DIR})
+target_link_libraries(alicebench_common INTERFACE absl::status absl::statusor)
+
 # alicebench_engine: the trial engine. No gRPC and no SQLite in here (protobuf messages only).
 add_library(alicebench_engine STATIC
   alice.cc
@@ -29,7 +35,7 @@ add_library(alicebench_engine STATIC
 set_source_files_properties(numpy_random.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 target_include_directories(alicebench_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_engine
-  PUBLIC alicebench_proto Eigen3::Eigen TBB::tbb absl::status absl::statusor absl::strings
+  PUBLIC alicebench_common alicebench_proto Eigen3::Eigen TBB::tbb absl::status absl::statusor absl::strings
   PRIVATE nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
 target_compile_options(alicebench_engine PRIVATE ${ALICEBENCH_WARNINGS})
 set_target_properties(alicebench_engine PROPERTIES POSITION_INDEPENDENT_CODE ON)
