@@ -39,7 +39,10 @@ for spec in experiments/*.toml; do
     python3 -c 'import json, sys; print(json.load(sys.stdin)["jobs"][0]["name"])')
   "$cli" trials "$job" --server "$addr" -o csv >"$dir/trials.csv"
   for metric in regret_path regret_avg cum_cost state_norm2 state_norminf input_norm2; do
-    "$cli" curves "$job" --server "$addr" --metric "$metric" -o csv >"$dir/curves_$metric.csv"
+    # A metric a preset does not define (regret_avg when A_t varies) is refused: the refusal
+    # itself is fingerprinted, so a change in what is defined shows too.
+    "$cli" curves "$job" --server "$addr" --metric "$metric" -o csv >"$dir/curves_$metric.csv" \
+      2>&1 || echo "(exit $?)" >>"$dir/curves_$metric.csv"
   done
   kill "$pid"
   wait "$pid" 2>/dev/null || true
