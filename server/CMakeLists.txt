@@ -10,6 +10,7 @@ add_library(alicebench_service STATIC
   errors.cc
   job_filter.cc
   job_manager.cc
+  report_info.cc
   results.cc
   server.cc
   task_queue.cc

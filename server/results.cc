@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/errors.h"
+#include "server/report_info.h"
 #include "server/trial_codec.h"
 #include "worker/stats.h"
 
@@ -226,7 +227,7 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   resp.set_job(JobName(*id));
   resp.set_job_state(*state);
   resp.set_metric(MetricToProto(creq.metric));
-  resp.set_convention(e.convention() == Convention::kAlice ? v1::Cost::ALICE : v1::Cost::DEAN);
+  resp.set_convention(ConventionToProto(e.convention()));
   resp.set_ci_level(creq.ci_level);
   resp.set_j_star(e.dynamics(0).J_star());
   std::vector<int> order = wanted;
@@ -238,20 +239,7 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   for (int a : order) {
     const AlgorithmCurve& c = (*curves)[a];
     v1::AlgorithmCurve* out = resp.add_curves();
-    out->set_label(c.label);
-    *out->mutable_contract() = c.contract;
-    out->set_trials(c.trials);
-    out->mutable_outcomes()->set_ok(c.outcomes.ok);
-    out->mutable_outcomes()->set_diverged(c.outcomes.diverged);
-    out->mutable_outcomes()->set_algorithm_failed(c.outcomes.algorithm_failed);
-    out->mutable_steps()->Add(c.steps.begin(), c.steps.end());
-    for (size_t q = 0; q < creq.quantiles.size(); ++q) {
-      v1::QuantileSeries* s = out->add_quantiles();
-      s->set_q(creq.quantiles[q]);
-      s->mutable_values()->Add(c.quantiles[q].begin(), c.quantiles[q].end());
-    }
-    out->mutable_median_lo()->Add(c.median_lo.begin(), c.median_lo.end());
-    out->mutable_median_hi()->Add(c.median_hi.begin(), c.median_hi.end());
+    CurveToProto(c, creq.quantiles, out);
     auto lost = damaged_by_algorithm.find(a);
     if (lost != damaged_by_algorithm.end()) {
       out->mutable_outcomes()->set_data_loss(static_cast<int64_t>(lost->second.size()));

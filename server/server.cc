@@ -18,6 +18,7 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/errors.h"
+#include "server/report_info.h"
 #include "server/results.h"
 
 namespace alicebench {
@@ -98,7 +99,8 @@ class JobsImpl final : public v1::Jobs::WithCallbackMethod_WatchJob<v1::Jobs::Se
     return Reply(jobs_->CreateJob(*req, [ctx] { return ctx->IsCancelled(); }), resp);
   }
   grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* resp) override {
-    return Reply(jobs_->GetJob(req->name(), req->view()), resp);
+    return Reply(WithReportInfo(*jobs_, req->view(), jobs_->GetJob(req->name(), req->view())),
+                 resp);
   }
   grpc::Status ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* req,
                         v1::ListJobsResponse* resp) override {

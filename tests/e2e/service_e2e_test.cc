@@ -1020,5 +1020,55 @@ TEST_F(ServiceTest, TwentyConcurrentClientsWhileAJobRuns) {
   ASSERT_TRUE(client_->CancelJob(job.name()).ok());
 }
 
+// GetJob with view REPORT carries what a report prints beside the numbers, as the engine
+// derives it (the client labels curves from it alone); BASIC and FULL leave it out.
+TEST_F(ServiceTest, ReportViewCarriesTheExperimentsLabels) {
+  Start();
+  v1::ExperimentSpec spec = SmallSpec(/*trials=*/3, /*horizon=*/40);
+  spec.set_description("what the JSON report repeats");
+  const v1::Job job = Create(spec);
+  ASSERT_FALSE(job.name().empty());
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(spec);
+  ASSERT_TRUE(exp.ok()) << exp.status();
+  const Experiment& e = **exp;
+
+  absl::StatusOr<v1::Job> j = client_->GetJob(job.name(), v1::REPORT);
+  ASSERT_TRUE(j.ok()) << j.status();
+  EXPECT_FALSE(j->has_spec()) << "REPORT is BASIC plus the report, not the spec";
+  ASSERT_TRUE(j->has_report());
+  const v1::ReportInfo& r = j->report();
+  EXPECT_EQ(r.name(), spec.name());
+  EXPECT_EQ(r.description(), spec.description());
+  EXPECT_EQ(r.horizon(), e.horizon());
+  EXPECT_EQ(r.trials(), e.trials());
+  EXPECT_EQ(r.seed(), e.seed());
+  EXPECT_EQ(r.n(), e.n());
+  EXPECT_EQ(r.m(), e.m());
+  EXPECT_EQ(r.convention(),
+            e.convention() == Convention::kAlice ? v1::Cost::ALICE : v1::Cost::DEAN);
+  EXPECT_EQ(std::vector<int64_t>(r.checkpoints().begin(), r.checkpoints().end()), e.checkpoints());
+  ASSERT_EQ(r.algorithms_size(), static_cast<int>(e.algorithms().size()));
+  for (int a = 0; a < r.algorithms_size(); ++a) {
+    const v1::AlgorithmReportInfo& got = r.algorithms(a);
+    EXPECT_EQ(got.label(), e.algorithms()[a].label);
+    EXPECT_TRUE(google::protobuf::util::MessageDifferencer::Equals(got.contract(),
+                                                                   e.algorithms()[a].contract))
+        << got.label();
+    EXPECT_EQ(got.time_varying(), e.dynamics_of(a).time_varying());
+    if (!got.time_varying()) {
+      EXPECT_EQ(got.j_star(), e.dynamics_of(a).J_star()) << got.label();  // bit for bit
+    }
+    EXPECT_EQ(got.own_schedule(), e.algorithms()[a].dynamics != 0);
+  }
+  for (v1::JobView view : {v1::BASIC, v1::FULL}) {
+    absl::StatusOr<v1::Job> other = client_->GetJob(job.name(), view);
+    ASSERT_TRUE(other.ok()) << other.status();
+    EXPECT_FALSE(other->has_report()) << v1::JobView_Name(view);
+  }
+  ExpectError(client_->GetJob("jobs/job-0000000000000000", v1::REPORT).status(),
+              absl::StatusCode::kNotFound, "JOB_NOT_FOUND", "", "REPORT of no job");
+  WaitDone(job.name());
+}
+
 }  // namespace
 }  // namespace alicebench
