@@ -2,11 +2,12 @@
 //
 //  1. Overhead: an experiment (default experiments/alice_exp1.toml) through the in-process
 //     server, as `alicebench run` does it (server start on a fresh SQLite file, CreateJob,
-//     WatchJob to the end, the summary table's GetCurves), versus RunExperiment alone with the
-//     same thread count. Alternating repetitions (engine, service, engine, ...); medians and
-//     the median of the per-repetition ratios. Target: ratio <= 1.25. The server's shutdown
-//     (with the close's last WAL checkpoint) comes after the table and is not in the window.
-//     The process's CPU time (all threads) over each window is printed beside the wall time.
+//     WatchJob to the end, the summary table's GetJob and GetCurves), versus RunExperiment
+//     alone with the same thread count. Alternating repetitions (engine, service, engine,
+//     ...); medians and the median of the per-repetition ratios. Target: ratio <= 1.25. The
+//     server's shutdown (with the close's last WAL checkpoint) comes after the table and is
+//     not in the window. The process's CPU time (all threads) over each window is printed
+//     beside the wall time.
 //  2. GetCurves of the finished job, every checkpoint, quartiles and median CI, over gRPC and
 //     in process (alice_exp1: 500 trials x 1000 checkpoints x 2 algorithms). Target: < 100 ms.
 //     Twice: on the server that ran the job (it keeps the finished job's results in memory), and
@@ -156,10 +157,12 @@ int main(int argc, char** argv) {
     if (!done.ok() || done->state() != v1::Job::SUCCEEDED) return Fail("service: job failed");
     const auto s_done = Clock::now();
     std::string per_metric;
-    for (Metric m : ReportMetrics(e)) {
+    absl::StatusOr<v1::ReportInfo> info = FetchReportInfo(*client, job->name());
+    if (!info.ok()) return Fail(std::string(info.status().message()));
+    for (v1::Metric m : ReportMetrics(*info)) {
       const auto m0 = Clock::now();
-      absl::StatusOr<std::vector<MetricCurves>> table =
-          FetchCurves(*client, job->name(), {m}, {0.25, 0.5, 0.75}, SummarySteps(e), 0.95);
+      absl::StatusOr<std::vector<v1::GetCurvesResponse>> table =
+          FetchCurves(*client, job->name(), {m}, {0.25, 0.5, 0.75}, SummarySteps(*info), 0.95);
       if (!table.ok()) return Fail(std::string(table.status().message()));
       absl::StrAppend(&per_metric, per_metric.empty() ? "" : " ", MetricName(m), " ",
                       absl::StrFormat("%.0f ms", Seconds(m0, Clock::now()) * 1e3));

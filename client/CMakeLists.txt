@@ -1,22 +1,31 @@
-# alicebench_cli: the CLI's library (report writers, commands); main.cc stays thin.
+# alicebench_cli: the CLI's library (report writers, figure, service commands). Protos and gRPC
+# only: what it prints comes from the API (GetJob view REPORT, GetCurves), never the engine.
+find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
 add_library(alicebench_cli STATIC
+  figure.cc
   progress.cc
   report.cc
-  run_command.cc
   service_client.cc
   service_commands.cc
 )
 target_include_directories(alicebench_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_cli
-  PUBLIC alicebench_engine
-  PUBLIC CLI11::CLI11
-  PRIVATE nlohmann_json::nlohmann_json)
+  PUBLIC alicebench_proto_grpc gRPC::grpc++ CLI11::CLI11 absl::status absl::statusor
+         absl::strings absl::time
+  PRIVATE nlohmann_json::nlohmann_json absl::str_format)
 target_compile_options(alicebench_cli PRIVATE ${ALICEBENCH_WARNINGS})
-# The service commands (gRPC client) and the in-process server of `alicebench run`.
-find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
-target_link_libraries(alicebench_cli PUBLIC alicebench_proto_grpc alicebench_service gRPC::grpc++)
 
-# The `alicebench` binary: a thin main over the library.
+# alicebench_run: `alicebench run`, the one command that embeds the engine (--local) and the
+# server (an in-process ServiceServer), and the engine-side report pieces (local_report.h).
+add_library(alicebench_run STATIC
+  local_report.cc
+  run_command.cc
+  service_run.cc
+)
+target_link_libraries(alicebench_run PUBLIC alicebench_cli alicebench_service alicebench_engine)
+target_compile_options(alicebench_run PRIVATE ${ALICEBENCH_WARNINGS})
+
+# The `alicebench` binary: a thin main over the two libraries.
 add_executable(alicebench main.cc)
-target_link_libraries(alicebench PRIVATE alicebench_cli)
+target_link_libraries(alicebench PRIVATE alicebench_run alicebench_cli)
 target_compile_options(alicebench PRIVATE ${ALICEBENCH_WARNINGS})

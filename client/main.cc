@@ -1,9 +1,11 @@
 // alicebench: the command-line client (docs/cli.md).
 #include <CLI/CLI.hpp>
 
+#include "client/exit_codes.h"
 #include "client/run_command.h"
 #include "client/service_commands.h"
 #include "worker/sdp.h"
+#include "worker/spec_io.h"
 
 int main(int argc, char** argv) {
   alicebench::LimitBlasToOneThread();  // before any thread starts (worker/sdp.h)
@@ -11,7 +13,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   int exit_code = alicebench::kExitOk;
   alicebench::RegisterRunCommand(app, &exit_code);
-  alicebench::RegisterServiceCommands(app, &exit_code);
+  // `submit` reads spec files with the engine's parser, the same one `run` uses.
+  alicebench::RegisterServiceCommands(app, &exit_code, alicebench::ParseSpecFile);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,8 +1,11 @@
-// Report writers for the CLI: the summary table, curves as CSV and JSON, the two-panel figure
-// (through gnuplot), and the per-step dump of one trial. The table and the JSON state the cost
-// convention and each algorithm's information contract; every CSV row and the figure (title
-// and key) state the convention and which algorithms are oracle-informed. So a number never
-// travels without what it means (SPEC section 2).
+// Report writers for the CLI: the summary table and curves as CSV and JSON, from what the API
+// returns (a job's ReportInfo, GetJob with view REPORT, and GetCurves responses); the figure
+// is client/figure.h. The table and the JSON state the cost convention and each algorithm's
+// information contract; every CSV row states the convention and whether the algorithm is
+// oracle-informed. So a number never travels without what it means (SPEC section 2).
+//
+// A GetCurvesResponse holds at least one curve (a job has at least one algorithm), and every
+// curve's series follow the request's quantiles: CurveQuantiles reads them from the first.
 #ifndef ALICEBENCH_CLIENT_REPORT_H_
 #define ALICEBENCH_CLIENT_REPORT_H_
 
@@ -12,47 +15,45 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "absl/status/statusor.h"
-#include "worker/controller.h"
-#include "worker/curves.h"
-#include "worker/experiment.h"
-#include "worker/trial.h"
+#include "alicebench/v1/service.pb.h"
 
 namespace alicebench {
 
-// The curves of one metric, as ComputeCurves returned them for `request`.
-struct MetricCurves {
-  CurveRequest request;
-  std::vector<AlgorithmCurve> curves;
-};
+// "regret_path", "regret_avg", "cum_cost", "state_norm2", "state_norminf", "input_norm2": the
+// CLI's names (METRIC_UNSPECIFIED is regret_path).
+const char* MetricName(v1::Metric m);
+bool ParseMetric(const std::string& s, v1::Metric* m);
 
 // The metrics a report shows: regret_path, regret_avg when every algorithm's A is constant
 // (J* defined), state_norm2.
-std::vector<Metric> ReportMetrics(const Experiment& e);
-
-// ComputeCurves for each metric with quantiles {0.25, 0.5, 0.75} and the binomial CI of the
-// median at `ci_level`, at `at` (empty: every checkpoint).
-absl::StatusOr<std::vector<MetricCurves>> ComputeReportCurves(
-    const Experiment& e, const std::vector<TrialResult>& results,
-    const std::vector<Metric>& metrics, const std::vector<int64_t>& at = {},
-    double ci_level = 0.95);
+std::vector<v1::Metric> ReportMetrics(const v1::ReportInfo& info);
 
 // About six checkpoints for a table: those nearest 10, 50, 100, 200, 500, 1000, 2000, ...
 // below T, and T itself; evenly thinned when there are more.
-std::vector<int64_t> SummarySteps(const Experiment& e);
+std::vector<int64_t> SummarySteps(const v1::ReportInfo& info);
 
 // "DEAN" / "ALICE", and the per-step cost each one sums.
-const char* ConventionName(Convention c);
-const char* ConventionFormula(Convention c);
+const char* ConventionName(v1::Cost::Convention c);
+const char* ConventionFormula(v1::Cost::Convention c);
 // What an algorithm is given, e.g. "B, sigma, cost; ORACLE: A": every field, oracle ones named.
 std::string ContractSummary(const v1::InformationContract& c);
 // True when the contract includes the true A or the true estimation error.
 bool OracleInformed(const v1::InformationContract& c);
 
+// The quantiles of a response's series, in order (those of its first curve).
+std::vector<double> CurveQuantiles(const v1::GetCurvesResponse& r);
+// The index of quantile `p` in CurveQuantiles(r), or -1.
+int QuantileIndex(const v1::GetCurvesResponse& r, double p);
+// The shortest of %.15g..%.17g that reads back to the same double (0.95, not
+// 0.94999999999999996); inf and nan spelled the way strtod and Python read them.
+std::string FullNumber(double v);
+// A CSV cell (RFC 4180): quoted, quotes doubled, when it holds a comma, quote or line break.
+std::string CsvField(const std::string& s);
+
 // Per algorithm: its contract, J*, outcome counts, and median [q25, q75] of each metric in
-// `curves` at SummarySteps(e) (the rows the curves have), in aligned plain-text columns.
-void PrintSummaryTable(std::ostream& os, const Experiment& e,
-                       const std::vector<MetricCurves>& curves);
+// `curves` at SummarySteps(info) (the rows the curves have), in aligned plain-text columns.
+void PrintSummaryTable(std::ostream& os, const v1::ReportInfo& info,
+                       const std::vector<v1::GetCurvesResponse>& curves);
 
 // Tidy long format, one row per (algorithm, metric, step), a header line first:
 // algorithm,metric,step,trials,<one column per quantile: q25,median,q75,...>,median_lo,
@@ -60,39 +61,14 @@ void PrintSummaryTable(std::ostream& os, const Experiment& e,
 // the true A or the true estimation error, else 0). Full precision (%.17g); +inf is "inf",
 // undefined is "nan"; labels are quoted per RFC 4180 when they need it. A metric that lacks a
 // quantile leaves its cell empty.
-absl::Status WriteCurvesCsv(std::ostream& os, const Experiment& e,
-                            const std::vector<MetricCurves>& curves);
+absl::Status WriteCurvesCsv(std::ostream& os, const v1::ReportInfo& info,
+                            const std::vector<v1::GetCurvesResponse>& curves);
 
 // One JSON document: experiment name, horizon, trials, seed, convention, each algorithm's
 // contract, J*, trials and outcome counts, then each metric's curves. JSON has no infinity:
 // non-finite numbers are null, and the document says so ("non_finite").
-absl::Status WriteCurvesJson(std::ostream& os, const Experiment& e,
-                             const std::vector<MetricCurves>& curves);
-
-struct FigureOptions {
-  std::string output;                     // ends in .png or .svg
-  Metric regret = Metric::kRegretPath;    // left panel; the right one is state_norm2
-  bool log_x = false;
-  bool log_y = false;  // on each panel whose plotted values are all > 0 (others stay linear)
-  int width = 1400, height = 560;         // pixels
-  std::string gnuplot = "gnuplot";        // the program, looked up on PATH
-};
-
-// Writes <output stem>.gp (a gnuplot script) and <output stem>.dat (its data) next to
-// `output` and runs gnuplot on them: per algorithm a median line and a band between the
-// lowest and highest quantile requested (the quartiles by default), one colour each, for the
-// regret metric and for ||x_k||_2 when `curves` has them (the paper's Figs. 1-2).
-// FailedPrecondition when gnuplot is missing, Internal when it fails (its stderr included),
-// InvalidArgument for an unknown extension or when no curve can be drawn.
-absl::Status RenderFigure(const Experiment& e, const std::vector<MetricCurves>& curves,
-                          const FigureOptions& options);
-
-// t, x_1..x_n, u_1..u_m, w_1..w_n, cost, comparator_cost: one line per step, header first,
-// full precision (alicebench run --dump-trial).
-void WriteTrialCsv(std::ostream& os, const std::vector<StepRecord>& steps);
-// A controller's design log (one row per solve, with the solver's status) as CSV (RFC 4180:
-// cells with a comma, quote or line break are quoted, quotes doubled).
-void WriteDesignLogCsv(std::ostream& os, const Controller::DesignLog& log);
+absl::Status WriteCurvesJson(std::ostream& os, const v1::ReportInfo& info,
+                             const std::vector<v1::GetCurvesResponse>& curves);
 
 }  // namespace alicebench
 

@@ -9,9 +9,14 @@
 #include <mutex>
 #include <string>
 
+#include "client/exit_codes.h"
+#include "client/figure.h"
+#include "client/local_report.h"
 #include "client/progress.h"
 #include "client/report.h"
 #include "client/service_commands.h"
+#include "client/service_run.h"
+#include "server/report_info.h"
 #include "worker/experiment.h"
 #include "worker/runner.h"
 #include "worker/spec_io.h"
@@ -28,7 +33,7 @@ struct RunFlags {
   int64_t dump_trial = -1;
   bool log_x = false;
   bool quiet = false;
-  // Through the service (client/service_commands.h): a running server, or one started in this
+  // Through the service (client/service_run.h): a running server, or one started in this
   // process on a loopback port with `db`. --local runs the engine directly instead.
   std::string server;
   std::string db;
@@ -80,19 +85,30 @@ int Run(const RunFlags& f) {
     if (!r.ok()) return ReportRpcError("run", r.status());
     service = std::move(*r);
   }
-  // The same curves either way: the server's GetCurves runs ComputeCurves on the stored trials.
-  auto report_curves = [&](const std::vector<Metric>& ms, const std::vector<int64_t>& at)
-      -> absl::StatusOr<std::vector<MetricCurves>> {
+  // The same report either way: the server fills ReportInfo from the job's experiment and its
+  // GetCurves runs ComputeCurves on the stored trials, as FillReportInfo and
+  // ComputeReportCurves do here on the trials just run.
+  v1::ReportInfo info;
+  if (service) {
+    absl::StatusOr<v1::ReportInfo> r = service->Report();
+    if (!r.ok()) return ReportRpcError("run", r.status());
+    info = *std::move(r);
+  } else {
+    FillReportInfo(e, &info);
+  }
+  auto report_curves =
+      [&](const std::vector<v1::Metric>& ms,
+          const std::vector<int64_t>& at) -> absl::StatusOr<std::vector<v1::GetCurvesResponse>> {
     if (service) return service->Curves(ms, at);
     return ComputeReportCurves(e, results, ms, at);
   };
   const size_t trials_run = service ? static_cast<size_t>(service->trials_done()) : results.size();
 
-  const std::vector<Metric> metrics = ReportMetrics(e);
-  absl::StatusOr<std::vector<MetricCurves>> table =
-      report_curves(metrics, SummarySteps(e));
+  const std::vector<v1::Metric> metrics = ReportMetrics(info);
+  absl::StatusOr<std::vector<v1::GetCurvesResponse>> table =
+      report_curves(metrics, SummarySteps(info));
   if (!table.ok()) return Fail(std::string(table.status().message()));
-  PrintSummaryTable(std::cout, e, *table);
+  PrintSummaryTable(std::cout, info, *table);
   std::cout.flush();
 
   if (!f.out.empty() || f.dump_trial >= 0) {
@@ -101,18 +117,18 @@ int Run(const RunFlags& f) {
     std::filesystem::create_directories(dir, ec);
     if (ec) return Fail("--out " + dir.string() + ": " + ec.message());
     if (!f.out.empty()) {
-      absl::StatusOr<std::vector<MetricCurves>> curves = report_curves(metrics, {});
+      absl::StatusOr<std::vector<v1::GetCurvesResponse>> curves = report_curves(metrics, {});
       if (!curves.ok()) return Fail(std::string(curves.status().message()));
       std::ofstream csv(dir / "curves.csv");
-      if (absl::Status st = WriteCurvesCsv(csv, e, *curves); !st.ok() || !csv)
+      if (absl::Status st = WriteCurvesCsv(csv, info, *curves); !st.ok() || !csv)
         return Fail((dir / "curves.csv").string() + ": could not write");
       std::ofstream json(dir / "curves.json");
-      if (absl::Status st = WriteCurvesJson(json, e, *curves); !st.ok() || !json)
+      if (absl::Status st = WriteCurvesJson(json, info, *curves); !st.ok() || !json)
         return Fail((dir / "curves.json").string() + ": could not write");
       FigureOptions fig;
       fig.output = (dir / "figure.png").string();
       fig.log_x = f.log_x;
-      if (absl::Status st = RenderFigure(e, *curves, fig); !st.ok())
+      if (absl::Status st = RenderFigure(info, *curves, fig); !st.ok())
         return Fail("figure: " + std::string(st.message()));
       std::cerr << "wrote " << (dir / "curves.csv").string() << ", "
                 << (dir / "curves.json").string() << ", " << fig.output << "\n";

@@ -4,8 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -22,12 +20,12 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/time.h"
+#include "client/exit_codes.h"
+#include "client/figure.h"
 #include "client/progress.h"
-#include "client/run_command.h"
-#include "server/server.h"
+#include "client/report.h"
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/time_util.h"
-#include "worker/spec_io.h"
 
 namespace alicebench {
 namespace {
@@ -35,10 +33,6 @@ namespace {
 // Every call has a deadline (docs/cli.md): long enough for GetCurves of a large job on a busy
 // server, short enough that a dead server is reported promptly.
 constexpr double kDefaultDeadlineSeconds = 30.0;
-// `run`'s in-process server reads requests up to this size, as before limits.max_request_bytes
-// existed: it serves only this process, and a spec with an explicit disturbance sequence (a CSV
-// of 10^6 steps x 3 is 24 MB) must reach it. A shared server keeps its 4 MiB default.
-constexpr int64_t kRunMaxRequestBytes = int64_t{256} << 20;
 // CreateJob is retried on UNAVAILABLE with the same request_id (AIP-155 makes that safe).
 constexpr int kCreateAttempts = 3;
 constexpr auto kCreateBackoff = std::chrono::milliseconds(500);
@@ -125,22 +119,6 @@ bool ParseSteps(const std::string& text, std::vector<int64_t>* out) {
   return true;
 }
 
-std::string NewRequestId() {
-  std::random_device rd;
-  return absl::StrFormat("cli-%08x%08x", rd(), rd());
-}
-
-Metric MetricFromProtoLocal(v1::Metric m) {
-  switch (m) {
-    case v1::REGRET_AVG: return Metric::kRegretAvg;
-    case v1::CUM_COST: return Metric::kCumCost;
-    case v1::STATE_NORM2: return Metric::kStateNorm2;
-    case v1::STATE_NORM_INF: return Metric::kStateNormInf;
-    case v1::INPUT_NORM2: return Metric::kInputNorm2;
-    default: return Metric::kRegretPath;
-  }
-}
-
 const char* StateName(v1::Job::State s) { return v1::Job::State_Name(s).c_str(); }
 
 // ---- submit --------------------------------------------------------------------------------
@@ -155,8 +133,8 @@ struct SubmitFlags {
   std::vector<std::string> labels;
 };
 
-int Submit(const SubmitFlags& f) {
-  absl::StatusOr<v1::ExperimentSpec> spec = ParseSpecFile(f.spec);
+int Submit(const SubmitFlags& f, const SpecFileReader& read_spec) {
+  absl::StatusOr<v1::ExperimentSpec> spec = read_spec(f.spec);
   if (!spec.ok()) return InputError("submit", absl::StrCat(f.spec, ": ", spec.status().message()));
   v1::CreateJobRequest req;
   *req.mutable_spec() = std::move(*spec);
@@ -365,36 +343,37 @@ struct CurvesFlags {
 
 // `data_loss`: per label, the stored trials left out because they are damaged (GetCurves'
 // outcomes.data_loss), shown beside the other outcomes when there are any.
-void PrintCurvesTable(std::ostream& os, const Experiment& e, const MetricCurves& mc,
+void PrintCurvesTable(std::ostream& os, const v1::ReportInfo& info, const v1::GetCurvesResponse& r,
                       const std::map<std::string, int64_t>& data_loss) {
-  os << "metric " << MetricName(mc.request.metric) << ", " << ConventionName(e.convention())
-     << " cost (" << ConventionFormula(e.convention()) << "), median CI "
-     << Num(100 * mc.request.ci_level) << "%\n";
-  for (const AlgorithmCurve& c : mc.curves) {
-    auto lost = data_loss.find(c.label);
-    os << "\n" << c.label << ": " << c.trials << " trials (ok " << c.outcomes.ok << ", diverged "
-       << c.outcomes.diverged << ", failed " << c.outcomes.algorithm_failed
-       << (lost == data_loss.end() ? ""
-                                   : absl::StrCat("; ", lost->second,
-                                                  " damaged, left out (DATA_LOSS)"))
-       << "); given " << ContractSummary(c.contract) << "\n";
+  os << "metric " << MetricName(r.metric()) << ", " << ConventionName(info.convention())
+     << " cost (" << ConventionFormula(info.convention()) << "), median CI "
+     << Num(100 * r.ci_level()) << "%\n";
+  for (const v1::AlgorithmCurve& c : r.curves()) {
+    auto lost = data_loss.find(c.label());
+    os << "\n"
+       << c.label() << ": " << c.trials() << " trials (ok " << c.outcomes().ok() << ", diverged "
+       << c.outcomes().diverged() << ", failed " << c.outcomes().algorithm_failed()
+       << (lost == data_loss.end()
+               ? ""
+               : absl::StrCat("; ", lost->second, " damaged, left out (DATA_LOSS)"))
+       << "); given " << ContractSummary(c.contract()) << "\n";
     os << absl::StrFormat("%10s", "step");
-    for (double q : mc.request.quantiles) {
+    for (double q : CurveQuantiles(r)) {
       os << absl::StrFormat(" %14s", q == 0.5 ? std::string("median") : absl::StrCat("q", Num(q)));
     }
     os << absl::StrFormat(" %14s %14s\n", "median_lo", "median_hi");
-    for (size_t s = 0; s < c.steps.size(); ++s) {
-      os << absl::StrFormat("%10d", c.steps[s]);
-      for (size_t q = 0; q < c.quantiles.size(); ++q) {
-        os << absl::StrFormat(" %14s", Num(c.quantiles[q][s]));
+    for (int s = 0; s < c.steps_size(); ++s) {
+      os << absl::StrFormat("%10d", c.steps(s));
+      for (const v1::QuantileSeries& q : c.quantiles()) {
+        os << absl::StrFormat(" %14s", Num(q.values(s)));
       }
-      os << absl::StrFormat(" %14s %14s\n", Num(c.median_lo[s]), Num(c.median_hi[s]));
+      os << absl::StrFormat(" %14s %14s\n", Num(c.median_lo(s)), Num(c.median_hi(s)));
     }
   }
 }
 
 int Curves(const CurvesFlags& f) {
-  Metric metric;
+  v1::Metric metric;
   if (!ParseMetric(f.metric, &metric)) {
     return InputError("curves", absl::StrCat("--metric \"", f.metric,
                                              "\": one of regret_path, regret_avg, cum_cost, "
@@ -411,13 +390,13 @@ int Curves(const CurvesFlags& f) {
   }
   absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
   if (!client.ok()) return InputError("curves", std::string(client.status().message()));
-  absl::StatusOr<std::shared_ptr<const Experiment>> e = FetchExperiment(**client, f.job, "");
-  if (!e.ok()) return RpcError("curves", e.status());
+  absl::StatusOr<v1::ReportInfo> info = FetchReportInfo(**client, f.job);
+  if (!info.ok()) return RpcError("curves", info.status());
   // A table of every checkpoint would be thousands of rows: a few summary steps by default.
-  if (at.empty() && f.output == "table") at = SummarySteps(**e);
+  if (at.empty() && f.output == "table") at = SummarySteps(*info);
   v1::GetCurvesRequest req;
   req.set_job(f.job);
-  req.set_metric(MetricProto(metric));
+  req.set_metric(metric);
   for (double q : quantiles) req.add_quantiles(q);
   for (int64_t k : at) req.add_at(k);
   req.set_ci_level(f.ci_level);
@@ -426,38 +405,17 @@ int Curves(const CurvesFlags& f) {
   }
   absl::StatusOr<v1::GetCurvesResponse> resp = (*client)->GetCurves(req);
   if (!resp.ok()) return RpcError("curves", resp.status());
-  MetricCurves mc;
-  mc.request.metric = metric;
-  mc.request.quantiles = quantiles;
-  mc.request.at = at;
-  mc.request.ci_level = resp->ci_level();
-  for (const v1::AlgorithmCurve& c : resp->curves()) {
-    AlgorithmCurve out;
-    out.label = c.label();
-    out.contract = c.contract();
-    out.trials = c.trials();
-    out.outcomes.ok = c.outcomes().ok();
-    out.outcomes.diverged = c.outcomes().diverged();
-    out.outcomes.algorithm_failed = c.outcomes().algorithm_failed();
-    out.steps.assign(c.steps().begin(), c.steps().end());
-    for (const v1::QuantileSeries& q : c.quantiles()) {
-      out.quantiles.emplace_back(q.values().begin(), q.values().end());
-    }
-    out.median_lo.assign(c.median_lo().begin(), c.median_lo().end());
-    out.median_hi.assign(c.median_hi().begin(), c.median_hi().end());
-    mc.curves.push_back(std::move(out));
-  }
   if (resp->job_state() != v1::Job::SUCCEEDED) {
     std::cerr << "note: " << resp->job() << " is " << StateName(resp->job_state())
               << ": the curves cover the trials stored so far\n";
   }
   for (const std::string& w : resp->warnings()) std::cerr << "warning: " << w << "\n";
   if (f.output == "csv") {
-    if (absl::Status s = WriteCurvesCsv(std::cout, **e, {mc}); !s.ok()) {
+    if (absl::Status s = WriteCurvesCsv(std::cout, *info, {*resp}); !s.ok()) {
       return InputError("curves", std::string(s.message()));
     }
   } else if (f.output == "json") {
-    if (absl::Status s = WriteCurvesJson(std::cout, **e, {mc}); !s.ok()) {
+    if (absl::Status s = WriteCurvesJson(std::cout, *info, {*resp}); !s.ok()) {
       return InputError("curves", std::string(s.message()));
     }
   } else {
@@ -465,7 +423,7 @@ int Curves(const CurvesFlags& f) {
     for (const v1::AlgorithmCurve& c : resp->curves()) {
       if (c.outcomes().data_loss() > 0) data_loss[c.label()] = c.outcomes().data_loss();
     }
-    PrintCurvesTable(std::cout, **e, mc, data_loss);
+    PrintCurvesTable(std::cout, *info, *resp, data_loss);
   }
   return kExitOk;
 }
@@ -484,7 +442,7 @@ struct CompareFlags {
 };
 
 int CompareCmd(const CompareFlags& f) {
-  Metric metric;
+  v1::Metric metric;
   if (!ParseMetric(f.metric, &metric)) {
     return InputError("compare", absl::StrCat("--metric \"", f.metric, "\": unknown metric"));
   }
@@ -494,7 +452,7 @@ int CompareCmd(const CompareFlags& f) {
   req.set_job(f.job);
   req.set_algorithm_a(f.a);
   req.set_algorithm_b(f.b);
-  req.set_metric(MetricProto(metric));
+  req.set_metric(metric);
   req.set_at(f.at);
   req.set_ci_level(f.ci_level);
   req.set_resamples(f.resamples);
@@ -601,7 +559,7 @@ struct PlotFlags {
 };
 
 int Plot(const PlotFlags& f) {
-  Metric metric;
+  v1::Metric metric;
   if (!ParseMetric(f.metric, &metric)) {
     return InputError("plot", absl::StrCat("--metric \"", f.metric, "\": unknown metric"));
   }
@@ -613,12 +571,12 @@ int Plot(const PlotFlags& f) {
   absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
   if (!client.ok()) return InputError("plot", std::string(client.status().message()));
   const std::string job_name = absl::StartsWith(f.job, "jobs/") ? f.job : "jobs/" + f.job;
-  absl::StatusOr<std::shared_ptr<const Experiment>> e =
-      FetchExperiment(**client, f.job, absl::StrCat(" (", job_name, ")"));
-  if (!e.ok()) return RpcError("plot", e.status());
-  std::vector<Metric> metrics = {metric};
-  if (metric != Metric::kStateNorm2) metrics.push_back(Metric::kStateNorm2);
-  absl::StatusOr<std::vector<MetricCurves>> curves =
+  absl::StatusOr<v1::ReportInfo> info = FetchReportInfo(**client, f.job);
+  if (!info.ok()) return RpcError("plot", info.status());
+  info->set_name(absl::StrCat(info->name(), " (", job_name, ")"));  // the title names the job
+  std::vector<v1::Metric> metrics = {metric};
+  if (metric != v1::STATE_NORM2) metrics.push_back(v1::STATE_NORM2);
+  absl::StatusOr<std::vector<v1::GetCurvesResponse>> curves =
       FetchCurves(**client, f.job, metrics, {band[0], 0.5, band[1]}, {}, 0.95);
   if (!curves.ok()) return RpcError("plot", curves.status());
   FigureOptions opts;
@@ -627,7 +585,7 @@ int Plot(const PlotFlags& f) {
   opts.log_x = f.log_x;
   opts.log_y = f.log_y;  // per panel: one with values <= 0 (regret can be negative) stays linear
   opts.gnuplot = f.gnuplot;
-  if (absl::Status s = RenderFigure(**e, *curves, opts); !s.ok()) {
+  if (absl::Status s = RenderFigure(*info, *curves, opts); !s.ok()) {
     return InputError("plot", std::string(s.message()));
   }
   std::cerr << "wrote " << f.output << "\n";
@@ -733,128 +691,25 @@ int ReportRpcError(const std::string& cmd, const absl::Status& s) {
   return kExitRpc;
 }
 
-std::string DefaultRunDatabase() {
-  if (const char* db = std::getenv("ALICEBENCH_DB"); db != nullptr && *db != '\0') return db;
-  std::filesystem::path dir;
-  if (const char* xdg = std::getenv("XDG_DATA_HOME"); xdg != nullptr && *xdg != '\0') {
-    dir = xdg;
-  } else if (const char* home = std::getenv("HOME"); home != nullptr && *home != '\0') {
-    dir = std::filesystem::path(home) / ".local" / "share";
-  } else {
-    return "alicebench.db";
-  }
-  return (dir / "alicebench" / "alicebench.db").string();
+std::string NewRequestId() {
+  std::random_device rd;
+  return absl::StrFormat("cli-%08x%08x", rd(), rd());
 }
 
-absl::StatusOr<std::unique_ptr<ServiceRun>> ServiceRun::Start(const v1::ExperimentSpec& spec,
-                                                              const ServiceRunOptions& o) {
-  std::unique_ptr<ServiceRun> run(new ServiceRun());
-  std::string db_path;  // the in-process server's database; empty for a remote server
-  if (o.server.empty()) {
-    ServerConfig c;
-    c.listen = "127.0.0.1:0";
-    c.max_request_bytes = kRunMaxRequestBytes;
-    c.db = o.db.empty() ? DefaultRunDatabase() : o.db;
-    db_path = c.db;
-    const std::filesystem::path parent = std::filesystem::path(c.db).parent_path();
-    if (!parent.empty()) {
-      std::error_code ec;
-      std::filesystem::create_directories(parent, ec);
-      if (ec) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("database directory ", parent.string(), ": ", ec.message()));
-      }
-    }
-    // `run` uses every core by default, as the engine alone does (nothing else is served).
-    c.threads = o.threads > 0 ? o.threads
-                              : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-    absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
-    if (!server.ok()) return server.status();
-    run->server_ = std::move(*server);
-    run->address_ = run->server_->address();
-  } else {
-    run->address_ = o.server;
-  }
-  run->client_ = ServiceClient::Connect(run->address_, o.deadline);
-  v1::CreateJobRequest req;
-  *req.mutable_spec() = spec;
-  req.set_request_id(NewRequestId());
-  (*req.mutable_labels())["via"] = "run";
-  absl::StatusOr<v1::Job> job = run->client_->CreateJob(req);
-  if (!job.ok()) return job.status();
-  run->job_ = job->name();
-  if (!o.quiet) {
-    // Where the job is kept: an in-process run's database grows by every run (about 33 bytes
-    // per trial-checkpoint for alice_exp1, docs/storage.md), and `alicebench-server --db` on it
-    // serves the job later.
-    std::cerr << "alicebench run: " << run->job_ << " on " << run->address_;
-    if (!db_path.empty()) std::cerr << " (stored in " << db_path << ")";
-    std::cerr << "\n";
-  }
-  absl::StatusOr<v1::JobProgress> last = WatchWithProgress(*run->client_, run->job_, o.quiet);
-  if (!last.ok()) return last.status();
-  if (last->state() != v1::Job::SUCCEEDED) {
-    absl::StatusOr<v1::Job> j = run->client_->GetJob(run->job_);
-    return absl::AbortedError(absl::StrCat(
-        run->job_, " ended ", StateName(last->state()),
-        j.ok() && j->has_error() ? absl::StrCat(": ", j->error().message()) : std::string()));
-  }
-  run->trials_done_ = last->trials_done();
-  return run;
-}
-
-ServiceRun::~ServiceRun() {
-  client_.reset();
-  if (server_) server_->Shutdown(absl::Seconds(5));
-}
-
-absl::StatusOr<std::vector<MetricCurves>> ServiceRun::Curves(const std::vector<Metric>& metrics,
-                                                             const std::vector<int64_t>& at) {
-  return FetchCurves(*client_, job_, metrics, {0.25, 0.5, 0.75}, at, 0.95);
-}
-
-v1::Metric MetricProto(Metric m) {
-  switch (m) {
-    case Metric::kRegretPath: return v1::REGRET_PATH;
-    case Metric::kRegretAvg: return v1::REGRET_AVG;
-    case Metric::kCumCost: return v1::CUM_COST;
-    case Metric::kStateNorm2: return v1::STATE_NORM2;
-    case Metric::kStateNormInf: return v1::STATE_NORM_INF;
-    case Metric::kInputNorm2: return v1::INPUT_NORM2;
-  }
-  return v1::REGRET_PATH;
-}
-
-absl::StatusOr<std::shared_ptr<const Experiment>> FetchExperiment(ServiceClient& client,
-                                                                  const std::string& job,
-                                                                  const std::string& title_suffix) {
-  absl::StatusOr<v1::Job> j = client.GetJob(job, v1::FULL);
+absl::StatusOr<v1::ReportInfo> FetchReportInfo(ServiceClient& client, const std::string& job) {
+  absl::StatusOr<v1::Job> j = client.GetJob(job, v1::REPORT);
   if (!j.ok()) return j.status();
-  v1::ExperimentSpec spec = j->spec();
-  spec.set_name(absl::StrCat(spec.name(), title_suffix));
-  // For labels only (J*, contracts, the schedule's kind): not the per-step dynamics a trial
-  // needs, which for a drift are one Riccati solution per step.
-  absl::StatusOr<std::shared_ptr<const Experiment>> e =
-      Experiment::Create(spec, /*prepare=*/false);
-  if (!e.ok()) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        j->name(), ": this client cannot rebuild the job's experiment (", e.status().message(),
-        "); is it older than the server (", j->code_version(), ")?"));
-  }
-  return e;
+  return j->report();
 }
 
-absl::StatusOr<std::vector<MetricCurves>> FetchCurves(ServiceClient& client,
-                                                      const std::string& job,
-                                                      const std::vector<Metric>& metrics,
-                                                      const std::vector<double>& quantiles,
-                                                      const std::vector<int64_t>& at,
-                                                      double ci_level) {
-  std::vector<MetricCurves> out;
-  for (Metric metric : metrics) {
+absl::StatusOr<std::vector<v1::GetCurvesResponse>> FetchCurves(
+    ServiceClient& client, const std::string& job, const std::vector<v1::Metric>& metrics,
+    const std::vector<double>& quantiles, const std::vector<int64_t>& at, double ci_level) {
+  std::vector<v1::GetCurvesResponse> out;
+  for (v1::Metric metric : metrics) {
     v1::GetCurvesRequest req;
     req.set_job(job);
-    req.set_metric(MetricProto(metric));
+    req.set_metric(metric);
     for (double q : quantiles) req.add_quantiles(q);
     for (int64_t k : at) req.add_at(k);
     req.set_ci_level(ci_level);
@@ -863,28 +718,7 @@ absl::StatusOr<std::vector<MetricCurves>> FetchCurves(ServiceClient& client,
     if (out.empty()) {  // the same trials are left out of every metric: say it once
       for (const std::string& w : resp->warnings()) std::cerr << "warning: " << w << "\n";
     }
-    MetricCurves mc;
-    mc.request.metric = MetricFromProtoLocal(resp->metric());
-    mc.request.quantiles = quantiles;
-    mc.request.at = at;
-    mc.request.ci_level = resp->ci_level();
-    for (const v1::AlgorithmCurve& c : resp->curves()) {
-      AlgorithmCurve a;
-      a.label = c.label();
-      a.contract = c.contract();
-      a.trials = c.trials();
-      a.outcomes.ok = c.outcomes().ok();
-      a.outcomes.diverged = c.outcomes().diverged();
-      a.outcomes.algorithm_failed = c.outcomes().algorithm_failed();
-      a.steps.assign(c.steps().begin(), c.steps().end());
-      for (const v1::QuantileSeries& q : c.quantiles()) {
-        a.quantiles.emplace_back(q.values().begin(), q.values().end());
-      }
-      a.median_lo.assign(c.median_lo().begin(), c.median_lo().end());
-      a.median_hi.assign(c.median_hi().begin(), c.median_hi().end());
-      mc.curves.push_back(std::move(a));
-    }
-    out.push_back(std::move(mc));
+    out.push_back(*std::move(resp));
   }
   return out;
 }
@@ -900,7 +734,7 @@ absl::StatusOr<v1::JobProgress> WatchWithProgress(ServiceClient& client, const s
   return last;
 }
 
-void RegisterServiceCommands(CLI::App& app, int* exit_code) {
+void RegisterServiceCommands(CLI::App& app, int* exit_code, SpecFileReader read_spec) {
   {
     auto f = std::make_shared<SubmitFlags>();
     CLI::App* cmd = app.add_subcommand("submit", "Submit an experiment to a server");
@@ -913,7 +747,7 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code) {
     cmd->add_option("--label", f->labels, "KEY=VALUE (repeatable)");
     cmd->add_flag("--validate-only", f->validate_only, "Validate on the server, store nothing");
     AddCommon(cmd, &f->common);
-    cmd->callback([f, exit_code] { *exit_code = Submit(*f); });
+    cmd->callback([f, exit_code, read_spec] { *exit_code = Submit(*f, read_spec); });
   }
   {
     CLI::App* jobs =

@@ -1,7 +1,12 @@
-// client/report.cc: the CSV and JSON parse back to the curves' numbers, the table shows what
-// it must, the figure is a real PNG/SVG (when gnuplot is installed), the trial dump round-trips.
+// client/report.cc, figure.cc and local_report.cc: the CSV and JSON parse back to the curves'
+// numbers, the table shows what it must, the figure is a real PNG/SVG (when gnuplot is
+// installed), the trial dump round-trips. The fixture's ReportInfo and curves are what
+// `run --local` renders (FillReportInfo, ComputeReportCurves), the messages GetJob and GetCurves
+// return.
 #include "client/report.h"
 
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -13,13 +18,14 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
 
-#include <gmock/gmock.h>
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
+#include "client/figure.h"
+#include "client/local_report.h"
+#include "server/report_info.h"
 
 namespace alicebench {
 namespace {
@@ -136,8 +142,9 @@ class ReportTest : public ::testing::Test {
     e_ = Make(Spec(1000, 9));
     ASSERT_NE(e_, nullptr);
     results_ = Results(*e_);
-    absl::StatusOr<std::vector<MetricCurves>> c =
-        ComputeReportCurves(*e_, results_, ReportMetrics(*e_));
+    FillReportInfo(*e_, &info_);
+    absl::StatusOr<std::vector<v1::GetCurvesResponse>> c =
+        ComputeReportCurves(*e_, results_, ReportMetrics(info_));
     ASSERT_TRUE(c.ok()) << c.status();
     curves_ = *std::move(c);
     dir_ = fs::temp_directory_path() /
@@ -151,16 +158,17 @@ class ReportTest : public ::testing::Test {
 
   std::shared_ptr<const Experiment> e_;
   std::vector<TrialResult> results_;
-  std::vector<MetricCurves> curves_;
+  v1::ReportInfo info_;
+  std::vector<v1::GetCurvesResponse> curves_;
   fs::path dir_;
 };
 
 TEST_F(ReportTest, MetricsFollowTheDynamics) {
   // Constant A: both regrets and the state norm.
   ASSERT_EQ(curves_.size(), 3u);
-  EXPECT_EQ(curves_[0].request.metric, Metric::kRegretPath);
-  EXPECT_EQ(curves_[1].request.metric, Metric::kRegretAvg);
-  EXPECT_EQ(curves_[2].request.metric, Metric::kStateNorm2);
+  EXPECT_EQ(curves_[0].metric(), v1::REGRET_PATH);
+  EXPECT_EQ(curves_[1].metric(), v1::REGRET_AVG);
+  EXPECT_EQ(curves_[2].metric(), v1::STATE_NORM2);
   v1::ExperimentSpec spec = Spec(100, 3);
   v1::Schedule* s = spec.mutable_system()->mutable_schedule();
   s->set_kind(v1::Schedule::SWITCH);
@@ -168,22 +176,28 @@ TEST_F(ReportTest, MetricsFollowTheDynamics) {
   *s->mutable_a_switch() = Mat({1.2, 0.1, 0.0, 0.9}, 2, 2);
   const auto varying = Make(spec);
   ASSERT_NE(varying, nullptr);
-  const std::vector<Metric> m = ReportMetrics(*varying);
-  EXPECT_EQ(m, (std::vector<Metric>{Metric::kRegretPath, Metric::kStateNorm2}));
+  v1::ReportInfo varying_info;
+  FillReportInfo(*varying, &varying_info);
+  const std::vector<v1::Metric> m = ReportMetrics(varying_info);
+  EXPECT_EQ(m, (std::vector<v1::Metric>{v1::REGRET_PATH, v1::STATE_NORM2}));
 }
 
 TEST_F(ReportTest, SummaryStepsAreRoundCheckpointsEndingAtT) {
-  EXPECT_EQ(SummarySteps(*e_), (std::vector<int64_t>{10, 50, 100, 200, 500, 1000}));
+  EXPECT_EQ(SummarySteps(info_), (std::vector<int64_t>{10, 50, 100, 200, 500, 1000}));
   const auto small = Make(Spec(120, 2));
   ASSERT_NE(small, nullptr);
-  EXPECT_EQ(SummarySteps(*small), (std::vector<int64_t>{10, 50, 100, 120}));
+  v1::ReportInfo small_info;
+  FillReportInfo(*small, &small_info);
+  EXPECT_EQ(SummarySteps(small_info), (std::vector<int64_t>{10, 50, 100, 120}));
   // A long horizon with a log grid: at most six, each a checkpoint, the last is T.
   v1::ExperimentSpec spec = Spec(1000000, 2);
   spec.mutable_checkpoints()->set_dense_until(100);
   spec.mutable_checkpoints()->set_log_points(60);
   const auto big = Make(spec);
   ASSERT_NE(big, nullptr);
-  const std::vector<int64_t> steps = SummarySteps(*big);
+  v1::ReportInfo big_info;
+  FillReportInfo(*big, &big_info);
+  const std::vector<int64_t> steps = SummarySteps(big_info);
   EXPECT_LE(steps.size(), 6u);
   EXPECT_EQ(steps.back(), 1000000);
   EXPECT_EQ(steps.front(), 10);
@@ -195,7 +209,7 @@ TEST_F(ReportTest, SummaryStepsAreRoundCheckpointsEndingAtT) {
 
 TEST_F(ReportTest, SummaryTableShowsConventionContractsOutcomesAndQuartiles) {
   std::ostringstream os;
-  PrintSummaryTable(os, *e_, curves_);
+  PrintSummaryTable(os, info_, curves_);
   const std::string text = os.str();
   EXPECT_THAT(text, HasSubstr("cost convention: ALICE"));
   EXPECT_THAT(text, HasSubstr("9 of 9 trials: 9 OK, 0 DIVERGED, 0 ALGORITHM_FAILED"));
@@ -228,14 +242,14 @@ TEST_F(ReportTest, SummaryTableShowsConventionContractsOutcomesAndQuartiles) {
 TEST_F(ReportTest, CsvParsesBackToTheCurves) {
   // Both fixture algorithms are `optimal` (told the true A); give the first an honest contract
   // so both values of oracle_informed are written and checked.
-  std::vector<MetricCurves> curves = curves_;
-  for (MetricCurves& mc : curves) {
-    ASSERT_FALSE(mc.curves.empty());
-    mc.curves[0].contract = v1::InformationContract();
-    mc.curves[0].contract.set_knows_b(true);
+  std::vector<v1::GetCurvesResponse> curves = curves_;
+  for (v1::GetCurvesResponse& mc : curves) {
+    ASSERT_FALSE(mc.curves().empty());
+    *mc.mutable_curves(0)->mutable_contract() = v1::InformationContract();
+    mc.mutable_curves(0)->mutable_contract()->set_knows_b(true);
   }
   std::ostringstream os;
-  ASSERT_TRUE(WriteCurvesCsv(os, *e_, curves).ok());
+  ASSERT_TRUE(WriteCurvesCsv(os, info_, curves).ok());
   std::istringstream in(os.str());
   std::string line;
   ASSERT_TRUE(std::getline(in, line));
@@ -245,27 +259,27 @@ TEST_F(ReportTest, CsvParsesBackToTheCurves) {
                                               "ci_level", "convention", "oracle_informed"}));
   size_t rows = 0, infinities = 0;
   std::map<std::string, size_t> oracle_rows;
-  std::map<std::string, const AlgorithmCurve*> by_key;
-  for (const MetricCurves& mc : curves)
-    for (const AlgorithmCurve& c : mc.curves)
-      by_key[c.label + "|" + MetricName(mc.request.metric)] = &c;
+  std::map<std::string, const v1::AlgorithmCurve*> by_key;
+  for (const v1::GetCurvesResponse& mc : curves)
+    for (const v1::AlgorithmCurve& c : mc.curves())
+      by_key[c.label() + "|" + MetricName(mc.metric())] = &c;
   std::map<std::string, size_t> next_step;
   while (std::getline(in, line)) {
     const std::vector<std::string> f = SplitCsvLine(line);
     ASSERT_EQ(f.size(), header.size()) << line;
     const std::string key = f[0] + "|" + f[1];
     ASSERT_TRUE(by_key.count(key)) << key;
-    const AlgorithmCurve& c = *by_key[key];
-    const size_t s = next_step[key]++;
-    ASSERT_LT(s, c.steps.size());
-    EXPECT_EQ(std::stoll(f[2]), c.steps[s]);
-    EXPECT_EQ(std::stoll(f[3]), c.trials);
+    const v1::AlgorithmCurve& c = *by_key[key];
+    const int s = static_cast<int>(next_step[key]++);
+    ASSERT_LT(s, c.steps_size());
+    EXPECT_EQ(std::stoll(f[2]), c.steps(s));
+    EXPECT_EQ(std::stoll(f[3]), c.trials());
     for (int q = 0; q < 3; ++q) {
-      EXPECT_EQ(ParseNum(f[4 + q]), c.quantiles[q][s]) << line;  // %.17g: bit-exact
+      EXPECT_EQ(ParseNum(f[4 + q]), c.quantiles(q).values(s)) << line;  // %.17g: bit-exact
       infinities += std::isinf(ParseNum(f[4 + q]));
     }
-    EXPECT_EQ(ParseNum(f[7]), c.median_lo[s]);
-    EXPECT_EQ(ParseNum(f[8]), c.median_hi[s]);
+    EXPECT_EQ(ParseNum(f[7]), c.median_lo(s));
+    EXPECT_EQ(ParseNum(f[8]), c.median_hi(s));
     EXPECT_EQ(ParseNum(f[9]), 0.95);
     EXPECT_EQ(f[10], "ALICE");
     EXPECT_EQ(f[11], f[0] == "lqr_a" ? "0" : "1") << line;
@@ -280,7 +294,7 @@ TEST_F(ReportTest, CsvParsesBackToTheCurves) {
 
 TEST_F(ReportTest, JsonParsesWithContractsOutcomesAndCurves) {
   std::ostringstream os;
-  ASSERT_TRUE(WriteCurvesJson(os, *e_, curves_).ok());
+  ASSERT_TRUE(WriteCurvesJson(os, info_, curves_).ok());
   const nlohmann::json doc = nlohmann::json::parse(os.str());
   EXPECT_EQ(doc["experiment"], e_->spec().name());
   EXPECT_EQ(doc["convention"], "ALICE");
@@ -297,15 +311,16 @@ TEST_F(ReportTest, JsonParsesWithContractsOutcomesAndCurves) {
   ASSERT_EQ(doc["metrics"].size(), 3u);
   for (size_t m = 0; m < 3; ++m) {
     const nlohmann::json& jm = doc["metrics"][m];
-    EXPECT_EQ(jm["metric"], MetricName(curves_[m].request.metric));
+    EXPECT_EQ(jm["metric"], MetricName(curves_[m].metric()));
     for (size_t a = 0; a < 2; ++a) {
       const nlohmann::json& jc = jm["curves"][a];
-      const AlgorithmCurve& c = curves_[m].curves[a];
-      EXPECT_EQ(jc["steps"].get<std::vector<int64_t>>(), c.steps);
+      const v1::AlgorithmCurve& c = curves_[m].curves(static_cast<int>(a));
+      EXPECT_EQ(jc["steps"].get<std::vector<int64_t>>(),
+                std::vector<int64_t>(c.steps().begin(), c.steps().end()));
       const nlohmann::json& med = jc["quantiles"]["median"];
-      ASSERT_EQ(med.size(), c.steps.size());
-      for (size_t s = 0; s < c.steps.size(); ++s) {
-        const double v = c.quantiles[1][s];
+      ASSERT_EQ(med.size(), static_cast<size_t>(c.steps_size()));
+      for (int s = 0; s < c.steps_size(); ++s) {
+        const double v = c.quantiles(1).values(s);
         if (std::isfinite(v)) {
           EXPECT_EQ(med[s].get<double>(), v);
         } else {
@@ -344,7 +359,7 @@ TEST_F(ReportTest, FigureIsAValidPngAndSvg) {
   FigureOptions opt;
   opt.output = (dir_ / "fig.png").string();
   opt.log_x = true;
-  absl::Status st = RenderFigure(*e_, curves_, opt);
+  absl::Status st = RenderFigure(info_, curves_, opt);
   ASSERT_TRUE(st.ok()) << st;
   EXPECT_EQ(Head(opt.output, 8), std::string("\x89PNG\r\n\x1a\n", 8));
   EXPECT_GT(fs::file_size(opt.output), 10000u);  // not an empty canvas
@@ -355,10 +370,10 @@ TEST_F(ReportTest, FigureIsAValidPngAndSvg) {
   EXPECT_THAT(Slurp(dir_ / "fig.gp"), Not(HasSubstr("\nset logscale y")));
 
   opt.output = (dir_ / "fig.svg").string();
-  opt.regret = Metric::kRegretAvg;
+  opt.regret = v1::REGRET_AVG;
   opt.log_x = false;
   opt.log_y = true;
-  st = RenderFigure(*e_, curves_, opt);
+  st = RenderFigure(info_, curves_, opt);
   ASSERT_TRUE(st.ok()) << st;
   const std::string svg = Head(opt.output, 4096);
   EXPECT_THAT(svg, HasSubstr("<svg"));
@@ -380,22 +395,22 @@ TEST_F(ReportTest, FigureIsAValidPngAndSvg) {
 TEST_F(ReportTest, FigureErrorsNameTheCause) {
   FigureOptions opt;
   opt.output = (dir_ / "fig.pdf").string();
-  EXPECT_THAT(RenderFigure(*e_, curves_, opt).message(), HasSubstr("must end in .png or .svg"));
+  EXPECT_THAT(RenderFigure(info_, curves_, opt).message(), HasSubstr("must end in .png or .svg"));
   opt.output = (dir_ / "fig.png").string();
   opt.gnuplot = "alicebench-no-such-gnuplot";
-  const absl::Status missing = RenderFigure(*e_, curves_, opt);
+  const absl::Status missing = RenderFigure(info_, curves_, opt);
   EXPECT_EQ(missing.code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_THAT(missing.message(), HasSubstr("gnuplot"));
   if (HasProgram("false")) {
     opt.gnuplot = "false";  // runs and fails: exit 1
-    const absl::Status failed = RenderFigure(*e_, curves_, opt);
+    const absl::Status failed = RenderFigure(info_, curves_, opt);
     EXPECT_EQ(failed.code(), absl::StatusCode::kInternal);
     EXPECT_THAT(failed.message(), HasSubstr("gnuplot failed (exit 1)"));
   }
-  std::vector<MetricCurves> only_cost = curves_;
-  for (MetricCurves& mc : only_cost) mc.request.metric = Metric::kInputNorm2;
+  std::vector<v1::GetCurvesResponse> only_cost = curves_;
+  for (v1::GetCurvesResponse& mc : only_cost) mc.set_metric(v1::INPUT_NORM2);
   opt.gnuplot = "gnuplot";
-  EXPECT_EQ(RenderFigure(*e_, only_cost, opt).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(RenderFigure(info_, only_cost, opt).code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST(ContractTest, SummaryNamesEveryFieldAndOracles) {
