@@ -22,6 +22,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/time.h"
+#include "alicebench/v1/job_state.h"
 #include "client/progress.h"
 #include "client/run_command.h"
 #include "server/server.h"
@@ -77,10 +78,6 @@ std::string Json(const google::protobuf::Message& m) {
   opts.preserve_proto_field_names = true;
   (void)google::protobuf::util::MessageToJsonString(m, &out, opts);
   return out;
-}
-
-bool IsTerminal(v1::Job::State s) {
-  return s == v1::Job::SUCCEEDED || s == v1::Job::FAILED || s == v1::Job::CANCELLED;
 }
 
 std::string Num(double v) {

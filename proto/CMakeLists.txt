@@ -21,6 +21,12 @@ target_include_directories(alicebench_proto PUBLIC ${_gen_dir})
 target_link_libraries(alicebench_proto PUBLIC protobuf::libprotobuf)
 set_target_properties(alicebench_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
+# alicebench_api_job_state: alicebench/v1/job_state.h, what the API's job states mean (IsTerminal),
+# one definition for the server and the client.
+add_library(alicebench_api_job_state INTERFACE)
+target_include_directories(alicebench_api_job_state INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(alicebench_api_job_state INTERFACE alicebench_proto)
+
 # alicebench_proto_grpc: the gRPC stubs of service.proto (server and client only; the engine
 # never links gRPC). Debian's gRPC ships a CMake config (libgrpc-dev, libgrpc++-dev and
 # protobuf-compiler-grpc must all be installed for find_package to succeed).
@@ -34,5 +40,5 @@ add_custom_command(
   DEPENDS ${_proto_files} protobuf::protoc gRPC::grpc_cpp_plugin
   COMMENT "grpc_cpp_plugin service.proto")
 add_library(alicebench_proto_grpc STATIC ${_grpc_srcs})
-target_link_libraries(alicebench_proto_grpc PUBLIC alicebench_proto gRPC::grpc++)
+target_link_libraries(alicebench_proto_grpc PUBLIC alicebench_proto alicebench_api_job_state gRPC::grpc++)
 set_target_properties(alicebench_proto_grpc PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -4,13 +4,18 @@ find_package(SQLite3 REQUIRED)
 find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
 
 add_library(alicebench_service STATIC
+  page_token.cc
+  sqlite.cc
   store.cc
+  store_writer.cc
   trial_codec.cc
   config.cc
   errors.cc
+  job_api.cc
   job_filter.cc
   job_manager.cc
   results.cc
+  results_cache.cc
   server.cc
   task_queue.cc
   watch_hub.cc

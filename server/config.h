@@ -36,9 +36,9 @@ struct ServerConfig {
   // coordinate (10^6 steps x 3 is 24 MB) and needs this raised, which is why it is a key.
   int64_t max_request_bytes = int64_t{4} << 20;
   // CreateJob's spec_text (a TOML or JSON file's bytes, parsed on the server): parsing costs
-  // about 50 bytes of memory and 0.5 s per MB of text (a 60 MB TOML array took 28 s and 3.1 GB),
-  // so the server parses at most this much. A larger spec is parsed by the client (alicebench
-  // submit does) and sent as `spec`, which max_request_bytes bounds.
+  // tens of bytes of memory per byte of text (docs/cli.md, Limits and security), so the server
+  // parses at most this much. A larger spec is parsed by the client (alicebench submit does) and
+  // sent as `spec`, which max_request_bytes bounds.
   int64_t max_spec_text_bytes = int64_t{1} << 20;
 
   // WaitJob never blocks longer than this (a client asking for more gets this).

@@ -1,6 +1,7 @@
 #include "server/errors.h"
 
 #include <cctype>
+#include <optional>
 #include <string>
 
 #include "absl/status/status.h"
@@ -8,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/types/optional.h"
 #include "grpcpp/support/status.h"
+#include "worker/common/field_error.h"
 #include "worker/quote.h"
 
 namespace alicebench {
@@ -62,6 +64,26 @@ bool IsPathChar(char c) {
          c == ']' || c == '-';
 }
 
+// Request and spec paths start with a lower-case field name ("system.A", "quantiles[2]") and
+// hold only names and indices; "(root)" or a quoted unknown key ("\"A B\"") are not paths a
+// client can address.
+bool IsFieldPath(absl::string_view path) {
+  if (path.empty() || !std::islower(static_cast<unsigned char>(path[0]))) return false;
+  for (char c : path) {
+    if (!IsPathChar(c)) return false;
+  }
+  return true;
+}
+
+// The field path at the start of a message ("system.A: expected 3x3" -> "system.A"), or "".
+std::string FieldFromMessage(absl::string_view message) {
+  const size_t colon = message.find(": ");
+  if (colon == absl::string_view::npos || colon == 0) return "";
+  // "JSON: ..." or "Line 3: ..." are not paths.
+  const absl::string_view path = message.substr(0, colon);
+  return IsFieldPath(path) ? std::string(path) : "";
+}
+
 }  // namespace
 
 absl::Status WithReason(absl::Status s, absl::string_view reason,
@@ -88,31 +110,28 @@ absl::Status WithField(absl::Status s, absl::string_view field) {
   return s;
 }
 
-std::string FieldFromMessage(absl::string_view message) {
-  const size_t colon = message.find(": ");
-  if (colon == absl::string_view::npos || colon == 0) return "";
-  // Request and spec paths start with a lower-case field name ("system.A", "quantiles[2]");
-  // "JSON: ..." or "Line 3: ..." are not paths.
-  if (!std::islower(static_cast<unsigned char>(message[0]))) return "";
-  for (size_t i = 0; i < colon; ++i) {
-    if (!IsPathChar(message[i])) return "";
+std::optional<FieldErrorInfo> FieldOfError(const absl::Status& s) {
+  if (std::optional<FieldErrorInfo> f = GetFieldError(s)) {
+    if (!IsFieldPath(f->path)) return std::nullopt;
+    return f;
   }
-  return std::string(message.substr(0, colon));
+  const std::string field = FieldFromMessage(s.message());
+  if (field.empty()) return std::nullopt;
+  return FieldErrorInfo{field, std::string(s.message().substr(field.size() + 2))};
 }
 
 absl::Status InRequestField(absl::Status s, absl::string_view prefix, absl::string_view reason) {
   if (s.ok()) return s;
   absl::string_view root = prefix;  // "spec." -> "spec"
   if (!root.empty() && root.back() == '.') root.remove_suffix(1);
-  std::string field = FieldFromMessage(s.message());
-  absl::string_view rest = s.message();
-  if (!field.empty()) rest.remove_prefix(field.size() + 2);
+  const std::optional<FieldErrorInfo> field = FieldOfError(s);
   // The parser's "spec: ..." names the whole document, which is the prefix itself.
   const std::string full_field =
-      field.empty() || field == "spec" ? std::string(root) : absl::StrCat(prefix, field);
-  absl::Status out(s.code(), absl::StrCat(full_field, ": ", rest));
+      !field || field->path == "spec" ? std::string(root) : absl::StrCat(prefix, field->path);
+  absl::Status out =
+      FieldError(s.code(), full_field, field ? field->description : std::string(s.message()));
   s.ForEachPayload([&](absl::string_view url, const absl::Cord& payload) {
-    if (url != kBadRequestTypeUrl) out.SetPayload(url, payload);
+    if (url != kBadRequestTypeUrl && url != kFieldErrorTypeUrl) out.SetPayload(url, payload);
   });
   out = WithField(out, full_field);
   if (!out.GetPayload(kErrorInfoTypeUrl)) out = WithReason(out, reason);
@@ -137,12 +156,11 @@ v1::RpcStatus ToRpcStatus(const absl::Status& s) {
   any->set_value(info->SerializeAsString());
   absl::optional<v1::BadRequest> bad = GetPayloadMessage<v1::BadRequest>(s, kBadRequestTypeUrl);
   if (!bad && s.code() == absl::StatusCode::kInvalidArgument) {
-    const std::string field = FieldFromMessage(s.message());
-    if (!field.empty()) {
+    if (const std::optional<FieldErrorInfo> field = FieldOfError(s)) {
       bad.emplace();
       auto* v = bad->add_field_violations();
-      v->set_field(field);
-      v->set_description(std::string(s.message().substr(field.size() + 2)));
+      v->set_field(field->path);
+      v->set_description(field->description);
     }
   }
   if (bad) {

@@ -6,17 +6,18 @@
 // absl::Status to a grpc::Status: the canonical code, the message, and a serialised
 // google.rpc.Status (wire-compatible) in the binary details, always with an ErrorInfo (a reason
 // derived from the code when none was attached) and, for INVALID_ARGUMENT, a BadRequest field
-// violation (from the payload, or from the "field.path: what is wrong" message prefix every
-// validator of the engine uses).
+// violation (from a BadRequest payload, else from FieldOfError).
 #ifndef ALICEBENCH_SERVER_ERRORS_H_
 #define ALICEBENCH_SERVER_ERRORS_H_
 
 #include <map>
+#include <optional>
 #include <string>
-#include "absl/strings/string_view.h"
 
 #include "absl/status/status.h"
+#include "absl/strings/string_view.h"
 #include "alicebench/v1/rpc_status.pb.h"
+#include "worker/common/field_error.h"
 
 namespace grpc {
 class Status;
@@ -48,9 +49,11 @@ absl::Status WithField(absl::Status s, absl::string_view field);
 // the message and in the BadRequest payload; adds the reason when none is attached.
 absl::Status InRequestField(absl::Status s, absl::string_view prefix, absl::string_view reason);
 
-// The field path at the start of a validator's message ("system.A: expected 3x3" ->
-// "system.A"), or "" when the message does not start with a path.
-std::string FieldFromMessage(absl::string_view message);
+// The request field an error names and what is wrong with it: its FieldError payload
+// (worker/common/field_error.h), or, for the engine checks that still write "<path>: ..." into
+// the message themselves, that prefix ("system.A: expected 3x3" -> "system.A"). nullopt when
+// neither names a path a client can address (names and indices: not "(root)" or a quoted key).
+std::optional<FieldErrorInfo> FieldOfError(const absl::Status& s);
 
 // The google.rpc.Status equivalent of `s` (details as described above).
 v1::RpcStatus ToRpcStatus(const absl::Status& s);

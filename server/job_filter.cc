@@ -119,13 +119,13 @@ absl::StatusOr<JobFilter> ParseJobFilter(const std::string& filter) {
       if (!f.label_key.empty()) return FilterError(field.pos, "at most one labels.KEY:* term");
       f.label_key = field.text.substr(7);
     } else if (field.text == "state") {
-      if (!f.state.empty()) return FilterError(field.pos, "at most one state term");
-      if (!IsValidJobState(value.text)) {
+      if (f.state) return FilterError(field.pos, "at most one state term");
+      f.state = JobStateFromName(value.text);
+      if (!f.state) {
         return FilterError(value.pos, absl::StrCat("\"", value.text,
                                                    "\" is not a state (QUEUED, RUNNING, "
                                                    "SUCCEEDED, FAILED, CANCELLED)"));
       }
-      f.state = value.text;
     } else if (absl::StartsWith(field.text, "labels.") && field.text.size() > 7) {
       if (!f.label.empty()) return FilterError(field.pos, "at most one label term");
       f.label = absl::StrCat(field.text.substr(7), "=", value.text);

@@ -9,14 +9,16 @@
 #ifndef ALICEBENCH_SERVER_JOB_FILTER_H_
 #define ALICEBENCH_SERVER_JOB_FILTER_H_
 
+#include <optional>
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "server/store.h"
 
 namespace alicebench {
 
 struct JobFilter {
-  std::string state;  // a stored state name, or empty
+  std::optional<JobState> state;  // unset: any state
   std::string label;  // "key=value" as stored, or empty
   std::string label_key;  // "key" of a labels.KEY:* term, or empty
 };

@@ -2,23 +2,21 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cctype>
 #include <chrono>
 #include <cinttypes>
 #include <cstdio>
-#include <random>
-#include <tuple>
 #include <utility>
 
 #include "absl/status/status.h"
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "google/protobuf/util/time_util.h"
+#include "alicebench/v1/job_state.h"
 #include "server/errors.h"
 #include "server/job_filter.h"
+#include "worker/common/clock.h"
+#include "worker/common/field_error.h"
+#include "worker/common/status_macros.h"
 #include "worker/runner.h"
-#include "worker/quote.h"
 #include "worker/spec_io.h"
 
 #ifndef ALICEBENCH_CODE_VERSION
@@ -28,186 +26,14 @@
 namespace alicebench {
 namespace {
 
-// Finished jobs whose Experiment stays cached for result queries. Deriving one costs a DARE
-// solve per distinct A_t (a drifting A has one per step), so the jobs being looked at should
-// not pay it on every query; a handful covers a researcher's working set.
-constexpr size_t kExperimentCacheSize = 8;
 // How often a blocked WaitJob looks whether its caller went away.
 constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
-// AIP-155 request ids and labels: bounded and plain, so they can be logged and stored safely.
-constexpr size_t kMaxRequestIdLength = 64;
-constexpr int kMaxLabels = 32;
-constexpr size_t kMaxLabelKeyLength = 63;
-// The strings of a job (CheckRequestSizes). Each is stored with the job and returned by
-// GetJob/ListJobs, so an unbounded one makes every listing that reaches it fail (a 5 MB name
-// broke ListJobs for clients with gRPC's default 4 MB receive limit).
-// spec.name is every job's display_name, one line of `jobs list`: a title, not a document.
-constexpr size_t kMaxSpecNameBytes = 256;
-// spec.description comes back with the spec (view FULL): a paragraph or two.
-constexpr size_t kMaxSpecDescriptionBytes = 4096;
 // A ListJobs reply holds at most this many bytes of serialised jobs (and always one job), well
 // under the 4 MiB every gRPC client accepts by default, whatever the jobs hold; the page is
 // then short and carries a next_page_token (AIP-158 allows short pages).
 constexpr int64_t kMaxListJobsReplyBytes = int64_t{1} << 20;
 
 std::atomic<JobManager::RunningWriteHook> g_running_write_hook{nullptr};
-
-int64_t NowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
-google::protobuf::Timestamp TimestampMs(int64_t ms) {
-  return google::protobuf::util::TimeUtil::MillisecondsToTimestamp(ms);
-}
-
-std::string NewJobId() {
-  static std::mutex mu;
-  static std::mt19937_64 gen([] {
-    std::random_device rd;
-    return (static_cast<uint64_t>(rd()) << 32) ^ rd() ^
-           static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
-  }());
-  std::lock_guard<std::mutex> lock(mu);
-  return absl::StrFormat("job-%016x", gen());
-}
-
-v1::Job::State ApiState(const std::string& s) {
-  if (s == kJobQueued) return v1::Job::QUEUED;
-  if (s == kJobRunning) return v1::Job::RUNNING;
-  if (s == kJobSucceeded) return v1::Job::SUCCEEDED;
-  if (s == kJobFailed) return v1::Job::FAILED;
-  if (s == kJobCancelled) return v1::Job::CANCELLED;
-  return v1::Job::STATE_UNSPECIFIED;
-}
-
-bool IsTerminal(v1::Job::State s) {
-  return s == v1::Job::SUCCEEDED || s == v1::Job::FAILED || s == v1::Job::CANCELLED;
-}
-
-absl::Status ValidateRequestId(const std::string& id) {
-  if (id.size() > kMaxRequestIdLength) {
-    return WithReason(absl::InvalidArgumentError(absl::StrCat(
-                          "request_id: ", id.size(), " characters; at most ", kMaxRequestIdLength)),
-                      kReasonInvalidRequest);
-  }
-  for (char c : id) {
-    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '_' && c != '-') {
-      return WithReason(absl::InvalidArgumentError(
-                            "request_id: only letters, digits and . _ - are allowed"),
-                        kReasonInvalidRequest);
-    }
-  }
-  return absl::OkStatus();
-}
-
-// Labels are stored as "key=value" strings (the store keeps a list of plain labels).
-absl::StatusOr<std::vector<std::string>> EncodeLabels(
-    const google::protobuf::Map<std::string, std::string>& labels) {
-  if (labels.size() > static_cast<size_t>(kMaxLabels)) {
-    return WithReason(absl::InvalidArgumentError(absl::StrCat(
-                          "labels: ", labels.size(), " labels; at most ", kMaxLabels)),
-                      kReasonInvalidRequest);
-  }
-  std::vector<std::string> out;
-  for (const auto& [k, v] : labels) {
-    const std::string field = absl::StrCat("labels[\"", k, "\"]");
-    bool ok = !k.empty() && k.size() <= kMaxLabelKeyLength && std::islower(static_cast<unsigned char>(k[0]));
-    for (char c : k) {
-      ok = ok && (std::islower(static_cast<unsigned char>(c)) ||
-                  std::isdigit(static_cast<unsigned char>(c)) || c == '_' || c == '-');
-    }
-    if (!ok) {
-      return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
-                                      field, ": a key is [a-z][a-z0-9_-]*, at most ",
-                                      kMaxLabelKeyLength, " characters")),
-                                  kReasonInvalidRequest),
-                       field);
-    }
-    for (char c : v) {
-      if (c == ',' || !std::isprint(static_cast<unsigned char>(c))) {
-        return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
-                                        field, ": a value is printable ASCII without ','")),
-                                    kReasonInvalidRequest),
-                         field);
-      }
-    }
-    std::string label = absl::StrCat(k, "=", v);
-    if (label.size() > static_cast<size_t>(kMaxLabelLength)) {
-      return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
-                                      field, ": key=value is longer than ", kMaxLabelLength)),
-                                  kReasonInvalidRequest),
-                       field);
-    }
-    out.push_back(std::move(label));
-  }
-  std::sort(out.begin(), out.end());
-  return out;
-}
-
-absl::Status TooLong(const std::string& field, size_t size, size_t limit, const char* reason) {
-  return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
-                                  field, ": ", size, " bytes; at most ", limit)),
-                              reason),
-                   field);
-}
-
-// The spec's own strings, which every GetJob and ListJobs returns: checked however the spec
-// came (`prefix` "spec." or "spec_text.").
-absl::Status CheckSpecStrings(const v1::ExperimentSpec& spec, const std::string& prefix) {
-  if (spec.name().size() > kMaxSpecNameBytes) {
-    return TooLong(prefix + "name", spec.name().size(), kMaxSpecNameBytes, kReasonInvalidSpec);
-  }
-  if (spec.description().size() > kMaxSpecDescriptionBytes) {
-    return TooLong(prefix + "description", spec.description().size(), kMaxSpecDescriptionBytes,
-                   kReasonInvalidSpec);
-  }
-  return absl::OkStatus();
-}
-
-// Every size and string length of a CreateJob request that can be checked before anything is
-// parsed or copied: the spec text (limits.max_spec_text_bytes, RESOURCE_EXHAUSTED), a `spec`'s
-// name and description (a spec text's are checked once it is parsed, which its cap bounds),
-// and the labels (count, key and value lengths).
-absl::Status CheckRequestSizes(const v1::CreateJobRequest& req, const ServerConfig& config) {
-  if (req.has_spec_text()) {
-    const std::string& text = req.spec_text().text();
-    if (static_cast<int64_t>(text.size()) > config.max_spec_text_bytes) {
-      return WithField(
-          WithReason(absl::ResourceExhaustedError(absl::StrCat(
-                         "spec_text.text: ", text.size(), " bytes; the server parses at most ",
-                         config.max_spec_text_bytes,
-                         " (limits.max_spec_text_bytes); parse larger specs on the client and "
-                         "send `spec` (alicebench submit does)")),
-                     kReasonLimitExceeded,
-                     {{"limit", "max_spec_text_bytes"},
-                      {"value", absl::StrCat(config.max_spec_text_bytes)},
-                      {"requested", absl::StrCat(text.size())}}),
-          "spec_text.text");
-    }
-  } else if (req.has_spec()) {
-    if (absl::Status s = CheckSpecStrings(req.spec(), "spec."); !s.ok()) return s;
-  }
-  if (req.labels().size() > static_cast<size_t>(kMaxLabels)) {
-    return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
-                                    "labels: ", req.labels().size(), " labels; at most ",
-                                    kMaxLabels)),
-                                kReasonInvalidRequest),
-                     "labels");
-  }
-  for (const auto& [k, v] : req.labels()) {
-    // The key is quoted in the field path: cut it, so a hostile key is not echoed whole.
-    const std::string field = absl::StrCat("labels[\"", k.substr(0, kMaxLabelKeyLength), "\"]");
-    if (k.size() > kMaxLabelKeyLength) {
-      return TooLong(field, k.size(), kMaxLabelKeyLength, kReasonInvalidRequest);
-    }
-    if (v.size() > static_cast<size_t>(kMaxLabelLength)) {
-      return TooLong(field, v.size(), kMaxLabelLength, kReasonInvalidRequest);
-    }
-  }
-  return absl::OkStatus();
-}
 
 // The missing trial indices of one algorithm as blocks of consecutive indices.
 void AppendBlocks(const std::string& job_id, int algorithm, int64_t trials,
@@ -265,31 +91,12 @@ std::vector<Task> Interleave(std::vector<std::vector<Task>> per_algorithm) {
 
 const char* CodeVersion() { return ALICEBENCH_CODE_VERSION; }
 
-std::string JobName(const std::string& id) { return absl::StrCat("jobs/", id); }
-
-absl::StatusOr<std::string> JobIdFromName(const std::string& name, const std::string& field) {
-  std::string id = name;
-  if (absl::StartsWith(id, "jobs/")) id = id.substr(5);
-  bool ok = !id.empty() && id.size() <= 128;
-  for (char c : id) {
-    ok = ok && (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_');
-  }
-  if (!ok) {
-    return WithField(
-        WithReason(absl::InvalidArgumentError(absl::StrCat(
-                       field, ": ", QuoteInput(name), " is not a job name (jobs/<id>)")),
-                   kReasonInvalidRequest),
-        field);
-  }
-  return id;
-}
-
 struct JobManager::Active {
   std::string id;
   std::shared_ptr<const Experiment> exp;
   std::atomic<bool> stop{false};  // RunBlock's cancel flag: a cancel, a failure or shutdown
   // Guarded by JobManager::mu_.
-  std::string state = kJobQueued;  // QUEUED or RUNNING while active
+  JobState state = JobState::kQueued;  // QUEUED or RUNNING while active
   bool cancel_requested = false;
   absl::Status failure;
   std::vector<int64_t> done;   // durable trials per algorithm
@@ -311,7 +118,7 @@ struct JobManager::Active {
   // repaired CANCELLED or FAILED job is rightly incomplete.
   bool repairing = false;
   int64_t repair_target = 0;
-  std::string restore_state;
+  JobState restore_state = JobState::kSucceeded;
   std::string restore_error;
 };
 
@@ -330,11 +137,14 @@ int64_t ResultBytes(const TrialResult& r) {
 }  // namespace
 
 JobManager::JobManager(Store* store, const ServerConfig& config)
-    : store_(store), config_(config), queue_(std::make_unique<InMemoryTaskQueue>()) {}
+    : store_(store),
+      config_(config),
+      queue_(std::make_unique<InMemoryTaskQueue>()),
+      finished_(config.results_cache_mb << 20) {}
 
 absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
                                                                const ServerConfig& config) {
-  if (absl::Status s = ValidateServerConfig(config); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(ValidateServerConfig(config));
   std::unique_ptr<JobManager> m(new JobManager(store, config));
   JobManager* raw = m.get();
   // Before Resume: the jobs it activates are watched like any other.
@@ -359,7 +169,7 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
   m->executor_ = std::make_unique<LocalExecutor>(
       m->queue_.get(), config.EffectiveThreads(), [raw](const Task& t) { raw->RunTask(t); });
   m->finisher_ = std::thread([raw] { raw->FinisherLoop(); });
-  if (absl::Status s = m->Resume(); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(m->Resume());
   return m;
 }
 
@@ -377,20 +187,15 @@ absl::Status JobManager::Resume() {
     if (!exp.ok()) {
       // The spec was valid when the job was created; a newer build may be stricter. The job
       // cannot resume: say why, keep its trials.
-      if (absl::Status s = store_->SetJobState(
-              rec.id, kJobFailed, absl::StrCat("resume: ", exp.status().message()));
-          !s.ok()) {
-        return s;
-      }
+      AB_RETURN_IF_ERROR(store_->SetJobState(rec.id, JobState::kFailed,
+                                             absl::StrCat("resume: ", exp.status().message())));
       continue;
     }
     std::vector<std::vector<int64_t>> done((*exp)->algorithms().size());
     for (size_t a = 0; a < done.size(); ++a) {
-      absl::StatusOr<std::vector<int64_t>> d = store_->DoneTrials(rec.id, static_cast<int>(a));
-      if (!d.ok()) return d.status();
-      done[a] = std::move(*d);
+      AB_ASSIGN_OR_RETURN(done[a], store_->DoneTrials(rec.id, static_cast<int>(a)));
     }
-    if (absl::Status s = Activate(rec, *exp, done, /*resumed=*/true); !s.ok()) return s;
+    AB_RETURN_IF_ERROR(Activate(rec, *exp, done, /*resumed=*/true));
   }
   return absl::OkStatus();
 }
@@ -401,7 +206,7 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   a->id = rec.id;
   a->exp = exp;
   a->shared = std::make_unique<SharedBlocks>(*exp);
-  a->state = resumed ? rec.state : kJobQueued;
+  a->state = resumed ? rec.state : JobState::kQueued;
   a->trials = exp->trials();
   const int algorithms = static_cast<int>(exp->algorithms().size());
   a->done.assign(algorithms, 0);
@@ -469,12 +274,12 @@ absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
   }
   absl::StatusOr<JobRecord> rec = store_->GetJob(job_id);
   if (!rec.ok()) return rec.status();
-  if (active || !IsTerminalJobState(rec->state)) {
-    return WithReason(
-        absl::FailedPreconditionError(absl::StrCat(
-            "job ", job_id, " is ", active ? "queued, running or being repaired" : rec->state,
-            "; repair it once it has ended (jobs wait, or jobs cancel)")),
-        kReasonFailedPrecondition, {{"job", JobName(job_id)}});
+  if (active || !IsTerminal(rec->state)) {
+    return WithReason(absl::FailedPreconditionError(absl::StrCat(
+                          "job ", job_id, " is ",
+                          active ? "queued, running or being repaired" : JobStateName(rec->state),
+                          "; repair it once it has ended (jobs wait, or jobs cancel)")),
+                      kReasonFailedPrecondition, {{"job", JobName(job_id)}});
   }
   if (trials.empty()) return JobFromRecord(*rec, v1::BASIC);
 
@@ -484,7 +289,7 @@ absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
   a->id = job_id;
   a->exp = *exp;
   a->shared = std::make_unique<SharedBlocks>(**exp);
-  a->state = kJobRunning;  // stored by ReopenForRepair
+  a->state = JobState::kRunning;  // stored by ReopenForRepair
   a->trials = (*exp)->trials();
   a->repairing = true;
   a->restore_state = rec->state;
@@ -516,9 +321,10 @@ absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
   }
   queue_->Push(std::move(tasks));
   executor_->Notify(n);
-  std::fprintf(stderr, "alicebench-server: job %s: repairing %zu trials (%" PRId64
-                       " rows deleted), then back to %s\n",
-               job_id.c_str(), trials.size(), *deleted, rec->state.c_str());
+  std::fprintf(stderr,
+               "alicebench-server: job %s: repairing %zu trials (%" PRId64
+               " rows deleted), then back to %s\n",
+               job_id.c_str(), trials.size(), *deleted, JobStateName(rec->state));
   absl::StatusOr<JobRecord> now = store_->GetJob(job_id);
   if (!now.ok()) return now.status();
   return JobFromRecord(*now, v1::BASIC);
@@ -526,7 +332,7 @@ absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
 
 absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
                                               const std::function<bool()>& abandoned) {
-  if (absl::Status s = CheckRequestSizes(req, config_); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(CheckRequestSizes(req, config_));
   {
     std::lock_guard<std::mutex> lock(mu_);
     if (shutting_down_) {
@@ -534,7 +340,7 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
                         kReasonShuttingDown);
     }
   }
-  if (absl::Status s = ValidateRequestId(req.request_id()); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(ValidateRequestId(req.request_id()));
   absl::StatusOr<std::vector<std::string>> labels = EncodeLabels(req.labels());
   if (!labels.ok()) return labels.status();
 
@@ -558,7 +364,7 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
                                 : kReasonInvalidSpec);
     }
     spec = std::move(*parsed);
-    if (absl::Status s = CheckSpecStrings(spec, prefix); !s.ok()) return s;
+    AB_RETURN_IF_ERROR(CheckSpecStrings(spec, prefix));
   } else if (req.has_spec()) {
     spec = req.spec();
   } else {
@@ -606,7 +412,7 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
   rec.spec_bytes = CanonicalBytes(spec);
   rec.spec_hash = SpecHash(spec);
   rec.code_version = CodeVersion();
-  rec.state = kJobQueued;
+  rec.state = JobState::kQueued;
   rec.trials_total = trials * algorithms;
 
   if (req.validate_only()) {
@@ -662,15 +468,15 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
   absl::StatusOr<JobRecord> stored = store_->CreateJob(rec);
   if (!stored.ok()) {
     absl::Status s = stored.status();
-    if (s.code() == absl::StatusCode::kInvalidArgument &&
-        absl::StartsWith(s.message(), "request_id")) {
+    const std::optional<FieldErrorInfo> field = GetFieldError(s);
+    if (field && field->path == "request_id") {
       return WithField(WithReason(s, kReasonRequestIdReused), "request_id");
     }
     return s;
   }
   if (stored->id == rec.id) {
     // A new job: nothing stored yet.
-    if (absl::Status s = Activate(*stored, *exp, {}, /*resumed=*/false); !s.ok()) return s;
+    AB_RETURN_IF_ERROR(Activate(*stored, *exp, {}, /*resumed=*/false));
   }
   return JobFromRecord(*stored, v1::BASIC);
 }
@@ -710,7 +516,7 @@ absl::StatusOr<v1::Job> JobManager::JobFromRecord(const JobRecord& rec, v1::JobV
     }
   }
   job.set_state(ApiState(rec.state));
-  if (rec.state == kJobFailed) {
+  if (rec.state == JobState::kFailed) {
     job.mutable_error()->set_code(static_cast<int>(absl::StatusCode::kInternal));
     job.mutable_error()->set_message(rec.error);
   }
@@ -798,9 +604,8 @@ absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequ
   absl::StatusOr<JobPage> page = store_->ListJobs(query);
   if (!page.ok()) {
     absl::Status s = page.status();
-    if (s.code() == absl::StatusCode::kInvalidArgument) {
-      const std::string field = FieldFromMessage(s.message());
-      if (!field.empty()) s = WithField(s, field);
+    if (const std::optional<FieldErrorInfo> field = GetFieldError(s)) {
+      s = WithField(s, field->path);
     }
     return s;
   }
@@ -832,12 +637,11 @@ absl::Status JobManager::DeleteJob(const std::string& name) {
     auto it = active_.find(*id);
     if (it != active_.end()) {
       // A cancelled job stays here until its running tasks have returned.
-      return WithReason(
-          absl::FailedPreconditionError(absl::StrCat(
-              "job ", *id, ": is ", it->second->state,
-              it->second->cancel_requested ? " (cancel requested)" : "",
-              "; cancel it and let it end before deleting it")),
-          kReasonFailedPrecondition, {{"job", JobName(*id)}});
+      return WithReason(absl::FailedPreconditionError(
+                            absl::StrCat("job ", *id, ": is ", JobStateName(it->second->state),
+                                         it->second->cancel_requested ? " (cancel requested)" : "",
+                                         "; cancel it and let it end before deleting it")),
+                        kReasonFailedPrecondition, {{"job", JobName(*id)}});
     }
   }
   absl::Status s = store_->DeleteJob(*id);
@@ -848,23 +652,8 @@ absl::Status JobManager::DeleteJob(const std::string& name) {
     return WithReason(s, kReasonFailedPrecondition, {{"job", JobName(*id)}});
   }
   if (!s.ok()) return s;
-  {
-    std::lock_guard<std::mutex> lock(cache_mu_);
-    for (auto it = cache_.begin(); it != cache_.end(); ++it) {
-      if (it->first == *id) {
-        cache_.erase(it);
-        break;
-      }
-    }
-  }
-  std::lock_guard<std::mutex> lock(results_mu_);
-  for (auto it = results_.begin(); it != results_.end(); ++it) {
-    if (it->job_id == *id) {
-      results_bytes_ -= it->bytes;
-      results_.erase(it);
-      break;
-    }
-  }
+  experiments_.Erase(*id);
+  finished_.Erase(*id);
   return absl::OkStatus();
 }
 
@@ -882,7 +671,7 @@ absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
     auto it = active_.find(*id);
     if (it != active_.end()) {
       return WithReason(absl::FailedPreconditionError(absl::StrCat(
-                            "job ", *id, ": is ", it->second->state, " already")),
+                            "job ", *id, ": is ", JobStateName(it->second->state), " already")),
                         kReasonFailedPrecondition, {{"job", JobName(*id)}});
     }
     for (const auto& [other, a] : active_) {
@@ -899,10 +688,10 @@ absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
   }
   // FAILED, or QUEUED/RUNNING in the store without being run here (its end could not be
   // stored, e.g. on a full disk). A cancel was the user's decision; a success has nothing left.
-  if (rec->state == kJobSucceeded || rec->state == kJobCancelled) {
-    return WithReason(absl::FailedPreconditionError(absl::StrCat(
-                          "job ", *id, ": is ", rec->state,
-                          "; only a FAILED job (or one left unfinished) resumes")),
+  if (rec->state == JobState::kSucceeded || rec->state == JobState::kCancelled) {
+    return WithReason(absl::FailedPreconditionError(
+                          absl::StrCat("job ", *id, ": is ", JobStateName(rec->state),
+                                       "; only a FAILED job (or one left unfinished) resumes")),
                       kReasonFailedPrecondition, {{"job", JobName(*id)}});
   }
   if (unfinished >= config_.max_queued_jobs) {
@@ -921,15 +710,13 @@ absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
   }
   std::vector<std::vector<int64_t>> done((*exp)->algorithms().size());
   for (size_t a = 0; a < done.size(); ++a) {
-    absl::StatusOr<std::vector<int64_t>> d = store_->DoneTrials(*id, static_cast<int>(a));
-    if (!d.ok()) return d.status();
-    done[a] = std::move(*d);
+    AB_ASSIGN_OR_RETURN(done[a], store_->DoneTrials(*id, static_cast<int>(a)));
   }
   // Durable first: a crash from here on resumes the job at the next start like any other.
-  if (absl::Status s = store_->SetJobState(*id, kJobQueued); !s.ok()) return s;
-  rec->state = kJobQueued;
+  AB_RETURN_IF_ERROR(store_->SetJobState(*id, JobState::kQueued));
+  rec->state = JobState::kQueued;
   rec->error.clear();
-  if (absl::Status s = Activate(*rec, *exp, done, /*resumed=*/true); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(Activate(*rec, *exp, done, /*resumed=*/true));
   return JobFromRecord(*rec, v1::BASIC);
 }
 
@@ -959,13 +746,13 @@ absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
   }
   if (a) {
     // Durable first: a crash after this point must not resume the job.
-    if (absl::Status s = store_->SetJobState(*id, kJobCancelled); !s.ok()) return s;
+    AB_RETURN_IF_ERROR(store_->SetJobState(*id, JobState::kCancelled));
     std::lock_guard<std::mutex> lock(mu_);
     a->cancel_requested = true;
     a->stop.store(true);
     TaskFinished(a, queue_->DropJob(*id));
     Touch();
-  } else if (!IsTerminalJobState(rec->state)) {
+  } else if (!IsTerminal(rec->state)) {
     bool tracked;
     {
       std::lock_guard<std::mutex> lock(mu_);
@@ -973,7 +760,7 @@ absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
     }
     // Not tracked (a resume failed to start it): cancel in the store alone.
     if (!tracked) {
-      if (absl::Status s = store_->SetJobState(*id, kJobCancelled); !s.ok()) return s;
+      AB_RETURN_IF_ERROR(store_->SetJobState(*id, JobState::kCancelled));
     }
   }
   absl::StatusOr<JobRecord> now = store_->GetJob(*id);
@@ -1000,8 +787,8 @@ void JobManager::RunTask(const Task& task) {
       for (int64_t d : a->done) done += d;
       a->done_at_start = done;
     }
-    if (a->state == kJobQueued) {
-      a->state = kJobRunning;
+    if (a->state == JobState::kQueued) {
+      a->state = JobState::kRunning;
       mark_running = true;
       Touch();
     }
@@ -1018,7 +805,7 @@ void JobManager::RunTask(const Task& task) {
       cancelled = a->cancel_requested;
     }
     absl::Status s = cancelled ? absl::OkStatus()
-                               : store_->SetJobState(task.job_id, kJobRunning, "",
+                               : store_->SetJobState(task.job_id, JobState::kRunning, "",
                                                      Store::Durability::kProcessCrash);
     if (!s.ok()) {
       std::lock_guard<std::mutex> lock(mu_);
@@ -1094,31 +881,9 @@ void JobManager::KeepResults(Active& job, std::vector<TrialResult>* stored) {
   for (TrialResult& r : *stored) job.kept.push_back(std::move(r));
 }
 
-void JobManager::CacheResults(const std::string& job_id, std::vector<TrialResult> all,
-                              int64_t bytes) {
-  std::sort(all.begin(), all.end(), [](const TrialResult& x, const TrialResult& y) {
-    return std::tie(x.algorithm, x.trial) < std::tie(y.algorithm, y.trial);
-  });
-  auto shared = std::make_shared<const std::vector<TrialResult>>(std::move(all));
-  std::lock_guard<std::mutex> lock(results_mu_);
-  results_.push_front({job_id, std::move(shared), bytes});
-  results_bytes_ += bytes;
-  while (results_bytes_ > (config_.results_cache_mb << 20) && results_.size() > 1) {
-    results_bytes_ -= results_.back().bytes;
-    results_.pop_back();
-  }
-}
-
 std::shared_ptr<const std::vector<TrialResult>> JobManager::FinishedResults(
     const std::string& job_id) {
-  std::lock_guard<std::mutex> lock(results_mu_);
-  for (auto it = results_.begin(); it != results_.end(); ++it) {
-    if (it->job_id != job_id) continue;
-    results_.splice(results_.begin(), results_, it);  // most recently used first
-    results_hits_.fetch_add(1);
-    return results_.front().results;
-  }
-  return nullptr;
+  return finished_.Get(job_id);
 }
 
 void JobManager::FinisherLoop() {
@@ -1140,7 +905,7 @@ void JobManager::FinisherLoop() {
 void JobManager::Finish(const std::string& id) {
   std::lock_guard<std::mutex> create_lock(create_mu_);
   std::shared_ptr<Active> a;
-  std::string state;
+  JobState state = JobState::kFailed;
   std::string error;
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -1151,9 +916,9 @@ void JobManager::Finish(const std::string& id) {
     for (int64_t d : a->done) done += d;
     const int64_t total = a->trials * static_cast<int64_t>(a->done.size());
     if (a->cancel_requested) {
-      state = kJobCancelled;  // already durable
+      state = JobState::kCancelled;  // already durable
     } else if (!a->failure.ok()) {
-      state = kJobFailed;
+      state = JobState::kFailed;
       error = std::string(a->failure.message());
       // A full disk (SQLITE_FULL), an I/O error or any other store failure is not the job's
       // fault: every stored trial is kept, and ResumeJob runs the missing ones once the store
@@ -1166,7 +931,7 @@ void JobManager::Finish(const std::string& id) {
       state = a->restore_state;
       error = a->restore_error;
     } else if (done == total) {
-      state = kJobSucceeded;
+      state = JobState::kSucceeded;
     } else if (shutting_down_) {
       // Interrupted by the shutdown: stays RUNNING in the store and resumes at the next start.
       kept_bytes_ -= it->second->kept_bytes;
@@ -1174,7 +939,7 @@ void JobManager::Finish(const std::string& id) {
       Touch();
       return;
     } else {
-      state = kJobFailed;
+      state = JobState::kFailed;
       error = absl::StrCat("internal: the tasks ended with ", total - done, " trials missing");
     }
   }
@@ -1184,7 +949,7 @@ void JobManager::Finish(const std::string& id) {
   // rolls back no less than what came after it, so the job is RUNNING with a prefix of its
   // trials and resumes; a kill -9 loses nothing (docs/storage.md, Durability).
   // A repair that restores CANCELLED must store it; a cancel stored it already.
-  if (!(state == kJobCancelled && a->cancel_requested)) {
+  if (!(state == JobState::kCancelled && a->cancel_requested)) {
     s = store_->SetJobState(id, state, error, Store::Durability::kProcessCrash);
   }
   std::lock_guard<std::mutex> lock(mu_);
@@ -1192,18 +957,14 @@ void JobManager::Finish(const std::string& id) {
     // The state could not be stored: the job stays unfinished in the store and resumes (and
     // finishes) at the next start; forget it here.
     std::fprintf(stderr, "alicebench-server: job %s: storing state %s failed: %s\n", id.c_str(),
-                 state.c_str(), std::string(s.message()).c_str());
-  } else if (state == kJobSucceeded && a->keep_results &&
+                 JobStateName(state), std::string(s.message()).c_str());
+  } else if (state == JobState::kSucceeded && a->keep_results &&
              static_cast<int64_t>(a->kept.size()) ==
                  a->trials * static_cast<int64_t>(a->done.size())) {
     // Before the job leaves active_: StateOf says SUCCEEDED only once this is in place.
-    CacheResults(id, std::move(a->kept), a->kept_bytes);
+    finished_.Put(id, std::move(a->kept), a->kept_bytes);
   }
-  {
-    std::lock_guard<std::mutex> cache_lock(cache_mu_);
-    cache_.emplace_front(id, a->exp);
-    if (cache_.size() > kExperimentCacheSize) cache_.pop_back();
-  }
+  experiments_.Put(id, a->exp);
   kept_bytes_ -= a->kept_bytes;
   active_.erase(id);
   Touch();
@@ -1222,17 +983,7 @@ absl::StatusOr<std::shared_ptr<const Experiment>> JobManager::ExperimentOf(
     auto it = active_.find(job_id);
     if (it != active_.end()) return it->second->exp;
   }
-  {
-    std::lock_guard<std::mutex> lock(cache_mu_);
-    for (auto it = cache_.begin(); it != cache_.end(); ++it) {
-      if (it->first == job_id) {
-        auto e = it->second;
-        cache_.erase(it);
-        cache_.emplace_front(job_id, e);
-        return e;
-      }
-    }
-  }
+  if (std::shared_ptr<const Experiment> e = experiments_.Get(job_id)) return e;
   absl::StatusOr<JobRecord> rec = store_->GetJob(job_id);
   if (!rec.ok()) {
     if (rec.status().code() == absl::StatusCode::kNotFound) {
@@ -1253,9 +1004,7 @@ absl::StatusOr<std::shared_ptr<const Experiment>> JobManager::ExperimentOf(
         absl::StrCat("job ", job_id, ": the stored spec no longer validates: ",
                      exp.status().message()));
   }
-  std::lock_guard<std::mutex> lock(cache_mu_);
-  cache_.emplace_front(job_id, *exp);
-  if (cache_.size() > kExperimentCacheSize) cache_.pop_back();
+  experiments_.Put(job_id, *exp);
   return *exp;
 }
 
@@ -1318,7 +1067,7 @@ absl::Status JobManager::WatchJob(const std::string& name, const std::string& pe
   return watch_hub_->Open(*id, peer, stream);
 }
 
-int64_t JobManager::ActiveJobs() {
+int64_t JobManager::ActiveJobsForTesting() {
   std::lock_guard<std::mutex> lock(mu_);
   return static_cast<int64_t>(active_.size());
 }

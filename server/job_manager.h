@@ -19,10 +19,9 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
-#include <functional>
 #include <cstdint>
 #include <deque>
-#include <list>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -31,11 +30,14 @@
 #include <utility>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
 #include "alicebench/v1/service.pb.h"
 #include "server/config.h"
+#include "server/job_api.h"
+#include "server/results_cache.h"
 #include "server/store.h"
 #include "server/task_queue.h"
 #include "server/watch_hub.h"
@@ -45,10 +47,6 @@ namespace alicebench {
 
 // The build that creates and runs jobs (stored with every job).
 const char* CodeVersion();
-
-// "jobs/<id>" or "<id>" -> "<id>"; InvalidArgument naming `field` otherwise.
-absl::StatusOr<std::string> JobIdFromName(const std::string& name, const std::string& field);
-std::string JobName(const std::string& id);  // "jobs/<id>"
 
 class JobManager {
  public:
@@ -112,7 +110,7 @@ class JobManager {
   // for younger jobs. Set before the job leaves the active set, so before StateOf can say
   // SUCCEEDED.
   std::shared_ptr<const std::vector<TrialResult>> FinishedResults(const std::string& job_id);
-  int64_t finished_results_hits() const { return results_hits_.load(); }
+  int64_t finished_results_hits() const { return finished_.hits(); }
 
   // Refuses new jobs, interrupts running tasks between trials (their finished trials are
   // stored; the jobs stay RUNNING in the store and resume at the next start), ends every
@@ -126,29 +124,29 @@ class JobManager {
   using RunningWriteHook = void (*)(const std::string& job_id);
   static void SetRunningWriteHookForTesting(RunningWriteHook hook);
 
-  // For tests and benchmarks: jobs currently tracked in memory, tasks pending.
-  int64_t ActiveJobs();
-  int64_t PendingTasks() { return queue_->Pending(); }
+  // Testing only: jobs currently tracked in memory (queued, running or finishing).
+  int64_t ActiveJobsForTesting();
 
  private:
   struct Active;
 
   JobManager(Store* store, const ServerConfig& config);
   absl::Status Resume();
-  // Builds the tasks of the missing trials and activates the job (mu_ NOT held).
+  // Builds the tasks of the missing trials and activates the job.
   absl::Status Activate(const JobRecord& rec, std::shared_ptr<const Experiment> exp,
-                        const std::vector<std::vector<int64_t>>& done, bool resumed);
+                        const std::vector<std::vector<int64_t>>& done, bool resumed)
+      ABSL_LOCKS_EXCLUDED(mu_);
   void RunTask(const Task& task);
   void OnStored(const std::string& job_id, int algorithm, int64_t count, absl::Status status);
-  void TaskFinished(const std::shared_ptr<Active>& job, int64_t n);  // mu_ held
-  void KeepResults(Active& job, std::vector<TrialResult>* stored);   // mu_ held
-  // `bytes`: what KeepResults counted for them.
-  void CacheResults(const std::string& job_id, std::vector<TrialResult> all, int64_t bytes);
+  void TaskFinished(const std::shared_ptr<Active>& job, int64_t n)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void KeepResults(Active& job, std::vector<TrialResult>* stored)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void FinisherLoop();
   void Finish(const std::string& job_id);
-  v1::JobProgress ProgressLocked(const Active& a) const;  // mu_ held
+  v1::JobProgress ProgressLocked(const Active& a) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<v1::Job> JobFromRecord(const JobRecord& rec, v1::JobView view);
-  void Touch();  // mu_ held: a change every waiter should see
+  void Touch() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);  // a change every waiter should see
 
   Store* const store_;
   const ServerConfig config_;
@@ -158,26 +156,18 @@ class JobManager {
   std::mutex create_mu_;  // serialises CreateJob (the idempotency check and the activation)
   std::mutex mu_;
   std::condition_variable changed_;
-  uint64_t version_ = 0;  // bumped on every change (guarded by mu_)
-  bool shutting_down_ = false;
-  std::map<std::string, std::shared_ptr<Active>> active_;  // unfinished jobs, by id
-  int64_t kept_bytes_ = 0;  // Active::kept_bytes of every active job (guarded by mu_)
-  std::deque<std::string> to_finish_;                      // jobs whose last task is done
+  uint64_t version_ ABSL_GUARDED_BY(mu_) = 0;  // bumped on every change
+  bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
+  // Unfinished jobs, by id.
+  std::map<std::string, std::shared_ptr<Active>> active_ ABSL_GUARDED_BY(mu_);
+  // Active::kept_bytes of every active job.
+  int64_t kept_bytes_ ABSL_GUARDED_BY(mu_) = 0;
+  std::deque<std::string> to_finish_ ABSL_GUARDED_BY(mu_);  // jobs whose last task is done
 
-  // Experiments of finished jobs for the result queries (bounded; see kExperimentCacheSize).
-  std::mutex cache_mu_;
-  std::deque<std::pair<std::string, std::shared_ptr<const Experiment>>> cache_;
-
-  // FinishedResults: most recent first, at most config_.results_cache_mb MiB in all.
-  std::mutex results_mu_;
-  struct Finished {
-    std::string job_id;
-    std::shared_ptr<const std::vector<TrialResult>> results;
-    int64_t bytes = 0;
-  };
-  std::list<Finished> results_;
-  int64_t results_bytes_ = 0;
-  std::atomic<int64_t> results_hits_{0};
+  // Experiments of finished jobs for the result queries.
+  ExperimentCache experiments_;
+  // FinishedResults: at most config_.results_cache_mb MiB in all.
+  FinishedResultsCache finished_;
 
   std::thread finisher_;
   std::atomic<bool> stopped_{false};

@@ -63,9 +63,9 @@ absl::Status Invalid(const std::string& field, const std::string& what) {
 // An engine/store error about the request ("quantiles[2]: ...") with its BadRequest field.
 absl::Status RequestError(absl::Status s) {
   if (s.code() != absl::StatusCode::kInvalidArgument) return s;
-  const std::string field = FieldFromMessage(s.message());
-  if (field.empty()) return WithReason(s, kReasonInvalidRequest);
-  return WithField(WithReason(s, kReasonInvalidRequest), field);
+  const std::optional<FieldErrorInfo> field = FieldOfError(s);
+  if (!field) return WithReason(s, kReasonInvalidRequest);
+  return WithField(WithReason(s, kReasonInvalidRequest), field->path);
 }
 
 absl::Status NotFound(absl::Status s) {

@@ -19,6 +19,7 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "server/errors.h"
 #include "server/results.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench {
 namespace {
@@ -351,7 +352,7 @@ class ServiceImpls {
 };
 
 absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const ServerConfig& config) {
-  if (absl::Status s = ValidateServerConfig(config); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(ValidateServerConfig(config));
   std::unique_ptr<ServiceServer> srv(new ServiceServer());
   srv->config_ = config;
   StoreOptions opts;

@@ -5,43 +5,93 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include <bit>
 #include <cerrno>
 #include <chrono>
-#include <cstdlib>
-#include <cstring>
 #include <condition_variable>
-#include <cstdio>
-#include <deque>
+#include <cstring>
 #include <filesystem>
 #include <limits>
+#include <memory>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <string_view>
-#include <thread>
-#include <unordered_map>
 #include <utility>
 
 #include "absl/cleanup/cleanup.h"
-#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "server/page_token.h"
+#include "server/sqlite.h"
+#include "server/store_writer.h"
 #include "server/trial_codec.h"
+#include "worker/common/clock.h"
+#include "worker/common/field_error.h"
+#include "worker/common/fnv.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench {
 
-bool IsValidJobState(const std::string& state) {
-  return state == kJobQueued || state == kJobRunning || state == kJobSucceeded ||
-         state == kJobFailed || state == kJobCancelled;
+using sqlite::Conn;
+using sqlite::SqlError;
+using sqlite::Stmt;
+
+const char* JobStateName(JobState state) {
+  switch (state) {
+    case JobState::kQueued:
+      return "QUEUED";
+    case JobState::kRunning:
+      return "RUNNING";
+    case JobState::kSucceeded:
+      return "SUCCEEDED";
+    case JobState::kFailed:
+      return "FAILED";
+    case JobState::kCancelled:
+      return "CANCELLED";
+  }
+  return nullptr;
 }
 
-bool IsTerminalJobState(const std::string& state) {
-  return state == kJobSucceeded || state == kJobFailed || state == kJobCancelled;
+std::optional<JobState> JobStateFromName(std::string_view name) {
+  for (JobState s : {JobState::kQueued, JobState::kRunning, JobState::kSucceeded, JobState::kFailed,
+                     JobState::kCancelled}) {
+    if (name == JobStateName(s)) return s;
+  }
+  return std::nullopt;
+}
+
+bool IsTerminal(JobState state) {
+  return state == JobState::kSucceeded || state == JobState::kFailed ||
+         state == JobState::kCancelled;
+}
+
+std::string NewJobId() {
+  static std::mutex mu;
+  static std::mt19937_64 gen([] {
+    std::random_device rd;
+    return (static_cast<uint64_t>(rd()) << 32) ^ rd() ^
+           static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  }());
+  std::lock_guard<std::mutex> lock(mu);
+  return absl::StrFormat("job-%016x", gen());
 }
 
 namespace {
+
+// InvalidArgument("<field>: <what>") naming the field in its payload (worker/common/field_error.h).
+absl::Status Invalid(const std::string& field, const std::string& what) {
+  return FieldError(absl::StatusCode::kInvalidArgument, field, what);
+}
+
+// A value outside the enum (a cast) is refused: its name could not be stored.
+absl::Status CheckState(JobState state) {
+  if (JobStateName(state) == nullptr) {
+    return Invalid("state", absl::StrCat("unknown state ", static_cast<int>(state)));
+  }
+  return absl::OkStatus();
+}
 
 // "ABCH" in PRAGMA application_id marks a file as an alicebench store.
 constexpr int32_t kApplicationId = 0x41424348;
@@ -110,260 +160,13 @@ constexpr int kNewFilePageSize = 16384;
 // The WAL is truncated back to this size after a checkpoint, so one large batch does not leave a
 // large file behind.
 constexpr int64_t kJournalSizeLimit = int64_t{64} << 20;
-// Checkpoints run on their own thread and connection (StoreOptions::checkpoint_frames), not in
-// the writer's commits: a checkpoint ends in two fsyncs (WAL, then database), 20-30 ms each on
-// the build machine's disk, which in a commit stalled the writer and so the whole job
-// (store_bench: a 1000-trial write took 194 ms with them in the writer, 97 ms without).
-//
-// A PASSIVE checkpoint never waits for the writer, so under a steady stream of commits the WAL
-// may never be fully copied back, and then it never restarts from its beginning. Past
-// checkpoint_frames_limit the writer pauses after its commit until a pass that started after
-// the pause has finished; with no commit in between, that pass copies every frame and the next
-// commit restarts the WAL. The pause is bounded: a reader holding an old snapshot can keep a
-// pass from copying everything, and results must keep flowing; the writer then carries on and
-// tries again after its next commit.
-constexpr auto kCheckpointPauseLimit = std::chrono::seconds(2);
-
 constexpr char kJobColumns[] =
     "id, request_id, name, labels, spec, spec_hash, code_version, state, error, "
     "create_time_ms, update_time_ms, trials_total, nondeterministic";
 
-int64_t NowMs() {
-  return std::chrono::duration_cast<std::chrono::milliseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
-
-absl::Status SqlError(sqlite3* db, int rc, const std::string& context) {
-  const std::string msg = absl::StrCat("store: ", context, ": ",
-                                       db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc),
-                                       " (", sqlite3_errstr(rc), ")");
-  switch (rc & 0xff) {
-    case SQLITE_BUSY:
-    case SQLITE_LOCKED:
-    case SQLITE_CANTOPEN:
-    case SQLITE_IOERR:
-      return absl::UnavailableError(msg);
-    case SQLITE_CORRUPT:
-    case SQLITE_NOTADB:
-      return absl::DataLossError(msg);
-    case SQLITE_FULL:
-      return absl::ResourceExhaustedError(msg);
-    case SQLITE_READONLY:
-    case SQLITE_PERM:
-      return absl::FailedPreconditionError(msg);
-    default:
-      return absl::InternalError(msg);
-  }
-}
-
-// A cached prepared statement in use; resets it (and drops its bindings) when it goes away.
-class Stmt {
- public:
-  explicit Stmt(sqlite3_stmt* s) : s_(s) {}
-  Stmt(Stmt&& o) noexcept : s_(std::exchange(o.s_, nullptr)) {}
-  Stmt& operator=(Stmt&&) = delete;
-  ~Stmt() {
-    if (s_ != nullptr) {
-      sqlite3_reset(s_);
-      sqlite3_clear_bindings(s_);
-    }
-  }
-  Stmt& Bind(int i, int64_t v) {
-    sqlite3_bind_int64(s_, i, v);
-    return *this;
-  }
-  Stmt& BindU64(int i, uint64_t v) { return Bind(i, static_cast<int64_t>(v)); }
-  Stmt& Bind(int i, double v) {
-    sqlite3_bind_double(s_, i, v);
-    return *this;
-  }
-  Stmt& Bind(int i, std::string_view text) {
-    sqlite3_bind_text(s_, i, text.data(), static_cast<int>(text.size()), SQLITE_TRANSIENT);
-    return *this;
-  }
-  Stmt& BindNull(int i) {
-    sqlite3_bind_null(s_, i);
-    return *this;
-  }
-  // The bytes must outlive this Stmt (SQLITE_STATIC: result blobs are not copied).
-  Stmt& BindBlobStatic(int i, std::string_view bytes) {
-    sqlite3_bind_blob(s_, i, bytes.data(), static_cast<int>(bytes.size()), SQLITE_STATIC);
-    return *this;
-  }
-  Stmt& BindBlob(int i, std::string_view bytes) {
-    sqlite3_bind_blob(s_, i, bytes.data(), static_cast<int>(bytes.size()), SQLITE_TRANSIENT);
-    return *this;
-  }
-  // true: a row is ready; false: done.
-  absl::StatusOr<bool> Step() {
-    const int rc = sqlite3_step(s_);
-    if (rc == SQLITE_ROW) return true;
-    if (rc == SQLITE_DONE) return false;
-    return SqlError(sqlite3_db_handle(s_), rc, sqlite3_sql(s_));
-  }
-  absl::Status Run() {  // a statement that returns no rows
-    absl::StatusOr<bool> r = Step();
-    return r.ok() ? absl::OkStatus() : r.status();
-  }
-  int64_t Int(int c) const { return sqlite3_column_int64(s_, c); }
-  uint64_t U64(int c) const { return static_cast<uint64_t>(sqlite3_column_int64(s_, c)); }
-  // REAL columns: NULL (how SQLite stores a NaN) reads back as NaN.
-  double Real(int c) const {
-    return sqlite3_column_type(s_, c) == SQLITE_NULL ? std::numeric_limits<double>::quiet_NaN()
-                                                     : sqlite3_column_double(s_, c);
-  }
-  bool IsNull(int c) const { return sqlite3_column_type(s_, c) == SQLITE_NULL; }
-  std::string Text(int c) const {
-    const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(s_, c));
-    return p == nullptr ? std::string() : std::string(p, sqlite3_column_bytes(s_, c));
-  }
-  // Valid until the next Step or the end of this Stmt.
-  std::string_view Blob(int c) const {
-    const void* p = sqlite3_column_blob(s_, c);
-    const int n = sqlite3_column_bytes(s_, c);
-    return p == nullptr ? std::string_view() : std::string_view(static_cast<const char*>(p), n);
-  }
-
- private:
-  sqlite3_stmt* s_;
-};
-
-// One SQLite connection and its prepared statements. Used by one thread at a time.
-class Conn {
- public:
-  static absl::StatusOr<std::unique_ptr<Conn>> Open(const std::string& path, int flags,
-                                                    int busy_timeout_ms) {
-    sqlite3* db = nullptr;
-    const int rc = sqlite3_open_v2(path.c_str(), &db, flags | SQLITE_OPEN_NOMUTEX, nullptr);
-    if (rc != SQLITE_OK) {
-      absl::Status s = SqlError(db, rc, absl::StrCat("opening ", path));
-      sqlite3_close_v2(db);
-      return s;
-    }
-    sqlite3_extended_result_codes(db, 1);
-    sqlite3_busy_timeout(db, busy_timeout_ms);
-    return std::unique_ptr<Conn>(new Conn(db));
-  }
-  ~Conn() {
-    for (auto& [sql, s] : stmts_) sqlite3_finalize(s);
-    sqlite3_close_v2(db_);
-  }
-  sqlite3* db() const { return db_; }
-
-  // `sql` must be a string literal (the cache is keyed by its address).
-  absl::StatusOr<Stmt> Prepare(const char* sql) {
-    auto it = stmts_.find(sql);
-    if (it == stmts_.end()) {
-      sqlite3_stmt* s = nullptr;
-      const int rc = sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &s, nullptr);
-      if (rc != SQLITE_OK) return SqlError(db_, rc, absl::StrCat("preparing ", sql));
-      it = stmts_.emplace(sql, s).first;
-    }
-    return Stmt(it->second);
-  }
-  absl::Status Exec(const std::string& sql) {
-    char* err = nullptr;
-    const int rc = sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err);
-    sqlite3_free(err);
-    if (rc != SQLITE_OK) return SqlError(db_, rc, sql);
-    return absl::OkStatus();
-  }
-  // Every row of a PRAGMA (or any query) as text, first column.
-  absl::StatusOr<std::vector<std::string>> QueryColumn(const std::string& sql) {
-    sqlite3_stmt* s = nullptr;
-    int rc = sqlite3_prepare_v2(db_, sql.c_str(), -1, &s, nullptr);
-    if (rc != SQLITE_OK) return SqlError(db_, rc, sql);
-    std::vector<std::string> rows;
-    while ((rc = sqlite3_step(s)) == SQLITE_ROW) {
-      const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(s, 0));
-      rows.emplace_back(p == nullptr ? "" : p);
-    }
-    sqlite3_finalize(s);
-    if (rc != SQLITE_DONE) return SqlError(db_, rc, sql);
-    return rows;
-  }
-  absl::StatusOr<int64_t> QueryInt(const std::string& sql) {
-    absl::StatusOr<std::vector<std::string>> rows = QueryColumn(sql);
-    if (!rows.ok()) return rows.status();
-    if (rows->empty()) return absl::InternalError(absl::StrCat("store: ", sql, ": no row"));
-    return std::strtoll((*rows)[0].c_str(), nullptr, 10);
-  }
-
- private:
-  explicit Conn(sqlite3* db) : db_(db) {}
-  sqlite3* db_;
-  std::unordered_map<const char*, sqlite3_stmt*> stmts_;
-};
-
-#define STORE_ASSIGN_OR_RETURN_IMPL(var, tmp, expr) \
-  auto tmp = (expr);                                \
-  if (!tmp.ok()) return tmp.status();               \
-  var = std::move(*tmp)
-#define STORE_CONCAT_INNER(a, b) a##b
-#define STORE_CONCAT(a, b) STORE_CONCAT_INNER(a, b)
-#define STORE_ASSIGN_OR_RETURN(var, expr) \
-  STORE_ASSIGN_OR_RETURN_IMPL(var, STORE_CONCAT(_status_or_, __LINE__), expr)
-#define STORE_RETURN_IF_ERROR(expr)       \
-  do {                                    \
-    absl::Status _st = (expr);            \
-    if (!_st.ok()) return _st;            \
-  } while (0)
-
-// ---- Page tokens: opaque, checked, bound to the request's filter (AIP-158).
-
-constexpr uint64_t kFnvOffset = 0xcbf29ce484222325ULL;
-constexpr uint64_t kFnvPrime = 0x100000001b3ULL;
-uint64_t Fnv(std::string_view bytes, uint64_t h = kFnvOffset) {
-  for (unsigned char c : bytes) {
-    h ^= c;
-    h *= kFnvPrime;
-  }
-  return h;
-}
-constexpr unsigned char kTokenVersion = 1;
-
-std::string EncodePageToken(char kind, uint64_t filter, const std::vector<int64_t>& cursor) {
-  std::string raw;
-  raw.push_back(static_cast<char>(kTokenVersion));
-  raw.push_back(kind);
-  auto put = [&raw](uint64_t v) {
-    for (int i = 0; i < 8; ++i) raw.push_back(static_cast<char>((v >> (8 * i)) & 0xffU));
-  };
-  put(filter);
-  for (int64_t v : cursor) put(static_cast<uint64_t>(v));
-  put(Fnv(raw));
-  return absl::WebSafeBase64Escape(raw);
-}
-
-// Fills `cursor` (its size says how many values the token holds).
-absl::Status DecodePageToken(const std::string& token, char kind, uint64_t filter,
-                             std::vector<int64_t>* cursor) {
-  std::string raw;
-  const size_t expected = 2 + 8 * (cursor->size() + 2);
-  if (!absl::WebSafeBase64Unescape(token, &raw) || raw.size() != expected ||
-      static_cast<unsigned char>(raw[0]) != kTokenVersion || raw[1] != kind) {
-    return absl::InvalidArgumentError("page_token: not a token of this list");
-  }
-  auto get = [&raw](size_t at) {
-    uint64_t v = 0;
-    for (int i = 0; i < 8; ++i) v |= uint64_t{static_cast<unsigned char>(raw[at + i])} << (8 * i);
-    return v;
-  };
-  if (get(expected - 8) != Fnv(std::string_view(raw).substr(0, expected - 8))) {
-    return absl::InvalidArgumentError("page_token: damaged");
-  }
-  if (get(2) != filter) {
-    return absl::InvalidArgumentError(
-        "page_token: was issued for a different request (the filter changed)");
-  }
-  for (size_t i = 0; i < cursor->size(); ++i) (*cursor)[i] = static_cast<int64_t>(get(10 + 8 * i));
-  return absl::OkStatus();
-}
-
 absl::StatusOr<int> EffectivePageSize(int page_size) {
   if (page_size < 0) {
-    return absl::InvalidArgumentError(absl::StrCat("page_size: ", page_size, " is negative"));
+    return Invalid("page_size", absl::StrCat(page_size, " is negative"));
   }
   if (page_size == 0) return Store::kDefaultPageSize;
   return std::min(page_size, Store::kMaxPageSize);
@@ -371,30 +174,19 @@ absl::StatusOr<int> EffectivePageSize(int page_size) {
 
 absl::Status ValidateLabel(const std::string& label, size_t index) {
   const std::string field = absl::StrCat("labels[", index, "]");
-  if (label.empty()) return absl::InvalidArgumentError(absl::StrCat(field, ": empty"));
-  if (label.size() > static_cast<size_t>(kMaxLabelLength)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ": ", label.size(), " bytes, at most ", kMaxLabelLength));
+  if (label.empty()) return Invalid(field, "empty");
+  if (label.size() > kMaxStoredLabelBytes) {
+    return Invalid(field, absl::StrCat(label.size(), " bytes, at most ", kMaxStoredLabelBytes));
   }
   for (unsigned char c : label) {
-    if (c == ',') return absl::InvalidArgumentError(absl::StrCat(field, ": contains ','"));
-    if (c < 0x20 || c == 0x7f) {
-      return absl::InvalidArgumentError(absl::StrCat(field, ": contains a control character"));
-    }
+    if (c == ',') return Invalid(field, "contains ','");
+    if (c < 0x20 || c == 0x7f) return Invalid(field, "contains a control character");
   }
   return absl::OkStatus();
 }
 
-std::string NewJobId() {
-  std::random_device rd;
-  const uint64_t v = (uint64_t{rd()} << 32) ^ uint64_t{rd()};
-  char buf[24];
-  std::snprintf(buf, sizeof(buf), "job-%016llx", static_cast<unsigned long long>(v));
-  return buf;
-}
-
 // Reads a row selected with kJobColumns (columns 0..12).
-JobRecord ReadJob(const Stmt& s) {
+absl::StatusOr<JobRecord> ReadJob(const Stmt& s) {
   JobRecord j;
   j.id = s.Text(0);
   j.request_id = s.Text(1);
@@ -405,7 +197,14 @@ JobRecord ReadJob(const Stmt& s) {
   j.spec_bytes.assign(spec.data(), spec.size());
   j.spec_hash = s.U64(5);
   j.code_version = s.Text(6);
-  j.state = s.Text(7);
+  const std::string state = s.Text(7);
+  const std::optional<JobState> parsed = JobStateFromName(state);
+  // The column's CHECK constraint allows only the five names.
+  if (!parsed) {
+    return absl::DataLossError(
+        absl::StrCat("store: job ", j.id, ": unknown stored state '", state, "'"));
+  }
+  j.state = *parsed;
   j.error = s.Text(8);
   j.create_time_ms = s.Int(9);
   j.update_time_ms = s.Int(10);
@@ -414,64 +213,20 @@ JobRecord ReadJob(const Stmt& s) {
   return j;
 }
 
-// A result ready for the writer: validated and encoded on the caller's thread.
-struct EncodedResult {
-  int algorithm = 0;
-  int64_t trial = 0;
-  int outcome = 0;
-  int64_t failure_step = -1;
-  int64_t checkpoints = 0;
-  double final_cost = 0.0, final_comparator_cost = 0.0, final_x_norm2 = 0.0;
-  uint64_t digest = 0;
-  std::string blob;
-};
-
-// One unit of work for the writer thread: a job write (`fn`), a results batch, or a barrier
-// (neither).
-struct WriteOp {
-  std::function<absl::Status(Conn&)> fn;
-  bool fn_full_sync = true;  // fn's commit gets synchronous=FULL (Store::Durability)
-  std::string job_id;
-  std::vector<EncodedResult> results;
-  int64_t bytes = 0;
-  std::function<void(absl::Status)> done;
-  // true: `done` runs on the completion thread, in commit order (user callbacks, Flush);
-  // false: the writer calls it directly (it only fulfils a promise).
-  bool deferred = false;
-};
-
 }  // namespace
 
 class Store::Impl {
  public:
   Impl(std::string path, StoreOptions opts) : path_(std::move(path)), opts_(opts) {}
-  ~Impl() { Shutdown(); }
+  ~Impl();
 
   absl::Status Init();
-  void Shutdown();
 
-  // ---- writer side
-  void Enqueue(WriteOp op);
-  // Runs done(s) now (deferred = false) or on the completion thread after everything queued
-  // there before it.
-  void Complete(std::function<void(absl::Status)> done, absl::Status s, bool deferred);
-  void CompletionLoop();
+  // Validates and encodes `results` on the caller's thread, then queues them for the writer.
   void Submit(const std::string& job_id, const std::vector<TrialResult>& results,
               std::function<void(absl::Status)> done, bool deferred);
-  absl::Status RunWrite(std::function<absl::Status(Conn&)> fn, bool full_sync = true);
-  void WriterLoop();
-  void RunBatch(std::vector<WriteOp>& batch);
-  absl::Status ApplyResults(Conn& c, const WriteOp& op);
-  absl::StatusOr<int64_t> WriterJobSeq(Conn& c, const std::string& job_id);
 
-  // ---- checkpointer (StoreOptions::checkpoint_frames)
-  // sqlite3_wal_hook on the writer connection: runs in the writer thread after each commit.
-  static int WalHook(void* self, sqlite3* db, const char* schema, int frames);
-  void CheckpointLoop();
-  // Writer thread, after a commit: past checkpoint_frames_limit, waits for a full pass.
-  void PauseForCheckpoint();
-
-  // ---- reader side
+  // A read-only connection of the pool, for the duration of one query.
   class Lease {
    public:
     explicit Lease(Impl* impl) : impl_(impl) {
@@ -493,53 +248,33 @@ class Store::Impl {
     Impl* impl_;
     Conn* conn_ = nullptr;
   };
-  static absl::StatusOr<int64_t> JobSeq(Conn& c, const std::string& job_id);
 
   const std::string path_;
   const StoreOptions opts_;
-  std::unique_ptr<Conn> writer_conn_;
   std::vector<std::unique_ptr<Conn>> readers_;
 
   std::mutex pool_mu_;
   std::condition_variable pool_cv_;
-  std::vector<Conn*> pool_;
+  std::vector<Conn*> pool_ ABSL_GUARDED_BY(pool_mu_);  // readers_ not leased
 
-  std::mutex q_mu_;
-  std::condition_variable q_cv_;      // work arrived / stop
-  std::condition_variable space_cv_;  // queued bytes went down
-  std::deque<WriteOp> queue_;
-  int64_t queued_bytes_ = 0;
-  bool stop_ = false;
-  std::thread writer_;
-
-  // Callbacks run here, not on the writer: a callback that blocks (say, on a lock whose holder
-  // waits for a store write) cannot stall the writer.
-  std::mutex c_mu_;
-  std::condition_variable c_cv_;
-  std::deque<std::pair<std::function<void(absl::Status)>, absl::Status>> completions_;
-  bool c_stop_ = false;
-  std::thread completer_;
-
-  std::unique_ptr<Conn> checkpoint_conn_;  // the checkpointer thread's only
-  std::mutex ck_mu_;
-  std::condition_variable ck_cv_;       // a checkpoint is wanted / stop
-  std::condition_variable ck_done_cv_;  // a pass finished
-  int wal_frames_ = 0;                  // frames in the WAL after the writer's last commit
-  bool ck_wanted_ = false;
-  bool ck_stop_ = false;
-  int64_t ck_started_ = 0;  // passes started
-  int64_t ck_passes_ = 0;   // passes finished
-  std::thread checkpointer_;
-
-  // Writer thread only.
-  std::unordered_map<std::string, int64_t> job_seq_cache_;
-  bool sync_full_ = false;  // the writer connection's current synchronous setting
+  // Every write goes through it (set once Init has succeeded).
+  std::unique_ptr<StoreWriter> writer_;
 
   // Held (try_lock) by Store::Backup: one backup at a time.
   std::mutex backup_mu_;
   // Init created the database file (it did not exist): an empty file is then this call's own.
   bool created_file_ = false;
 };
+
+Store::Impl::~Impl() {
+  if (writer_ != nullptr) writer_->Stop();  // drains the queue and every callback
+  {
+    std::lock_guard lk(pool_mu_);
+    pool_.clear();
+  }
+  readers_.clear();
+  writer_.reset();  // the last connection: SQLite checkpoints and removes the WAL
+}
 
 absl::Status Store::Impl::Init() {
   // SQLite treats an empty file as a new database; a store never is empty once opened (the
@@ -561,10 +296,10 @@ absl::Status Store::Impl::Init() {
       }
     }  // any other error: SQLite's open below reports it
   }
-  STORE_ASSIGN_OR_RETURN(
-      writer_conn_,
+  AB_ASSIGN_OR_RETURN(
+      std::unique_ptr<Conn> writer_conn,
       Conn::Open(path_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, opts_.busy_timeout_ms));
-  Conn& w = *writer_conn_;
+  Conn& w = *writer_conn;
   // The first read of the file: a non-database fails here (SQLITE_NOTADB -> DataLoss).
   absl::StatusOr<int64_t> version = w.QueryInt("PRAGMA user_version");
   if (!version.ok()) {
@@ -577,9 +312,8 @@ absl::Status Store::Impl::Init() {
         "store ", path_, ": schema version ", *version, " is newer than this binary's (",
         kSchemaVersion, "); upgrade alicebench or restore an older backup"));
   }
-  STORE_ASSIGN_OR_RETURN(const int64_t app_id, w.QueryInt("PRAGMA application_id"));
-  STORE_ASSIGN_OR_RETURN(const int64_t tables,
-                         w.QueryInt("SELECT count(*) FROM sqlite_schema"));
+  AB_ASSIGN_OR_RETURN(const int64_t app_id, w.QueryInt("PRAGMA application_id"));
+  AB_ASSIGN_OR_RETURN(const int64_t tables, w.QueryInt("SELECT count(*) FROM sqlite_schema"));
   if (*version > 0 && app_id != kApplicationId) {
     return absl::FailedPreconditionError(
         absl::StrCat("store ", path_, ": not an alicebench store (application_id ", app_id, ")"));
@@ -599,24 +333,26 @@ absl::Status Store::Impl::Init() {
                                               absl::StrJoin(*check, "; ")));
     }
   } else {
-    STORE_ASSIGN_OR_RETURN(const int64_t pages, w.QueryInt("PRAGMA page_count"));
-    if (pages == 0) STORE_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA page_size = ", kNewFilePageSize)));
+    AB_ASSIGN_OR_RETURN(const int64_t pages, w.QueryInt("PRAGMA page_count"));
+    if (pages == 0) {
+      AB_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA page_size = ", kNewFilePageSize)));
+    }
   }
-  STORE_ASSIGN_OR_RETURN(std::vector<std::string> mode, w.QueryColumn("PRAGMA journal_mode = WAL"));
+  AB_ASSIGN_OR_RETURN(std::vector<std::string> mode, w.QueryColumn("PRAGMA journal_mode = WAL"));
   if (mode.empty() || mode[0] != "wal") {
     return absl::FailedPreconditionError(absl::StrCat(
         "store ", path_, ": cannot switch to WAL (journal_mode is ",
         mode.empty() ? "?" : mode[0], "); is it on a network file system?"));
   }
-  STORE_RETURN_IF_ERROR(w.Exec("PRAGMA synchronous = NORMAL"));
-  STORE_RETURN_IF_ERROR(w.Exec("PRAGMA foreign_keys = ON"));
+  AB_RETURN_IF_ERROR(w.Exec("PRAGMA synchronous = NORMAL"));
+  AB_RETURN_IF_ERROR(w.Exec("PRAGMA foreign_keys = ON"));
   // Statement journals (one per SAVEPOINT'd operation) and sorts stay in memory instead of
   // spilling to a temp file in /var/tmp (strace of alicebench run showed etilqs_* files).
-  STORE_RETURN_IF_ERROR(w.Exec("PRAGMA temp_store = MEMORY"));
-  STORE_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA journal_size_limit = ", kJournalSizeLimit)));
+  AB_RETURN_IF_ERROR(w.Exec("PRAGMA temp_store = MEMORY"));
+  AB_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA journal_size_limit = ", kJournalSizeLimit)));
 
   for (int64_t v = *version; v < kSchemaVersion; ++v) {
-    STORE_RETURN_IF_ERROR(w.Exec("BEGIN IMMEDIATE"));
+    AB_RETURN_IF_ERROR(w.Exec("BEGIN IMMEDIATE"));
     absl::Status s = w.Exec(kMigrations[v]);
     if (s.ok()) s = w.Exec(absl::StrCat("PRAGMA user_version = ", v + 1));
     if (s.ok() && v == 0) s = w.Exec(absl::StrCat("PRAGMA application_id = ", kApplicationId));
@@ -629,313 +365,29 @@ absl::Status Store::Impl::Init() {
   }
 
   if (opts_.max_page_count > 0) {
-    STORE_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA max_page_count = ", opts_.max_page_count)));
+    AB_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA max_page_count = ", opts_.max_page_count)));
   }
 
   const int readers = std::max(1, opts_.read_connections);
   for (int i = 0; i < readers; ++i) {
-    STORE_ASSIGN_OR_RETURN(std::unique_ptr<Conn> r,
-                           Conn::Open(path_, SQLITE_OPEN_READONLY, opts_.busy_timeout_ms));
+    AB_ASSIGN_OR_RETURN(std::unique_ptr<Conn> r,
+                        Conn::Open(path_, SQLITE_OPEN_READONLY, opts_.busy_timeout_ms));
     if (opts_.mmap_size > 0) {
-      STORE_RETURN_IF_ERROR(r->Exec(absl::StrCat("PRAGMA mmap_size = ", opts_.mmap_size)));
+      AB_RETURN_IF_ERROR(r->Exec(absl::StrCat("PRAGMA mmap_size = ", opts_.mmap_size)));
     }
-    pool_.push_back(r.get());
+    {
+      std::lock_guard lk(pool_mu_);
+      pool_.push_back(r.get());
+    }
     readers_.push_back(std::move(r));
   }
-  STORE_ASSIGN_OR_RETURN(checkpoint_conn_,
-                         Conn::Open(path_, SQLITE_OPEN_READWRITE, opts_.busy_timeout_ms));
-  STORE_RETURN_IF_ERROR(checkpoint_conn_->Exec("PRAGMA synchronous = NORMAL"));
-  STORE_RETURN_IF_ERROR(
-      checkpoint_conn_->Exec(absl::StrCat("PRAGMA journal_size_limit = ", kJournalSizeLimit)));
-  // Replaces the writer's autocheckpoint (SQLite implements that with the same hook).
-  sqlite3_wal_hook(w.db(), &Impl::WalHook, this);
-  checkpointer_ = std::thread([this] { CheckpointLoop(); });
-  completer_ = std::thread([this] { CompletionLoop(); });
-  writer_ = std::thread([this] { WriterLoop(); });
-  return absl::OkStatus();
-}
-
-int Store::Impl::WalHook(void* self, sqlite3* /*db*/, const char* /*schema*/, int frames) {
-  auto* impl = static_cast<Impl*>(self);
-  bool wake = false;
-  {
-    std::lock_guard lk(impl->ck_mu_);
-    impl->wal_frames_ = frames;
-    if (frames >= std::max(1, impl->opts_.checkpoint_frames) && !impl->ck_wanted_) {
-      wake = impl->ck_wanted_ = true;
-    }
-  }
-  if (wake) impl->ck_cv_.notify_one();
-  return SQLITE_OK;
-}
-
-void Store::Impl::CheckpointLoop() {
-  std::unique_lock lk(ck_mu_);
-  for (;;) {
-    ck_cv_.wait(lk, [this] { return ck_stop_ || ck_wanted_; });
-    if (ck_stop_) return;
-    ck_wanted_ = false;
-    ++ck_started_;
-    lk.unlock();
-    int log_frames = 0, copied = 0;
-    const int rc = sqlite3_wal_checkpoint_v2(checkpoint_conn_->db(), nullptr,
-                                             SQLITE_CHECKPOINT_PASSIVE, &log_frames, &copied);
-    // Nothing is lost when a pass fails: the frames stay in the WAL. BUSY: another process
-    // (the sqlite3 shell, say) is checkpointing. Any other error means the disk is in trouble,
-    // which the next commit reports to its caller as well.
-    if (rc != SQLITE_OK && rc != SQLITE_BUSY) {
-      std::fprintf(stderr, "store %s: checkpoint: %s\n", path_.c_str(), sqlite3_errstr(rc));
-    }
-    lk.lock();
-    ++ck_passes_;
-    ck_done_cv_.notify_all();
-  }
-}
-
-void Store::Impl::PauseForCheckpoint() {
-  std::unique_lock lk(ck_mu_);
-  if (wal_frames_ < std::max(opts_.checkpoint_frames, opts_.checkpoint_frames_limit)) return;
-  // A pass already running may have started before this commit: wait for the next one to
-  // start (passes start and finish in order) and finish.
-  const int64_t next = ck_started_ + 1;
-  ck_wanted_ = true;
-  ck_cv_.notify_one();
-  ck_done_cv_.wait_for(lk, kCheckpointPauseLimit, [&] { return ck_passes_ >= next; });
-}
-
-void Store::Impl::Shutdown() {
-  if (writer_.joinable()) {
-    {
-      std::lock_guard lk(q_mu_);
-      stop_ = true;
-    }
-    q_cv_.notify_all();
-    writer_.join();  // the loop drains the queue before it exits
-  }
-  if (checkpointer_.joinable()) {
-    {
-      std::lock_guard lk(ck_mu_);
-      ck_stop_ = true;
-    }
-    ck_cv_.notify_all();
-    checkpointer_.join();
-  }
-  checkpoint_conn_.reset();
-  if (completer_.joinable()) {
-    {
-      std::lock_guard lk(c_mu_);
-      c_stop_ = true;
-    }
-    c_cv_.notify_all();
-    completer_.join();  // runs every pending callback first
-  }
-  pool_.clear();
-  readers_.clear();
-  writer_conn_.reset();  // the last connection: SQLite checkpoints and removes the WAL
-}
-
-void Store::Impl::Complete(std::function<void(absl::Status)> done, absl::Status s,
-                           bool deferred) {
-  if (!done) return;
-  if (!deferred) {
-    done(std::move(s));
-    return;
-  }
-  {
-    std::lock_guard lk(c_mu_);
-    completions_.emplace_back(std::move(done), std::move(s));
-  }
-  c_cv_.notify_one();
-}
-
-void Store::Impl::CompletionLoop() {
-  std::unique_lock lk(c_mu_);
-  for (;;) {
-    c_cv_.wait(lk, [this] { return c_stop_ || !completions_.empty(); });
-    if (completions_.empty()) return;  // c_stop_ and drained
-    auto [done, status] = std::move(completions_.front());
-    completions_.pop_front();
-    lk.unlock();
-    done(std::move(status));
-    lk.lock();
-  }
-}
-
-void Store::Impl::Enqueue(WriteOp op) {
-  std::unique_lock lk(q_mu_);
-  if (stop_) {
-    lk.unlock();
-    Complete(std::move(op.done), absl::FailedPreconditionError("store: closing"), op.deferred);
-    return;
-  }
-  space_cv_.wait(lk, [&] {
-    return queued_bytes_ == 0 || queued_bytes_ + op.bytes <= opts_.max_queued_bytes;
-  });
-  queued_bytes_ += op.bytes;
-  queue_.push_back(std::move(op));
-  lk.unlock();
-  q_cv_.notify_one();
-}
-
-absl::Status Store::Impl::RunWrite(std::function<absl::Status(Conn&)> fn, bool full_sync) {
-  std::promise<absl::Status> p;
-  std::future<absl::Status> f = p.get_future();
-  WriteOp op;
-  op.fn = std::move(fn);
-  op.fn_full_sync = full_sync;
-  op.done = [&p](absl::Status s) { p.set_value(std::move(s)); };
-  Enqueue(std::move(op));
-  return f.get();
-}
-
-void Store::Impl::WriterLoop() {
-  for (;;) {
-    std::vector<WriteOp> batch;
-    {
-      std::unique_lock lk(q_mu_);
-      q_cv_.wait(lk, [this] { return stop_ || !queue_.empty(); });
-      if (queue_.empty()) return;  // stop_ and drained
-      // Everything queued while the previous commit ran shares this one (group commit), up to
-      // max_batch_trials results.
-      size_t trials = 0;
-      while (!queue_.empty()) {
-        WriteOp& op = queue_.front();
-        if (!batch.empty() &&
-            trials + op.results.size() > static_cast<size_t>(std::max(1, opts_.max_batch_trials)))
-          break;
-        trials += op.results.size();
-        queued_bytes_ -= op.bytes;
-        batch.push_back(std::move(op));
-        queue_.pop_front();
-      }
-    }
-    space_cv_.notify_all();
-    RunBatch(batch);
-  }
-}
-
-void Store::Impl::RunBatch(std::vector<WriteOp>& batch) {
-  Conn& c = *writer_conn_;
-  std::vector<absl::Status> status(batch.size());
-  auto finish = [&](const absl::Status* all) {
-    for (size_t i = 0; i < batch.size(); ++i) {
-      Complete(std::move(batch[i].done), all != nullptr && status[i].ok() ? *all : status[i],
-               batch[i].deferred);
-    }
-  };
-  bool has_work = false, full_sync_write = false;
-  for (const WriteOp& op : batch) {
-    has_work = has_work || op.fn || !op.results.empty();
-    full_sync_write = full_sync_write || (op.fn && op.fn_full_sync);
-  }
-  if (!has_work) {  // barriers only
-    finish(nullptr);
-    return;
-  }
-  // Job rows and states get synchronous=FULL (fsync of the WAL at commit: durable across power
-  // loss, and it also syncs every earlier results commit) unless written with
-  // Durability::kProcessCrash; results batches get NORMAL unless sync_results
-  // (docs/storage.md).
-  const bool want_full = full_sync_write || opts_.sync_results;
-  absl::Status s;
-  if (want_full != sync_full_) {
-    s = c.Exec(want_full ? "PRAGMA synchronous = FULL" : "PRAGMA synchronous = NORMAL");
-    if (s.ok()) sync_full_ = want_full;
-  }
-  if (s.ok()) s = c.Exec("BEGIN IMMEDIATE");
-  if (!s.ok()) {
-    finish(&s);
-    return;
-  }
-  for (size_t i = 0; i < batch.size() && s.ok(); ++i) {
-    const WriteOp& op = batch[i];
-    if (!op.fn && op.results.empty()) continue;
-    // Each op in its own savepoint: one failing op (an unknown job) leaves the others intact.
-    s = c.Exec("SAVEPOINT op");
-    if (!s.ok()) break;
-    status[i] = op.fn ? op.fn(c) : ApplyResults(c, op);
-    if (!status[i].ok() && sqlite3_get_autocommit(c.db())) {
-      // SQLite rolled the whole transaction back (it may on SQLITE_FULL, an I/O error or out of
-      // memory): every op of the batch is lost, and this op's error is why. Without this, the
-      // others were told "no such savepoint" (the savepoint went with the transaction).
-      s = status[i];
-      break;
-    }
-    s = c.Exec(status[i].ok() ? "RELEASE op" : "ROLLBACK TO op; RELEASE op");
-  }
-  if (s.ok()) s = c.Exec("COMMIT");
-  if (!s.ok()) {
-    (void)c.Exec("ROLLBACK");
-    job_seq_cache_.clear();  // it may hold a job created in the rolled-back transaction
-    finish(&s);
-    return;
-  }
-  finish(nullptr);
-  PauseForCheckpoint();
-}
-
-absl::StatusOr<int64_t> Store::Impl::JobSeq(Conn& c, const std::string& job_id) {
-  static constexpr char kSql[] = "SELECT seq FROM jobs WHERE id = ?1";
-  STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
-  st.Bind(1, job_id);
-  STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
-  if (!row) return absl::NotFoundError(absl::StrCat("job ", job_id, ": not found"));
-  return st.Int(0);
-}
-
-absl::StatusOr<int64_t> Store::Impl::WriterJobSeq(Conn& c, const std::string& job_id) {
-  auto it = job_seq_cache_.find(job_id);
-  if (it != job_seq_cache_.end()) return it->second;
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(c, job_id));
-  job_seq_cache_.emplace(job_id, seq);
-  return seq;
-}
-
-absl::Status Store::Impl::ApplyResults(Conn& c, const WriteOp& op) {
-  static constexpr char kInsert[] =
-      "INSERT INTO results (job_seq, algorithm, trial, outcome, failure_step, checkpoints, "
-      "final_cost, final_comparator_cost, final_x_norm2, digest, series) "
-      "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11) "
-      "ON CONFLICT (job_seq, algorithm, trial) DO NOTHING";
-  static constexpr char kStored[] =
-      "SELECT digest FROM results WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
-  static constexpr char kConflict[] =
-      "INSERT INTO digest_conflicts (job_seq, algorithm, trial, stored_digest, new_digest, "
-      "time_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6)";
-  static constexpr char kMark[] =
-      "UPDATE jobs SET nondeterministic = 1, update_time_ms = ?2 WHERE seq = ?1";
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, WriterJobSeq(c, op.job_id));
-  for (const EncodedResult& e : op.results) {
-    {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kInsert));
-      st.Bind(1, seq).Bind(2, int64_t{e.algorithm}).Bind(3, e.trial).Bind(4, int64_t{e.outcome});
-      st.Bind(5, e.failure_step).Bind(6, e.checkpoints);
-      st.Bind(7, e.final_cost).Bind(8, e.final_comparator_cost).Bind(9, e.final_x_norm2);
-      st.BindU64(10, e.digest).BindBlobStatic(11, e.blob);
-      STORE_RETURN_IF_ERROR(st.Run());
-    }
-    if (sqlite3_changes(c.db()) > 0) continue;
-    // Re-delivered: the first stored result stands; a different digest is recorded.
-    uint64_t stored = 0;
-    {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kStored));
-      st.Bind(1, seq).Bind(2, int64_t{e.algorithm}).Bind(3, e.trial);
-      STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
-      if (!row) return absl::InternalError("store: conflicting result row vanished");
-      stored = st.U64(0);
-    }
-    if (stored == e.digest) continue;
-    const int64_t now = NowMs();
-    {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kConflict));
-      st.Bind(1, seq).Bind(2, int64_t{e.algorithm}).Bind(3, e.trial);
-      st.BindU64(4, stored).BindU64(5, e.digest).Bind(6, now);
-      STORE_RETURN_IF_ERROR(st.Run());
-    }
-    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kMark));
-    st.Bind(1, seq).Bind(2, now);
-    STORE_RETURN_IF_ERROR(st.Run());
-  }
+  AB_ASSIGN_OR_RETURN(std::unique_ptr<Conn> checkpoint_conn,
+                      Conn::Open(path_, SQLITE_OPEN_READWRITE, opts_.busy_timeout_ms));
+  AB_RETURN_IF_ERROR(checkpoint_conn->Exec("PRAGMA synchronous = NORMAL"));
+  AB_RETURN_IF_ERROR(
+      checkpoint_conn->Exec(absl::StrCat("PRAGMA journal_size_limit = ", kJournalSizeLimit)));
+  writer_ = std::make_unique<StoreWriter>(path_, opts_, std::move(writer_conn),
+                                          std::move(checkpoint_conn));
   return absl::OkStatus();
 }
 
@@ -962,18 +414,13 @@ absl::StatusOr<std::unique_ptr<Store>> Store::Open(const std::string& path, Stor
 
 absl::StatusOr<JobRecord> Store::CreateJob(const JobRecord& job) {
   for (size_t i = 0; i < job.labels.size(); ++i) {
-    STORE_RETURN_IF_ERROR(ValidateLabel(job.labels[i], i));
+    AB_RETURN_IF_ERROR(ValidateLabel(job.labels[i], i));
   }
-  if (!IsValidJobState(job.state)) {
-    return absl::InvalidArgumentError(absl::StrCat("state: unknown state '", job.state, "'"));
-  }
+  AB_RETURN_IF_ERROR(CheckState(job.state));
   if (job.trials_total < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("trials_total: ", job.trials_total, " is negative"));
+    return Invalid("trials_total", absl::StrCat(job.trials_total, " is negative"));
   }
-  if (job.id.size() > static_cast<size_t>(kMaxLabelLength)) {
-    return absl::InvalidArgumentError("id: too long");
-  }
+  if (job.id.size() > kMaxJobIdBytes) return Invalid("id", "too long");
   JobRecord row = job;
   if (row.id.empty()) row.id = NewJobId();
   const int64_t now = NowMs();
@@ -982,7 +429,7 @@ absl::StatusOr<JobRecord> Store::CreateJob(const JobRecord& job) {
   row.nondeterministic = false;
 
   JobRecord out;
-  absl::Status s = impl_->RunWrite([&](Conn& c) -> absl::Status {
+  absl::Status s = impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
     static constexpr char kByRequest[] =
         "SELECT id, request_id, name, labels, spec, spec_hash, code_version, state, error, "
         "create_time_ms, update_time_ms, trials_total, nondeterministic "
@@ -995,26 +442,26 @@ absl::StatusOr<JobRecord> Store::CreateJob(const JobRecord& job) {
     static constexpr char kLabel[] = "INSERT OR IGNORE INTO job_labels (label, job_seq) VALUES (?1, ?2)";
     static constexpr char kIdTaken[] = "SELECT 1 FROM jobs WHERE id = ?1";
     if (!row.request_id.empty()) {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kByRequest));
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kByRequest));
       st.Bind(1, row.request_id);
-      STORE_ASSIGN_OR_RETURN(const bool found, st.Step());
+      AB_ASSIGN_OR_RETURN(const bool found, st.Step());
       if (found) {
-        JobRecord existing = ReadJob(st);
+        AB_ASSIGN_OR_RETURN(JobRecord existing, ReadJob(st));
         if (existing.spec_hash != row.spec_hash) {
-          return absl::InvalidArgumentError("request_id: reused with a different spec");
+          return Invalid("request_id", "reused with a different spec");
         }
         out = std::move(existing);
         return absl::OkStatus();
       }
     }
     {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kIdTaken));
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kIdTaken));
       st.Bind(1, row.id);
-      STORE_ASSIGN_OR_RETURN(const bool taken, st.Step());
+      AB_ASSIGN_OR_RETURN(const bool taken, st.Step());
       if (taken) return absl::AlreadyExistsError(absl::StrCat("id: job ", row.id, " exists"));
     }
     {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kInsert));
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kInsert));
       st.Bind(1, row.id);
       if (row.request_id.empty()) {
         st.BindNull(2);
@@ -1022,16 +469,16 @@ absl::StatusOr<JobRecord> Store::CreateJob(const JobRecord& job) {
         st.Bind(2, row.request_id);
       }
       st.Bind(3, row.name).Bind(4, absl::StrJoin(row.labels, ",")).BindBlob(5, row.spec_bytes);
-      st.BindU64(6, row.spec_hash).Bind(7, row.code_version).Bind(8, row.state);
+      st.BindU64(6, row.spec_hash).Bind(7, row.code_version).Bind(8, JobStateName(row.state));
       st.Bind(9, row.error).Bind(10, row.create_time_ms).Bind(11, row.update_time_ms);
       st.Bind(12, row.trials_total);
-      STORE_RETURN_IF_ERROR(st.Run());
+      AB_RETURN_IF_ERROR(st.Run());
     }
     const int64_t seq = sqlite3_last_insert_rowid(c.db());
     for (const std::string& label : row.labels) {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kLabel));
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kLabel));
       st.Bind(1, label).Bind(2, seq);
-      STORE_RETURN_IF_ERROR(st.Run());
+      AB_RETURN_IF_ERROR(st.Run());
     }
     out = row;
     return absl::OkStatus();
@@ -1045,14 +492,14 @@ absl::StatusOr<JobRecord> Store::GetJob(const std::string& id) {
       "SELECT id, request_id, name, labels, spec, spec_hash, code_version, state, error, "
       "create_time_ms, update_time_ms, trials_total, nondeterministic FROM jobs WHERE id = ?1";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, id);
-  STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+  AB_ASSIGN_OR_RETURN(const bool row, st.Step());
   if (!row) return absl::NotFoundError(absl::StrCat("job ", id, ": not found"));
   return ReadJob(st);
 }
 
-absl::StatusOr<JobPage> Store::ListJobs(const std::string& state, const std::string& label,
+absl::StatusOr<JobPage> Store::ListJobs(std::optional<JobState> state, const std::string& label,
                                         int page_size, const std::string& page_token) {
   JobQuery q;
   q.state = state;
@@ -1063,19 +510,19 @@ absl::StatusOr<JobPage> Store::ListJobs(const std::string& state, const std::str
 }
 
 absl::StatusOr<JobPage> Store::ListJobs(const JobQuery& q) {
-  if (!q.state.empty() && !IsValidJobState(q.state)) {
-    return absl::InvalidArgumentError(absl::StrCat("state: unknown state '", q.state, "'"));
-  }
+  if (q.state) AB_RETURN_IF_ERROR(CheckState(*q.state));
   if (q.label_key.find_first_of("=,") != std::string::npos) {
-    return absl::InvalidArgumentError("label_key: contains '=' or ','");
+    return Invalid("label_key", "contains '=' or ','");
   }
-  STORE_ASSIGN_OR_RETURN(const int size, EffectivePageSize(q.page_size));
-  uint64_t filter = Fnv(q.label, Fnv(absl::StrCat("jobs\x1f", q.state, "\x1f")));
+  // The filter as the token fingerprints it: "" for any state, as before the enum.
+  const std::string state = q.state ? JobStateName(*q.state) : "";
+  AB_ASSIGN_OR_RETURN(const int size, EffectivePageSize(q.page_size));
+  uint64_t filter = FnvBytes(q.label, FnvBytes(absl::StrCat("jobs\x1f", state, "\x1f")));
   // Only a has-key filter changes the fingerprint, so tokens of the other filters stay valid.
-  if (!q.label_key.empty()) filter = Fnv(absl::StrCat("\x1fhas\x1f", q.label_key), filter);
+  if (!q.label_key.empty()) filter = FnvBytes(absl::StrCat("\x1fhas\x1f", q.label_key), filter);
   std::vector<int64_t> cursor = {std::numeric_limits<int64_t>::max()};
   if (!q.page_token.empty()) {
-    STORE_RETURN_IF_ERROR(DecodePageToken(q.page_token, 'J', filter, &cursor));
+    AB_RETURN_IF_ERROR(DecodePageToken(q.page_token, 'J', filter, &cursor));
   }
   // Labels are stored "key=value", so the labels of one key are the range ["key=", "key>")
   // ('>' follows '='): a prefix scan of job_labels' primary key.
@@ -1087,23 +534,24 @@ absl::StatusOr<JobPage> Store::ListJobs(const JobQuery& q) {
       "AND (?5 = '' OR seq IN (SELECT job_seq FROM job_labels WHERE label >= ?5 AND label < ?6)) "
       "ORDER BY seq DESC LIMIT ?4";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   const std::string key_lo = q.label_key.empty() ? "" : absl::StrCat(q.label_key, "=");
   const std::string key_hi = q.label_key.empty() ? "" : absl::StrCat(q.label_key, ">");
-  st.Bind(1, cursor[0]).Bind(2, q.state).Bind(3, q.label).Bind(4, int64_t{size} + 1);
+  st.Bind(1, cursor[0]).Bind(2, state).Bind(3, q.label).Bind(4, int64_t{size} + 1);
   st.Bind(5, key_lo).Bind(6, key_hi);
   JobPage page;
   int64_t last_seq = 0;
   int64_t bytes = 0;
   for (;;) {
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
     // One more row exists: there is a next page.
     if (static_cast<int>(page.jobs.size()) == size || (q.max_bytes > 0 && bytes >= q.max_bytes)) {
       page.next_page_token = page.tokens_after.back();
       break;
     }
-    page.jobs.push_back(ReadJob(st));
+    AB_ASSIGN_OR_RETURN(JobRecord job, ReadJob(st));
+    page.jobs.push_back(std::move(job));
     const JobRecord& j = page.jobs.back();
     bytes += static_cast<int64_t>(j.name.size() + j.request_id.size() + j.error.size() +
                                   (q.count_spec_bytes ? j.spec_bytes.size() : 0));
@@ -1115,27 +563,28 @@ absl::StatusOr<JobPage> Store::ListJobs(const JobQuery& q) {
 }
 
 absl::Status Store::DeleteJob(const std::string& id) {
-  return impl_->RunWrite([&](Conn& c) -> absl::Status {
+  return impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
     static constexpr char kState[] = "SELECT seq, state FROM jobs WHERE id = ?1";
     // ON DELETE CASCADE (foreign_keys=ON) removes its labels, results and digest conflicts.
     static constexpr char kDelete[] = "DELETE FROM jobs WHERE seq = ?1";
     int64_t seq = 0;
     {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
       st.Bind(1, id);
-      STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+      AB_ASSIGN_OR_RETURN(const bool row, st.Step());
       if (!row) return absl::NotFoundError(absl::StrCat("job ", id, ": not found"));
       const std::string state = st.Text(1);
-      if (!IsTerminalJobState(state)) {
+      const std::optional<JobState> parsed = JobStateFromName(state);
+      if (!parsed || !IsTerminal(*parsed)) {
         return absl::FailedPreconditionError(absl::StrCat(
             "job ", id, ": is ", state, "; cancel it and let it end before deleting it"));
       }
       seq = st.Int(0);
     }
-    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
+    AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
     st.Bind(1, seq);
-    STORE_RETURN_IF_ERROR(st.Run());
-    impl_->job_seq_cache_.erase(id);
+    AB_RETURN_IF_ERROR(st.Run());
+    impl_->writer_->ForgetJob(id);
     return absl::OkStatus();
   });
 }
@@ -1143,42 +592,41 @@ absl::Status Store::DeleteJob(const std::string& id) {
 absl::Status Store::SetMaxPageCountForTesting(int64_t extra_pages) {
   // SQLite's largest page count (SQLITE_MAX_PAGE_COUNT of 3.40) stands for "no limit".
   constexpr int64_t kSqliteMaxPageCount = 1073741823;
-  return impl_->RunWrite([extra_pages](Conn& c) -> absl::Status {
-    STORE_ASSIGN_OR_RETURN(const int64_t pages, c.QueryInt("PRAGMA page_count"));
+  return impl_->writer_->RunWrite([extra_pages](Conn& c) -> absl::Status {
+    AB_ASSIGN_OR_RETURN(const int64_t pages, c.QueryInt("PRAGMA page_count"));
     return c.Exec(absl::StrCat("PRAGMA max_page_count = ",
                                extra_pages < 0 ? kSqliteMaxPageCount : pages + extra_pages));
   });
 }
 
-absl::Status Store::SetJobState(const std::string& id, const std::string& state,
-                                const std::string& error, Durability durability) {
-  if (!IsValidJobState(state)) {
-    return absl::InvalidArgumentError(absl::StrCat("state: unknown state '", state, "'"));
-  }
-  return impl_->RunWrite([&](Conn& c) -> absl::Status {
-    static constexpr char kSql[] =
-        "UPDATE jobs SET state = ?2, error = ?3, update_time_ms = ?4 WHERE id = ?1";
-    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
-    st.Bind(1, id).Bind(2, state).Bind(3, error).Bind(4, NowMs());
-    STORE_RETURN_IF_ERROR(st.Run());
-    if (sqlite3_changes(c.db()) == 0) {
-      return absl::NotFoundError(absl::StrCat("job ", id, ": not found"));
-    }
-    return absl::OkStatus();
-  }, durability == Durability::kPowerLoss);
+absl::Status Store::SetJobState(const std::string& id, JobState state, const std::string& error,
+                                Durability durability) {
+  AB_RETURN_IF_ERROR(CheckState(state));
+  return impl_->writer_->RunWrite(
+      [&](Conn& c) -> absl::Status {
+        static constexpr char kSql[] =
+            "UPDATE jobs SET state = ?2, error = ?3, update_time_ms = ?4 WHERE id = ?1";
+        AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
+        st.Bind(1, id).Bind(2, JobStateName(state)).Bind(3, error).Bind(4, NowMs());
+        AB_RETURN_IF_ERROR(st.Run());
+        if (sqlite3_changes(c.db()) == 0) {
+          return absl::NotFoundError(absl::StrCat("job ", id, ": not found"));
+        }
+        return absl::OkStatus();
+      },
+      durability == Durability::kPowerLoss);
 }
 
 absl::Status Store::SetTrialsTotal(const std::string& id, int64_t trials_total) {
   if (trials_total < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("trials_total: ", trials_total, " is negative"));
+    return Invalid("trials_total", absl::StrCat(trials_total, " is negative"));
   }
-  return impl_->RunWrite([&](Conn& c) -> absl::Status {
+  return impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
     static constexpr char kSql[] =
         "UPDATE jobs SET trials_total = ?2, update_time_ms = ?3 WHERE id = ?1";
-    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
+    AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
     st.Bind(1, id).Bind(2, trials_total).Bind(3, NowMs());
-    STORE_RETURN_IF_ERROR(st.Run());
+    AB_RETURN_IF_ERROR(st.Run());
     if (sqlite3_changes(c.db()) == 0) {
       return absl::NotFoundError(absl::StrCat("job ", id, ": not found"));
     }
@@ -1192,12 +640,13 @@ absl::StatusOr<std::vector<JobRecord>> Store::ListUnfinishedJobs() {
       "create_time_ms, update_time_ms, trials_total, nondeterministic FROM jobs "
       "WHERE state IN ('QUEUED', 'RUNNING') ORDER BY seq ASC";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   std::vector<JobRecord> jobs;
   for (;;) {
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
-    jobs.push_back(ReadJob(st));
+    AB_ASSIGN_OR_RETURN(JobRecord job, ReadJob(st));
+    jobs.push_back(std::move(job));
   }
   return jobs;
 }
@@ -1217,19 +666,18 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
     absl::Status bad;
     absl::StatusOr<std::string> blob;
     if (r.algorithm < 0) {
-      bad = absl::InvalidArgumentError(
-          absl::StrCat(field, ".algorithm: ", r.algorithm, " is negative"));
+      bad = Invalid(absl::StrCat(field, ".algorithm"), absl::StrCat(r.algorithm, " is negative"));
     } else if (r.trial < 0) {
-      bad = absl::InvalidArgumentError(absl::StrCat(field, ".trial: ", r.trial, " is negative"));
+      bad = Invalid(absl::StrCat(field, ".trial"), absl::StrCat(r.trial, " is negative"));
     } else if (opts_.verify_digests && ComputeDigest(r) != r.digest) {
-      bad = absl::InvalidArgumentError(
-          absl::StrCat(field, ".digest: does not match the series (algorithm ", r.algorithm,
-                       ", trial ", r.trial, ")"));
+      bad = Invalid(absl::StrCat(field, ".digest"),
+                    absl::StrCat("does not match the series (algorithm ", r.algorithm, ", trial ",
+                                 r.trial, ")"));
     } else if (blob = EncodeTrialSeries(r); !blob.ok()) {
       bad = absl::InvalidArgumentError(absl::StrCat(field, ".", blob.status().message()));
     }
     if (!bad.ok()) {  // the whole call is rejected: nothing of it is stored
-      Complete(std::move(op.done), std::move(bad), op.deferred);
+      writer_->Complete(std::move(op.done), std::move(bad), op.deferred);
       return;
     }
     EncodedResult e;
@@ -1250,10 +698,10 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
   if (op.results.empty()) {  // nothing to store, but the job must exist
     Lease lease(this);
     absl::StatusOr<int64_t> seq = JobSeq(lease.conn(), job_id);
-    Complete(std::move(op.done), seq.ok() ? absl::OkStatus() : seq.status(), op.deferred);
+    writer_->Complete(std::move(op.done), seq.ok() ? absl::OkStatus() : seq.status(), op.deferred);
     return;
   }
-  Enqueue(std::move(op));
+  writer_->Enqueue(std::move(op));
 }
 
 void Store::PutResultsAsync(const std::string& job_id, const std::vector<TrialResult>& results,
@@ -1276,7 +724,7 @@ absl::Status Store::Flush() {
   WriteOp op;  // a barrier: completes after everything queued before it, callbacks included
   op.done = [&p](absl::Status s) { p.set_value(std::move(s)); };
   op.deferred = true;
-  impl_->Enqueue(std::move(op));
+  impl_->writer_->Enqueue(std::move(op));
   return f.get();
 }
 
@@ -1288,7 +736,7 @@ absl::Status LoadInto(Stmt& st, std::vector<TrialResult>* out, const std::string
                       uint32_t fields = kAllTrialFields,
                       std::vector<DamagedTrial>* damaged = nullptr) {
   for (;;) {
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) return absl::OkStatus();
     TrialResult r;
     r.algorithm = static_cast<int>(st.Int(0));
@@ -1346,7 +794,7 @@ absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& j
 absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& job_id,
                                                             int algorithm) {
   if (algorithm < 0) {
-    return absl::InvalidArgumentError(absl::StrCat("algorithm: ", algorithm, " is negative"));
+    return Invalid("algorithm", absl::StrCat(algorithm, " is negative"));
   }
   return LoadResults(job_id, algorithm, kAllTrialFields);
 }
@@ -1370,20 +818,20 @@ absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& j
   Impl::Lease lease(impl_.get());
   Conn& c = lease.conn();
   // One read transaction: the count and the rows see the same snapshot.
-  STORE_RETURN_IF_ERROR(c.Exec("BEGIN"));
+  AB_RETURN_IF_ERROR(c.Exec("BEGIN"));
   absl::Cleanup end = [&c] { (void)c.Exec("COMMIT"); };
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(c, job_id));
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(c, job_id));
   std::vector<TrialResult> out;
   {
-    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kCount));
+    AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kCount));
     st.Bind(1, seq).Bind(2, int64_t{algorithm < 0 ? -1 : algorithm});
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (row) out.reserve(static_cast<size_t>(st.Int(0)));
   }
-  STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(algorithm < 0 ? kAll : kOne));
+  AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(algorithm < 0 ? kAll : kOne));
   st.Bind(1, seq);
   if (algorithm >= 0) st.Bind(2, int64_t{algorithm});
-  STORE_RETURN_IF_ERROR(LoadInto(st, &out, job_id, fields, damaged));
+  AB_RETURN_IF_ERROR(LoadInto(st, &out, job_id, fields, damaged));
   return out;
 }
 
@@ -1391,12 +839,12 @@ absl::StatusOr<std::map<int, int64_t>> Store::CountResults(const std::string& jo
   static constexpr char kSql[] =
       "SELECT algorithm, count(*) FROM results WHERE job_seq = ?1 GROUP BY algorithm";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(lease.conn(), job_id));
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq);
   std::map<int, int64_t> counts;
   for (;;) {
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
     counts[static_cast<int>(st.Int(0))] = st.Int(1);
   }
@@ -1407,12 +855,12 @@ absl::StatusOr<std::vector<int64_t>> Store::DoneTrials(const std::string& job_id
   static constexpr char kSql[] =
       "SELECT trial FROM results WHERE job_seq = ?1 AND algorithm = ?2 ORDER BY trial";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(lease.conn(), job_id));
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq).Bind(2, int64_t{algorithm});
   std::vector<int64_t> trials;
   for (;;) {
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
     trials.push_back(st.Int(0));
   }
@@ -1421,12 +869,12 @@ absl::StatusOr<std::vector<int64_t>> Store::DoneTrials(const std::string& job_id
 
 absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algorithm,
                                             int page_size, const std::string& page_token) {
-  STORE_ASSIGN_OR_RETURN(const int size, EffectivePageSize(page_size));
+  AB_ASSIGN_OR_RETURN(const int size, EffectivePageSize(page_size));
   const int64_t alg = algorithm < 0 ? -1 : algorithm;
-  const uint64_t filter = Fnv(absl::StrCat("trials\x1f", job_id, "\x1f", alg));
+  const uint64_t filter = FnvBytes(absl::StrCat("trials\x1f", job_id, "\x1f", alg));
   std::vector<int64_t> cursor = {-1, -1};  // (algorithm, trial) of the last row returned
   if (!page_token.empty()) {
-    STORE_RETURN_IF_ERROR(DecodePageToken(page_token, 'T', filter, &cursor));
+    AB_RETURN_IF_ERROR(DecodePageToken(page_token, 'T', filter, &cursor));
   }
   static constexpr char kSql[] =
       "SELECT algorithm, trial, outcome, failure_step, checkpoints, final_cost, "
@@ -1434,8 +882,8 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
       "WHERE job_seq = ?1 AND (?2 < 0 OR algorithm = ?2) AND (algorithm, trial) > (?3, ?4) "
       "ORDER BY algorithm, trial LIMIT ?5";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(lease.conn(), job_id));
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq).Bind(2, alg).Bind(3, cursor[0]).Bind(4, cursor[1]).Bind(5, int64_t{size} + 1);
   TrialPage page;
   // Blob bytes this page has verified; past the budget the page ends short (AIP-158 allows it)
@@ -1443,7 +891,7 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
   const int64_t budget = std::max<int64_t>(1, impl_->opts_.list_trials_verify_bytes);
   int64_t verified_bytes = 0;
   for (;;) {
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
     if (static_cast<int>(page.trials.size()) == size || verified_bytes >= budget) {
       const TrialSummary& last = page.trials.back();
@@ -1474,11 +922,11 @@ absl::StatusOr<TrialResult> Store::GetTrial(const std::string& job_id, int algor
       "SELECT algorithm, trial, series FROM results "
       "WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(lease.conn(), job_id));
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq).Bind(2, int64_t{algorithm}).Bind(3, trial);
   std::vector<TrialResult> out;
-  STORE_RETURN_IF_ERROR(LoadInto(st, &out, job_id));
+  AB_RETURN_IF_ERROR(LoadInto(st, &out, job_id));
   if (out.empty()) {
     return absl::NotFoundError(absl::StrCat("job ", job_id, " algorithm ", algorithm, " trial ",
                                             trial, ": not found"));
@@ -1492,12 +940,12 @@ absl::StatusOr<std::vector<Store::DigestConflict>> Store::ListDigestConflicts(
       "SELECT algorithm, trial, stored_digest, new_digest, time_ms FROM digest_conflicts "
       "WHERE job_seq = ?1 ORDER BY rowid";
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(lease.conn(), job_id));
-  STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq);
   std::vector<DigestConflict> out;
   for (;;) {
-    STORE_ASSIGN_OR_RETURN(const bool row, st.Step());
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
     if (!row) break;
     DigestConflict d;
     d.algorithm = static_cast<int>(st.Int(0));
@@ -1528,10 +976,10 @@ absl::Status SyncPath(const std::string& path, bool directory) {
 
 absl::Status Store::Backup(const std::string& dest_path) {
   namespace fs = std::filesystem;
-  if (dest_path.empty()) return absl::InvalidArgumentError("dest_path: empty");
+  if (dest_path.empty()) return Invalid("dest_path", "empty");
   std::error_code ec;
   if (fs::exists(dest_path, ec) && fs::equivalent(dest_path, impl_->path_, ec)) {
-    return absl::InvalidArgumentError("dest_path: is the live database");
+    return Invalid("dest_path", "is the live database");
   }
   // One at a time: concurrent backups would each copy the whole file for nothing, and a second
   // one is better refused with a clear answer than queued behind a long copy.
@@ -1557,12 +1005,11 @@ absl::Status Store::Backup(const std::string& dest_path) {
   absl::Cleanup remove_tmp = [&tmp] { ::unlink(tmp.c_str()); };
   absl::Status s;
   {
-    STORE_ASSIGN_OR_RETURN(
-        std::unique_ptr<Conn> dest,
-        Conn::Open(tmp, SQLITE_OPEN_READWRITE, impl_->opts_.busy_timeout_ms));
+    AB_ASSIGN_OR_RETURN(std::unique_ptr<Conn> dest,
+                        Conn::Open(tmp, SQLITE_OPEN_READWRITE, impl_->opts_.busy_timeout_ms));
     // The copy's journal stays in memory: no "-journal" file next to it to create or remove (a
     // crash mid-copy leaves only the temporary file, which is never linked into place).
-    STORE_RETURN_IF_ERROR(dest->Exec("PRAGMA journal_mode = MEMORY"));
+    AB_RETURN_IF_ERROR(dest->Exec("PRAGMA journal_mode = MEMORY"));
     Impl::Lease lease(impl_.get());
     sqlite3_backup* b = sqlite3_backup_init(dest->db(), "main", lease.conn().db(), "main");
     if (b == nullptr) {
@@ -1596,8 +1043,8 @@ absl::Status Store::Backup(const std::string& dest_path) {
 
 absl::StatusOr<std::string> Store::IntegrityCheck() {
   Impl::Lease lease(impl_.get());
-  STORE_ASSIGN_OR_RETURN(std::vector<std::string> rows,
-                         lease.conn().QueryColumn("PRAGMA integrity_check"));
+  AB_ASSIGN_OR_RETURN(std::vector<std::string> rows,
+                      lease.conn().QueryColumn("PRAGMA integrity_check"));
   return absl::StrJoin(rows, "\n");
 }
 
@@ -1619,7 +1066,7 @@ absl::StatusOr<ResultsCheck> Store::VerifyResults(
   int64_t seq = -1;
   if (!job_id.empty()) {
     Impl::Lease lease(impl_.get());
-    STORE_ASSIGN_OR_RETURN(seq, Impl::JobSeq(lease.conn(), job_id));
+    AB_ASSIGN_OR_RETURN(seq, JobSeq(lease.conn(), job_id));
   }
   ResultsCheck out;
   int64_t cursor_seq = seq, cursor_alg = -1, cursor_trial = -1;
@@ -1629,7 +1076,7 @@ absl::StatusOr<ResultsCheck> Store::VerifyResults(
       // One chunk: one statement, so one short read transaction, on a leased connection that
       // goes back to the pool before the next chunk (queries are not starved meanwhile).
       Impl::Lease lease(impl_.get());
-      STORE_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(seq < 0 ? kAll : kOne));
+      AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(seq < 0 ? kAll : kOne));
       if (seq < 0) {
         st.Bind(1, cursor_seq).Bind(2, cursor_alg).Bind(3, cursor_trial);
       } else {
@@ -1667,8 +1114,8 @@ absl::StatusOr<ResultsCheck> Store::VerifyResults(
 }
 
 absl::StatusOr<std::string> Store::Check() {
-  STORE_ASSIGN_OR_RETURN(const std::string integrity, IntegrityCheck());
-  STORE_ASSIGN_OR_RETURN(const ResultsCheck results, VerifyResults());
+  AB_ASSIGN_OR_RETURN(const std::string integrity, IntegrityCheck());
+  AB_ASSIGN_OR_RETURN(const ResultsCheck results, VerifyResults());
   if (integrity == "ok" && results.damaged_total == 0) return std::string("ok");
   std::vector<std::string> lines;
   if (integrity != "ok") lines.push_back(integrity);
@@ -1686,20 +1133,20 @@ absl::StatusOr<std::string> Store::Check() {
 absl::StatusOr<int64_t> Store::ReopenForRepair(
     const std::string& job_id, const std::vector<std::pair<int, int64_t>>& trials) {
   int64_t deleted = 0;
-  absl::Status s = impl_->RunWrite([&](Conn& c) -> absl::Status {
+  absl::Status s = impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
     static constexpr char kDelete[] =
         "DELETE FROM results WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
     static constexpr char kState[] =
         "UPDATE jobs SET state = 'RUNNING', error = '', update_time_ms = ?2 WHERE seq = ?1";
     deleted = 0;
-    STORE_ASSIGN_OR_RETURN(const int64_t seq, Impl::JobSeq(c, job_id));
+    AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(c, job_id));
     for (const auto& [algorithm, trial] : trials) {
-      STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
       st.Bind(1, seq).Bind(2, int64_t{algorithm}).Bind(3, trial);
-      STORE_RETURN_IF_ERROR(st.Run());
+      AB_RETURN_IF_ERROR(st.Run());
       deleted += sqlite3_changes(c.db());
     }
-    STORE_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
+    AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
     st.Bind(1, seq).Bind(2, NowMs());
     return st.Run();
   });

@@ -14,7 +14,9 @@
 #include <future>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -25,34 +27,40 @@
 
 namespace alicebench {
 
-// Job lifecycle states, as stored (the service maps them to the API enum).
-inline constexpr char kJobQueued[] = "QUEUED";
-inline constexpr char kJobRunning[] = "RUNNING";
-inline constexpr char kJobSucceeded[] = "SUCCEEDED";
-inline constexpr char kJobFailed[] = "FAILED";
-inline constexpr char kJobCancelled[] = "CANCELLED";
-bool IsValidJobState(const std::string& state);
-bool IsTerminalJobState(const std::string& state);  // SUCCEEDED, FAILED, CANCELLED
+// Job lifecycle states (the API adapter maps them to v1::Job::State). The jobs.state column
+// holds each state's name, JobStateName: the file format does not depend on this enum's values.
+enum class JobState { kQueued, kRunning, kSucceeded, kFailed, kCancelled };
+// "QUEUED", "RUNNING", "SUCCEEDED", "FAILED", "CANCELLED" (as stored); nullptr for a value
+// outside the enum.
+const char* JobStateName(JobState state);
+// The state whose name is `name`, or nullopt.
+std::optional<JobState> JobStateFromName(std::string_view name);
+bool IsTerminal(JobState state);  // SUCCEEDED, FAILED, CANCELLED
+
+// The most bytes of a job id and of one stored label ("key=value").
+inline constexpr size_t kMaxJobIdBytes = 128;
+inline constexpr size_t kMaxStoredLabelBytes = 128;
+
+// A new job id, "job-<16 hex>" (random): what CreateJob assigns to a job without one.
+std::string NewJobId();
 
 struct JobRecord {
-  std::string id;          // CreateJob assigns "job-<16 hex>" when empty
+  std::string id;          // CreateJob assigns NewJobId() when empty
   std::string request_id;  // client idempotency key; empty = none
   std::string name;
-  // User labels, in the caller's order. Each is 1..kMaxLabelLength bytes, printable, and
+  // User labels, in the caller's order. Each is 1..kMaxStoredLabelBytes bytes, printable, and
   // contains no ',' (they are stored comma-joined); CreateJob rejects others.
   std::vector<std::string> labels;
   std::string spec_bytes;  // canonical ExperimentSpec bytes
   uint64_t spec_hash = 0;  // decides whether a reused request_id is the same request
   std::string code_version;
-  std::string state = kJobQueued;
+  JobState state = JobState::kQueued;
   std::string error;  // set with FAILED (or CANCELLED); empty otherwise
   int64_t create_time_ms = 0;  // CreateJob sets both to now (Unix ms) when 0
   int64_t update_time_ms = 0;
   int64_t trials_total = 0;  // trials x algorithms the job will produce
   bool nondeterministic = false;  // a re-delivered result had a different digest
 };
-
-inline constexpr int kMaxLabelLength = 128;
 
 struct JobPage {
   std::vector<JobRecord> jobs;
@@ -64,7 +72,7 @@ struct JobPage {
 
 // What ListJobs lists: filters (each applies when non-empty), the page, and a byte budget.
 struct JobQuery {
-  std::string state;      // a stored state name
+  std::optional<JobState> state;
   std::string label;      // "key=value": jobs with that label
   std::string label_key;  // "key": jobs with a label of that key, whatever its value
   int page_size = 0;      // 0: kDefaultPageSize; clamped to kMaxPageSize; negative is refused
@@ -147,18 +155,16 @@ struct StoreOptions {
   int64_t mmap_size = int64_t{1} << 32;
   // WAL checkpoints run on a thread of their own, off the writer (docs/storage.md): woken when
   // a commit leaves at least checkpoint_frames frames in the WAL (4 MiB at 16 kB pages). Small
-  // passes keep what the last connection's close must still copy small: `alicebench run` of
-  // alice_exp1 (41 MB of results in blob format 1), medians of 10 interleaved runs, took
-  // 0.375 s at 250 frames, 0.383 s at 500 and 0.397 s at 1000 (SQLite's autocheckpoint
-  // default). Past checkpoint_frames_limit frames the writer pauses after its commit (at most
-  // 2 s) until a pass has copied every frame, so the WAL restarts: this bounds the WAL file
+  // passes keep what the last connection's close must still copy small (docs/storage.md has
+  // the measurements). Past checkpoint_frames_limit frames the writer pauses after its commit (at
+  // most 2 s) until a pass has copied every frame, so the WAL restarts: this bounds the WAL file
   // under a steady stream of commits.
   int checkpoint_frames = 256;
   int checkpoint_frames_limit = 16000;
   // ListTrials verifies every blob of its page (Store::VerifyResults' check), which reads the
   // blobs: a page ends early (a short page, with its next_page_token) once it has verified this
-  // many bytes. 64 MiB is about 35 ms of checksum on the build machine (docs/storage.md), while a
-  // page of 1000 trials of 100000 checkpoints (the spec's cap) would otherwise read ~4 GB.
+  // many bytes (docs/storage.md: tens of milliseconds of checksum), while a page of 1000 trials
+  // of 100000 checkpoints (the spec's cap) would otherwise read ~4 GB.
   int64_t list_trials_verify_bytes = int64_t{64} << 20;
   // Testing only: PRAGMA max_page_count of the writer connection (0 = SQLite's default), so a
   // test can make the database "full" (SQLITE_FULL, ResourceExhausted) without filling a disk;
@@ -193,12 +199,12 @@ class Store {
   // different spec"). AlreadyExists when `id` is taken; InvalidArgument for a bad label/state.
   absl::StatusOr<JobRecord> CreateJob(const JobRecord& job);
   absl::StatusOr<JobRecord> GetJob(const std::string& id);  // NotFound("job <id>: not found")
-  // Jobs newest first (creation order, stable under concurrent inserts). `state` and `label`
-  // filter when non-empty. page_size 0 means kDefaultPageSize, larger than kMaxPageSize is
-  // clamped, negative is InvalidArgument("page_size: ..."). page_token is opaque and bound to
+  // Jobs newest first (creation order, stable under concurrent inserts). `state` (when set) and
+  // `label` (when non-empty) filter. page_size 0 means kDefaultPageSize, larger than kMaxPageSize
+  // is clamped, negative is InvalidArgument("page_size: ..."). page_token is opaque and bound to
   // the filter: a token from another filter or a garbled one is InvalidArgument("page_token:
   // ...") (AIP-158).
-  absl::StatusOr<JobPage> ListJobs(const std::string& state, const std::string& label,
+  absl::StatusOr<JobPage> ListJobs(std::optional<JobState> state, const std::string& label,
                                    int page_size, const std::string& page_token);
   // The same with every filter and the byte budget of JobQuery. A label_key filter gives
   // tokens of its own (a token of another filter is refused as above).
@@ -221,8 +227,7 @@ class Store {
     kProcessCrash,
   };
   // Sets state (and error; cleared when empty) and update_time_ms. NotFound if absent.
-  absl::Status SetJobState(const std::string& id, const std::string& state,
-                           const std::string& error = "",
+  absl::Status SetJobState(const std::string& id, JobState state, const std::string& error = "",
                            Durability durability = Durability::kPowerLoss);
   // Sets trials_total (e.g. once the spec has been expanded). NotFound if absent.
   absl::Status SetTrialsTotal(const std::string& id, int64_t trials_total);

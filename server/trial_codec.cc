@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench {
 namespace {
@@ -159,12 +160,6 @@ inline uint64_t Avalanche(uint64_t h) {  // a bijection (xorshift and odd multip
   h ^= h >> 32;
   return h;
 }
-
-#define STORE_CODEC_RETURN_IF_ERROR(expr) \
-  do {                                    \
-    absl::Status _st = (expr);            \
-    if (!_st.ok()) return _st;            \
-  } while (0)
 
 const std::array<std::vector<double> TrialResult::*, kSeriesCount> kSeries = {
     &TrialResult::cum_cost, &TrialResult::cum_comparator_cost, &TrialResult::x_norm2,
@@ -335,14 +330,14 @@ absl::Status ParseBody(Reader in, uint8_t version, uint64_t n, uint32_t fields,
     SeriesLayout& l = (*layout)[s];
     if (!kFill) {
       l = {mode, 0, 0};
-      STORE_CODEC_RETURN_IF_ERROR((ParseSeries<false>(in, mode, n, s, hard_end, &l, nullptr)));
+      AB_RETURN_IF_ERROR((ParseSeries<false>(in, mode, n, s, hard_end, &l, nullptr)));
     } else if ((decode & (1u << s)) != 0) {
       std::vector<double>& v = r->*kSeries[s];
       v.resize(n);
-      STORE_CODEC_RETURN_IF_ERROR((ParseSeries<true>(in, mode, n, s, hard_end, &l, v.data())));
+      AB_RETURN_IF_ERROR((ParseSeries<true>(in, mode, n, s, hard_end, &l, v.data())));
     } else {
       (r->*kSeries[s]).clear();
-      STORE_CODEC_RETURN_IF_ERROR((ParseSeries<true>(in, mode, n, s, hard_end, &l, nullptr)));
+      AB_RETURN_IF_ERROR((ParseSeries<true>(in, mode, n, s, hard_end, &l, nullptr)));
     }
   }
   if (kFill) {  // series decoded only because a selected one repeats them
@@ -628,7 +623,7 @@ absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t f
   const size_t body_size = size - kHeaderSize - kTrailerSize;
   const unsigned char* hard_end = p + size;  // the trailer may be over-read, never past it
   std::array<SeriesLayout, kSeriesCount> layout;
-  STORE_CODEC_RETURN_IF_ERROR((ParseBody<false>(Reader(body, body_size), version, n, fields,
+  AB_RETURN_IF_ERROR((ParseBody<false>(Reader(body, body_size), version, n, fields,
                                                 hard_end, &layout, r)));
   return ParseBody<true>(Reader(body, body_size), version, n, fields, hard_end, &layout, r);
 }

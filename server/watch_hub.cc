@@ -5,16 +5,13 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "alicebench/v1/job_state.h"
 #include "server/errors.h"
 
 namespace alicebench {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-
-bool IsTerminal(v1::Job::State s) {
-  return s == v1::Job::SUCCEEDED || s == v1::Job::FAILED || s == v1::Job::CANCELLED;
-}
 
 absl::Status ShuttingDown() {
   return WithReason(absl::UnavailableError("the server is shutting down"), kReasonShuttingDown);

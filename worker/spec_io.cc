@@ -34,6 +34,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
+#include "worker/common/field_error.h"
 #include "worker/quote.h"
 
 namespace alicebench {
@@ -70,7 +71,8 @@ constexpr size_t kMaxParserMessageChars = 200;
 absl::string_view Sv(std::string_view s) { return absl::string_view(s.data(), s.size()); }
 
 absl::Status Error(const std::string& path, absl::string_view message) {
-  return absl::InvalidArgumentError(absl::StrCat(path.empty() ? "(root)" : path, ": ", message));
+  return FieldError(absl::StatusCode::kInvalidArgument, path.empty() ? "(root)" : path,
+                    std::string(message));
 }
 
 std::string Child(const std::string& path, std::string_view key) {

@@ -15,6 +15,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "worker/common/field_error.h"
 #include "worker/linalg.h"
 #include "worker/quote.h"
 #include "worker/spec_io.h"
@@ -45,12 +46,12 @@ constexpr size_t kMaxLabelLength = 128;
 
 template <typename... Args>
 absl::Status Invalid(const std::string& path, const Args&... args) {
-  return absl::InvalidArgumentError(absl::StrCat(path, ": ", args...));
+  return FieldError(absl::StatusCode::kInvalidArgument, path, absl::StrCat(args...));
 }
 
 template <typename... Args>
 absl::Status Exhausted(const std::string& path, const Args&... args) {
-  return absl::ResourceExhaustedError(absl::StrCat(path, ": ", args...));
+  return FieldError(absl::StatusCode::kResourceExhausted, path, absl::StrCat(args...));
 }
 
 std::string Num(double x) {

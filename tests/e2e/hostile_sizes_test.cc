@@ -270,7 +270,7 @@ TEST_F(HostileTest, ListJobsPagesFitADefaultClientAndOldHugeJobsCanBeDeleted) {
     rec.labels = {"suite=huge"};
     rec.spec_bytes = spec.SerializeAsString();
     rec.code_version = "older";
-    rec.state = kJobSucceeded;
+    rec.state = JobState::kSucceeded;
     rec.trials_total = 4;
     absl::StatusOr<JobRecord> stored = server_->store()->CreateJob(rec);
     ASSERT_TRUE(stored.ok()) << stored.status();
@@ -376,7 +376,7 @@ TEST_F(HostileTest, AJobThatFailedOnAFullDatabaseResumesToTheSameTrials) {
     absl::StatusOr<v1::Job> j = client_->GetJob(job.name());
     ASSERT_TRUE(j.ok()) << j.status();
     failed = *j;
-    if (failed.state() == v1::Job::FAILED || server_->jobs()->ActiveJobs() == 0) break;
+    if (failed.state() == v1::Job::FAILED || server_->jobs()->ActiveJobsForTesting() == 0) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   // FAILED, saying why and that it resumes; or, when the full file refused even that state, left
@@ -387,7 +387,7 @@ TEST_F(HostileTest, AJobThatFailedOnAFullDatabaseResumesToTheSameTrials) {
         << failed.error().message();
   } else {
     EXPECT_EQ(failed.state(), v1::Job::RUNNING) << failed.DebugString();
-    EXPECT_EQ(server_->jobs()->ActiveJobs(), 0);
+    EXPECT_EQ(server_->jobs()->ActiveJobsForTesting(), 0);
   }
   EXPECT_LT(failed.progress().trials_done(), failed.progress().trials_total());
   // Space again: the job resumes and ends with exactly the reference's trials.
@@ -483,7 +483,7 @@ TEST_F(HostileTest, BackupsGoOnlyIntoTheBackupDirectory) {
   for (const char* name : {"one.db", "four.db"}) {
     absl::StatusOr<std::unique_ptr<Store>> copy = Store::Open((backups / name).string());
     ASSERT_TRUE(copy.ok()) << copy.status();
-    absl::StatusOr<JobPage> jobs = (*copy)->ListJobs("", "", 0, "");
+    absl::StatusOr<JobPage> jobs = (*copy)->ListJobs(std::nullopt, "", 0, "");
     ASSERT_TRUE(jobs.ok()) << jobs.status();
     EXPECT_EQ(jobs->jobs.size(), 1u) << name;
   }

@@ -23,15 +23,15 @@ namespace {
 TEST(JobFilterTest, AcceptsTheDocumentedTerms) {
   absl::StatusOr<JobFilter> f = ParseJobFilter("");
   ASSERT_TRUE(f.ok());
-  EXPECT_EQ(f->state, "");
+  EXPECT_EQ(f->state, std::nullopt);
   EXPECT_EQ(f->label, "");
   f = ParseJobFilter("state = RUNNING");
   ASSERT_TRUE(f.ok()) << f.status();
-  EXPECT_EQ(f->state, "RUNNING");
+  EXPECT_EQ(f->state, JobState::kRunning);
   f = ParseJobFilter(R"(labels.suite = "nightly run" AND state=SUCCEEDED)");
   ASSERT_TRUE(f.ok()) << f.status();
   EXPECT_EQ(f->label, "suite=nightly run");
-  EXPECT_EQ(f->state, "SUCCEEDED");
+  EXPECT_EQ(f->state, JobState::kSucceeded);
   f = ParseJobFilter(R"(labels.k = "a \"quoted\" \\ value")");
   ASSERT_TRUE(f.ok()) << f.status();
   EXPECT_EQ(f->label, R"(k=a "quoted" \ value)");
@@ -48,14 +48,14 @@ TEST(JobFilterTest, AcceptsHasLabelTerms) {
     ASSERT_TRUE(f.ok()) << text << ": " << f.status();
     EXPECT_EQ(f->label_key, "suite") << text;
     EXPECT_EQ(f->label, "") << text;
-    EXPECT_EQ(f->state, "") << text;
+    EXPECT_EQ(f->state, std::nullopt) << text;
   }
   absl::StatusOr<JobFilter> f =
       ParseJobFilter(R"(labels.team-a:* AND state = FAILED AND labels.suite = "x y")");
   ASSERT_TRUE(f.ok()) << f.status();
   EXPECT_EQ(f->label_key, "team-a");
   EXPECT_EQ(f->label, "suite=x y");
-  EXPECT_EQ(f->state, "FAILED");
+  EXPECT_EQ(f->state, JobState::kFailed);
   for (const std::string& bad :
        {"labels.suite:", "labels.suite:x", "labels.suite:\"*\"", "state:*", "labels.:*", ":*",
         "labels.suite = *", "labels.a:* AND labels.b:*", "labels.suite::*", "labels.suite:**",
@@ -154,13 +154,37 @@ TEST(ErrorsTest, DefaultsAndExplicitReasons) {
   }
 }
 
-TEST(ErrorsTest, FieldFromMessage) {
-  EXPECT_EQ(FieldFromMessage("algorithms[1].alice.alpha: must be < 1"), "algorithms[1].alice.alpha");
-  EXPECT_EQ(FieldFromMessage("job job-1: not found"), "");
-  EXPECT_EQ(FieldFromMessage(": x"), "");
-  EXPECT_EQ(FieldFromMessage("nothing"), "");
-  EXPECT_EQ(FieldFromMessage("JSON: number overflow"), "");
-  EXPECT_EQ(FieldFromMessage("system.A: expected 3x3"), "system.A");
+// An error without a FieldError payload: the path at the start of its message, if any.
+TEST(ErrorsTest, FieldOfAPlainMessage) {
+  auto path = [](const std::string& message) {
+    std::optional<FieldErrorInfo> f = FieldOfError(absl::InvalidArgumentError(message));
+    return f ? f->path : std::string();
+  };
+  EXPECT_EQ(path("algorithms[1].alice.alpha: must be < 1"), "algorithms[1].alice.alpha");
+  EXPECT_EQ(path("job job-1: not found"), "");
+  EXPECT_EQ(path(": x"), "");
+  EXPECT_EQ(path("nothing"), "");
+  EXPECT_EQ(path("JSON: number overflow"), "");
+  EXPECT_EQ(path("system.A: expected 3x3"), "system.A");
+  EXPECT_EQ(FieldOfError(absl::InvalidArgumentError("system.A: expected 3x3"))->description,
+            "expected 3x3");
+}
+
+// A FieldError carries its path and description as a payload; the message is built from them.
+TEST(ErrorsTest, FieldOfAFieldError) {
+  const absl::Status s =
+      FieldError(absl::StatusCode::kInvalidArgument, "system.A", "expected 3x3: or 2x2");
+  EXPECT_EQ(s.message(), "system.A: expected 3x3: or 2x2");
+  std::optional<FieldErrorInfo> f = FieldOfError(s);
+  ASSERT_TRUE(f.has_value());
+  EXPECT_EQ(f->path, "system.A");
+  EXPECT_EQ(f->description, "expected 3x3: or 2x2");
+  // "(root)" is not a path a client can address: the whole field is meant.
+  EXPECT_FALSE(FieldOfError(FieldError(absl::StatusCode::kInvalidArgument, "(root)", "x")));
+  const grpc::Status g = ToGrpcStatus(InRequestField(s, "spec.", kReasonInvalidSpec));
+  EXPECT_EQ(g.error_message(), "spec.system.A: expected 3x3: or 2x2");
+  EXPECT_EQ(Decode(g).field, "spec.system.A");
+  EXPECT_EQ(Decode(g).description, "expected 3x3: or 2x2");
 }
 
 TEST(ConfigTest, ParsesEveryKeyAndRejectsUnknownOnes) {

@@ -90,7 +90,7 @@ TEST_F(StoreTest, CreateAndGetJobKeepEveryField) {
   ASSERT_TRUE(created.ok()) << created.status();
   EXPECT_THAT(created->id, ::testing::StartsWith("job-"));
   EXPECT_GT(created->create_time_ms, 0);
-  EXPECT_EQ(created->state, kJobQueued);
+  EXPECT_EQ(created->state, JobState::kQueued);
 
   absl::StatusOr<JobRecord> got = store->GetJob(created->id);
   ASSERT_TRUE(got.ok()) << got.status();
@@ -117,10 +117,11 @@ TEST_F(StoreTest, CreateRejectsBadLabelsAndStatesNamingTheField) {
   EXPECT_THAT(std::string(r.status().message()), HasSubstr("labels[1]"));
   EXPECT_EQ(store->CreateJob(NewJob("x", {""})).status().code(),
             absl::StatusCode::kInvalidArgument);
-  EXPECT_EQ(store->CreateJob(NewJob("x", {std::string(kMaxLabelLength + 1, 'a')})).status().code(),
-            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      store->CreateJob(NewJob("x", {std::string(kMaxStoredLabelBytes + 1, 'a')})).status().code(),
+      absl::StatusCode::kInvalidArgument);
   JobRecord bad = NewJob("x");
-  bad.state = "DONE";
+  bad.state = static_cast<JobState>(17);  // not a state
   r = store->CreateJob(bad);
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(r.status().message()), HasSubstr("state"));
@@ -134,7 +135,7 @@ TEST_F(StoreTest, CreateIsIdempotentOnRequestId) {
   ASSERT_TRUE(b.ok()) << b.status();
   EXPECT_EQ(b->id, a->id);
   EXPECT_EQ(b->name, "first");  // the existing row, unchanged
-  absl::StatusOr<JobPage> all = store->ListJobs("", "", 0, "");
+  absl::StatusOr<JobPage> all = store->ListJobs(std::nullopt, "", 0, "");
   ASSERT_TRUE(all.ok());
   EXPECT_EQ(all->jobs.size(), 1u);
 
@@ -145,7 +146,7 @@ TEST_F(StoreTest, CreateIsIdempotentOnRequestId) {
   // Jobs without a request_id never collide with each other.
   ASSERT_TRUE(store->CreateJob(NewJob("n1")).ok());
   ASSERT_TRUE(store->CreateJob(NewJob("n2")).ok());
-  EXPECT_EQ(store->ListJobs("", "", 0, "")->jobs.size(), 3u);
+  EXPECT_EQ(store->ListJobs(std::nullopt, "", 0, "")->jobs.size(), 3u);
 }
 
 TEST_F(StoreTest, ConcurrentCreatesWithOneRequestIdMakeOneJob) {
@@ -160,7 +161,7 @@ TEST_F(StoreTest, ConcurrentCreatesWithOneRequestIdMakeOneJob) {
   }
   for (auto& t : threads) t.join();
   for (const std::string& id : ids) EXPECT_EQ(id, ids[0]);
-  EXPECT_EQ(store->ListJobs("", "", 0, "")->jobs.size(), 1u);
+  EXPECT_EQ(store->ListJobs(std::nullopt, "", 0, "")->jobs.size(), 1u);
 }
 
 TEST_F(StoreTest, ListJobsPaginatesStablyWithFilters) {
@@ -173,15 +174,15 @@ TEST_F(StoreTest, ListJobsPaginatesStablyWithFilters) {
     ASSERT_TRUE(j.ok()) << j.status();
     ids.push_back(j->id);
   }
-  ASSERT_TRUE(store->SetJobState(ids[1], kJobRunning).ok());
-  ASSERT_TRUE(store->SetJobState(ids[4], kJobRunning).ok());
+  ASSERT_TRUE(store->SetJobState(ids[1], JobState::kRunning).ok());
+  ASSERT_TRUE(store->SetJobState(ids[4], JobState::kRunning).ok());
 
   // Pages of 3, newest first; a job created between pages does not disturb later pages.
   std::vector<std::string> seen;
   std::string token;
   int pages = 0;
   do {
-    absl::StatusOr<JobPage> page = store->ListJobs("", "", 3, token);
+    absl::StatusOr<JobPage> page = store->ListJobs(std::nullopt, "", 3, token);
     ASSERT_TRUE(page.ok()) << page.status();
     EXPECT_LE(page->jobs.size(), 3u);
     for (const JobRecord& j : page->jobs) seen.push_back(j.id);
@@ -194,7 +195,7 @@ TEST_F(StoreTest, ListJobsPaginatesStablyWithFilters) {
   EXPECT_EQ(seen, std::vector<std::string>(ids.rbegin(), ids.rend()));
 
   // Filters.
-  auto names = [&](const std::string& state, const std::string& label) {
+  auto names = [&](std::optional<JobState> state, const std::string& label) {
     std::vector<std::string> out;
     absl::StatusOr<JobPage> p = store->ListJobs(state, label, 100, "");
     EXPECT_TRUE(p.ok()) << p.status();
@@ -202,45 +203,45 @@ TEST_F(StoreTest, ListJobsPaginatesStablyWithFilters) {
       for (const JobRecord& j : p->jobs) out.push_back(j.name);
     return out;
   };
-  EXPECT_EQ(names(kJobRunning, ""), (std::vector<std::string>{"job4", "job1"}));
-  EXPECT_EQ(names("", "three"), (std::vector<std::string>{"job6", "job3", "job0"}));
-  EXPECT_EQ(names(kJobQueued, "odd"), (std::vector<std::string>{"job5", "job3"}));
-  EXPECT_EQ(names(kJobRunning, "three"), std::vector<std::string>{});
-  EXPECT_EQ(names("", "nobody"), std::vector<std::string>{});
+  EXPECT_EQ(names(JobState::kRunning, ""), (std::vector<std::string>{"job4", "job1"}));
+  EXPECT_EQ(names(std::nullopt, "three"), (std::vector<std::string>{"job6", "job3", "job0"}));
+  EXPECT_EQ(names(JobState::kQueued, "odd"), (std::vector<std::string>{"job5", "job3"}));
+  EXPECT_EQ(names(JobState::kRunning, "three"), std::vector<std::string>{});
+  EXPECT_EQ(names(std::nullopt, "nobody"), std::vector<std::string>{});
 
   // A filtered listing pages too, and its token only works with the same filter.
-  absl::StatusOr<JobPage> p1 = store->ListJobs("", "even", 2, "");
+  absl::StatusOr<JobPage> p1 = store->ListJobs(std::nullopt, "even", 2, "");
   ASSERT_TRUE(p1.ok());
   ASSERT_EQ(p1->jobs.size(), 2u);
   ASSERT_FALSE(p1->next_page_token.empty());
-  absl::StatusOr<JobPage> p2 = store->ListJobs("", "even", 2, p1->next_page_token);
+  absl::StatusOr<JobPage> p2 = store->ListJobs(std::nullopt, "even", 2, p1->next_page_token);
   ASSERT_TRUE(p2.ok()) << p2.status();
   EXPECT_EQ(p2->jobs.size(), 2u);  // job2, job0
   EXPECT_TRUE(p2->next_page_token.empty());
   EXPECT_EQ(p2->jobs.back().name, "job0");
-  absl::StatusOr<JobPage> wrong = store->ListJobs("", "odd", 2, p1->next_page_token);
+  absl::StatusOr<JobPage> wrong = store->ListJobs(std::nullopt, "odd", 2, p1->next_page_token);
   EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(wrong.status().message()), HasSubstr("page_token"));
 
   // Bad tokens and sizes.
   for (const std::string bad : {"garbage", "AAAA", "", "%%%"}) {
     if (bad.empty()) continue;
-    absl::StatusOr<JobPage> r = store->ListJobs("", "", 2, bad);
+    absl::StatusOr<JobPage> r = store->ListJobs(std::nullopt, "", 2, bad);
     EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << bad;
     EXPECT_THAT(std::string(r.status().message()), HasSubstr("page_token")) << bad;
   }
   std::string damaged = p1->next_page_token;
   damaged[damaged.size() / 2] = damaged[damaged.size() / 2] == 'A' ? 'B' : 'A';
-  EXPECT_EQ(store->ListJobs("", "even", 2, damaged).status().code(),
+  EXPECT_EQ(store->ListJobs(std::nullopt, "even", 2, damaged).status().code(),
             absl::StatusCode::kInvalidArgument);
-  absl::StatusOr<JobPage> neg = store->ListJobs("", "", -1, "");
+  absl::StatusOr<JobPage> neg = store->ListJobs(std::nullopt, "", -1, "");
   EXPECT_EQ(neg.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(neg.status().message()), HasSubstr("page_size"));
-  EXPECT_EQ(store->ListJobs("BOGUS", "", 0, "").status().code(),
+  EXPECT_EQ(store->ListJobs(static_cast<JobState>(17), "", 0, "").status().code(),
             absl::StatusCode::kInvalidArgument);
   // page_size 0 is the default, huge sizes are clamped.
-  EXPECT_EQ(store->ListJobs("", "", 0, "")->jobs.size(), 8u);
-  EXPECT_EQ(store->ListJobs("", "", 1 << 30, "")->jobs.size(), 8u);
+  EXPECT_EQ(store->ListJobs(std::nullopt, "", 0, "")->jobs.size(), 8u);
+  EXPECT_EQ(store->ListJobs(std::nullopt, "", 1 << 30, "")->jobs.size(), 8u);
 }
 
 TEST_F(StoreTest, SetJobStateAndUnfinishedJobs) {
@@ -248,10 +249,10 @@ TEST_F(StoreTest, SetJobStateAndUnfinishedJobs) {
   const std::string a = store->CreateJob(NewJob("a"))->id;
   const std::string b = store->CreateJob(NewJob("b"))->id;
   const std::string c = store->CreateJob(NewJob("c"))->id;
-  ASSERT_TRUE(store->SetJobState(a, kJobRunning).ok());
-  ASSERT_TRUE(store->SetJobState(b, kJobFailed, "system: (A, B) is not stabilisable").ok());
+  ASSERT_TRUE(store->SetJobState(a, JobState::kRunning).ok());
+  ASSERT_TRUE(store->SetJobState(b, JobState::kFailed, "system: (A, B) is not stabilisable").ok());
   absl::StatusOr<JobRecord> jb = store->GetJob(b);
-  EXPECT_EQ(jb->state, kJobFailed);
+  EXPECT_EQ(jb->state, JobState::kFailed);
   EXPECT_EQ(jb->error, "system: (A, B) is not stabilisable");
   EXPECT_GE(jb->update_time_ms, jb->create_time_ms);
 
@@ -261,8 +262,10 @@ TEST_F(StoreTest, SetJobStateAndUnfinishedJobs) {
   EXPECT_EQ((*unfinished)[0].id, a);  // oldest first
   EXPECT_EQ((*unfinished)[1].id, c);
 
-  EXPECT_EQ(store->SetJobState("job-missing", kJobRunning).code(), absl::StatusCode::kNotFound);
-  EXPECT_EQ(store->SetJobState(a, "DONE").code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(store->SetJobState("job-missing", JobState::kRunning).code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->SetJobState(a, static_cast<JobState>(17)).code(),
+            absl::StatusCode::kInvalidArgument);
   ASSERT_TRUE(store->SetTrialsTotal(a, 1234).ok());
   EXPECT_EQ(store->GetJob(a)->trials_total, 1234);
   EXPECT_EQ(store->SetTrialsTotal("job-missing", 1).code(), absl::StatusCode::kNotFound);
@@ -527,15 +530,15 @@ TEST_F(StoreTest, CallbacksMayTakeLocksAndCallTheStore) {
     std::lock_guard lk(mu);
     store->PutResultsAsync(job, Trials(0, 0, 2), [&](absl::Status s) {
       std::lock_guard l(mu);
-      if (s.ok() && store->SetJobState(job, kJobSucceeded).ok()) ++done;
+      if (s.ok() && store->SetJobState(job, JobState::kSucceeded).ok()) ++done;
     });
-    ASSERT_TRUE(store->SetJobState(job, kJobRunning).ok());  // while holding mu
+    ASSERT_TRUE(store->SetJobState(job, JobState::kRunning).ok());  // while holding mu
     ASSERT_TRUE(store->PutResults(job, Trials(0, 5, 1)).get().ok());
   }
   ASSERT_TRUE(store->Flush().ok());
   std::lock_guard lk(mu);
   EXPECT_EQ(done, 1);
-  EXPECT_EQ(store->GetJob(job)->state, kJobSucceeded);
+  EXPECT_EQ(store->GetJob(job)->state, JobState::kSucceeded);
 }
 
 TEST_F(StoreTest, ReopenKeepsEverything) {
@@ -543,7 +546,7 @@ TEST_F(StoreTest, ReopenKeepsEverything) {
   {
     auto store = OpenOrDie(path_);
     id = store->CreateJob(NewJob("persist", {"x"}, "req-p", 3))->id;
-    ASSERT_TRUE(store->SetJobState(id, kJobRunning).ok());
+    ASSERT_TRUE(store->SetJobState(id, JobState::kRunning).ok());
     // Not waited for: the destructor must drain the queue.
     (void)store->PutResults(id, Trials(0, 0, 12));
     (void)store->PutResults(id, Trials(1, 0, 12));
@@ -552,7 +555,7 @@ TEST_F(StoreTest, ReopenKeepsEverything) {
   ASSERT_NE(store, nullptr);
   absl::StatusOr<JobRecord> j = store->GetJob(id);
   ASSERT_TRUE(j.ok());
-  EXPECT_EQ(j->state, kJobRunning);
+  EXPECT_EQ(j->state, JobState::kRunning);
   EXPECT_EQ(j->labels, std::vector<std::string>{"x"});
   absl::StatusOr<std::vector<TrialResult>> all = store->LoadResults(id);
   ASSERT_TRUE(all.ok());
@@ -751,14 +754,14 @@ TEST_F(StoreTest, DeleteJobRemovesItsRowLabelsResultsAndConflicts) {
     ASSERT_TRUE(store->PutResults(j, Trials(0, 3, 1, /*salt=*/9)).get().ok());  // a conflict
   }
   // Unfinished jobs are not deleted; a finished one of each kind is.
-  for (const char* state : {kJobQueued, kJobRunning}) {
+  for (JobState state : {JobState::kQueued, JobState::kRunning}) {
     ASSERT_TRUE(store->SetJobState(gone, state).ok());
     absl::Status s = store->DeleteJob(gone);
-    EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << state << ": " << s;
+    EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition) << JobStateName(state) << ": " << s;
     EXPECT_TRUE(store->GetJob(gone).ok());
   }
-  ASSERT_TRUE(store->SetJobState(gone, kJobFailed, "boom").ok());
-  ASSERT_TRUE(store->SetJobState(kept, kJobSucceeded).ok());
+  ASSERT_TRUE(store->SetJobState(gone, JobState::kFailed, "boom").ok());
+  ASSERT_TRUE(store->SetJobState(kept, JobState::kSucceeded).ok());
   ASSERT_TRUE(store->DeleteJob(gone).ok());
   EXPECT_EQ(store->GetJob(gone).status().code(), absl::StatusCode::kNotFound);
   EXPECT_EQ(store->LoadResults(gone).status().code(), absl::StatusCode::kNotFound);
@@ -766,7 +769,7 @@ TEST_F(StoreTest, DeleteJobRemovesItsRowLabelsResultsAndConflicts) {
   EXPECT_EQ(store->DeleteJob("job-nope").code(), absl::StatusCode::kNotFound);
   // Results for the deleted job are refused afterwards (the writer's id cache forgot it).
   EXPECT_EQ(store->PutResults(gone, Trials(0, 20, 1)).get().code(), absl::StatusCode::kNotFound);
-  absl::StatusOr<JobPage> by_label = store->ListJobs("", "suite=a", 0, "");
+  absl::StatusOr<JobPage> by_label = store->ListJobs(std::nullopt, "suite=a", 0, "");
   ASSERT_TRUE(by_label.ok());
   ASSERT_EQ(by_label->jobs.size(), 1u);
   EXPECT_EQ(by_label->jobs[0].id, kept);
@@ -1280,14 +1283,14 @@ TEST_F(StoreTest, VerifyResultsStreamsInChunksAndFindsDamageInEachChunk) {
 
 TEST_F(DamagedStoreTest, ReopenForRepairDeletesExactlyTheGivenRowsAndReopensTheJob) {
   auto store = OpenOrDie(path_);
-  ASSERT_TRUE(store->SetJobState(job_, kJobSucceeded).ok());
+  ASSERT_TRUE(store->SetJobState(job_, JobState::kSucceeded).ok());
   std::vector<std::pair<int, int64_t>> trials;
   for (const Damage& d : kDamages) trials.emplace_back(d.algorithm, d.trial);
   trials.emplace_back(0, 99);  // not stored: nothing to delete
   absl::StatusOr<int64_t> deleted = store->ReopenForRepair(job_, trials);
   ASSERT_TRUE(deleted.ok()) << deleted.status();
   EXPECT_EQ(*deleted, static_cast<int64_t>(std::size(kDamages)));
-  EXPECT_EQ(store->GetJob(job_)->state, kJobRunning);
+  EXPECT_EQ(store->GetJob(job_)->state, JobState::kRunning);
   EXPECT_EQ(*store->Check(), "ok");
   absl::StatusOr<std::map<int, int64_t>> counts = store->CountResults(job_);
   ASSERT_TRUE(counts.ok());
