@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/errors.h"
+#include "worker/common/status_macros.h"
 #include "server/trial_codec.h"
 #include "worker/stats.h"
 
@@ -162,11 +163,9 @@ v1::Outcome OutcomeToProto(Outcome o) {
 }
 
 absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurvesRequest& req) {
-  absl::StatusOr<std::string> id = JobIdFromName(req.job(), "job");
-  if (!id.ok()) return id.status();
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = jobs_->ExperimentOf(*id);
-  if (!exp.ok()) return exp.status();
-  const Experiment& e = **exp;
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(req.job(), "job"));
+  AB_ASSIGN_OR_RETURN(const std::shared_ptr<const Experiment> exp, jobs_->ExperimentOf(id));
+  const Experiment& e = *exp;
 
   if (!v1::Metric_IsValid(req.metric())) return Invalid("metric", "unknown metric");
   CurveRequest creq;
@@ -181,13 +180,11 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
 
   std::vector<int> wanted;  // algorithm indices, in request order
   for (int i = 0; i < req.algorithms_size(); ++i) {
-    absl::StatusOr<int> a = AlgorithmIndex(e, req.algorithms(i), absl::StrCat("algorithms[", i, "]"));
-    if (!a.ok()) return a.status();
-    if (std::find(wanted.begin(), wanted.end(), *a) == wanted.end()) wanted.push_back(*a);
+    AB_ASSIGN_OR_RETURN(const int a, AlgorithmIndex(e, req.algorithms(i), absl::StrCat("algorithms[", i, "]")));
+    if (std::find(wanted.begin(), wanted.end(), a) == wanted.end()) wanted.push_back(a);
   }
 
-  absl::StatusOr<v1::Job::State> state = jobs_->StateOf(*id);
-  if (!state.ok()) return state.status();
+  AB_ASSIGN_OR_RETURN(const v1::Job::State state, jobs_->StateOf(id));
   // Read the state before the results: a job that is SUCCEEDED here has all of them stored.
   std::vector<const TrialResult*> view;
   std::vector<TrialResult> results;
@@ -195,7 +192,7 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   // Trials whose stored blobs do not decode: left out of the curves, counted and named. (The
   // kept results are the very ones the tasks computed, so they have none.)
   std::vector<DamagedTrial> damaged;
-  if (*state == v1::Job::SUCCEEDED) kept = jobs_->FinishedResults(*id);
+  if (state == v1::Job::SUCCEEDED) kept = jobs_->FinishedResults(id);
   const uint32_t fields = FieldsOf(creq.metric);
   if (kept && wanted.empty()) {  // the same trials, in the same order, as the store would give
     for (const TrialResult& r : *kept) view.push_back(&r);
@@ -206,12 +203,12 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
       }
     }
   } else if (wanted.empty()) {
-    absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, -1, fields, &damaged);
+    absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(id, -1, fields, &damaged);
     if (!r.ok()) return NotFound(r.status());
     results = std::move(*r);
   } else {
     for (int a : wanted) {
-      absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(*id, a, fields, &damaged);
+      absl::StatusOr<std::vector<TrialResult>> r = store_->LoadResults(id, a, fields, &damaged);
       if (!r.ok()) return NotFound(r.status());
       for (TrialResult& t : *r) results.push_back(std::move(t));
     }
@@ -223,8 +220,8 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   if (!curves.ok()) return RequestError(curves.status());
 
   v1::GetCurvesResponse resp;
-  resp.set_job(JobName(*id));
-  resp.set_job_state(*state);
+  resp.set_job(JobName(id));
+  resp.set_job_state(state);
   resp.set_metric(MetricToProto(creq.metric));
   resp.set_convention(e.convention() == Convention::kAlice ? v1::Cost::ALICE : v1::Cost::DEAN);
   resp.set_ci_level(creq.ci_level);
@@ -256,27 +253,24 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
     if (lost != damaged_by_algorithm.end()) {
       out->mutable_outcomes()->set_data_loss(static_cast<int64_t>(lost->second.size()));
       out->mutable_damaged_trials()->Add(lost->second.begin(), lost->second.end());
-      resp.add_warnings(DamageWarning(*id, c.label, lost->second));
+      resp.add_warnings(DamageWarning(id, c.label, lost->second));
     }
   }
   return resp;
 }
 
 absl::StatusOr<v1::ListTrialsResponse> ResultQueries::ListTrials(const v1::ListTrialsRequest& req) {
-  absl::StatusOr<std::string> id = JobIdFromName(req.job(), "job");
-  if (!id.ok()) return id.status();
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = jobs_->ExperimentOf(*id);
-  if (!exp.ok()) return exp.status();
-  const Experiment& e = **exp;
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(req.job(), "job"));
+  AB_ASSIGN_OR_RETURN(const std::shared_ptr<const Experiment> exp, jobs_->ExperimentOf(id));
+  const Experiment& e = *exp;
   int algorithm = -1;
   if (!req.algorithm().empty()) {
-    absl::StatusOr<int> a = AlgorithmIndex(e, req.algorithm(), "algorithm");
-    if (!a.ok()) return a.status();
-    algorithm = *a;
+    AB_ASSIGN_OR_RETURN(const int a, AlgorithmIndex(e, req.algorithm(), "algorithm"));
+    algorithm = a;
   }
   if (req.page_size() < 0) return Invalid("page_size", "negative");
   const int page_size = req.page_size() == 0 ? kDefaultTrialPageSize : req.page_size();
-  absl::StatusOr<TrialPage> page = store_->ListTrials(*id, algorithm, page_size, req.page_token());
+  absl::StatusOr<TrialPage> page = store_->ListTrials(id, algorithm, page_size, req.page_token());
   if (!page.ok()) return RequestError(NotFound(page.status()));
   v1::ListTrialsResponse resp;
   const double T = static_cast<double>(e.horizon());
@@ -315,17 +309,14 @@ absl::StatusOr<v1::ListTrialsResponse> ResultQueries::ListTrials(const v1::ListT
 }
 
 absl::StatusOr<v1::Trial> ResultQueries::GetTrial(const v1::GetTrialRequest& req) {
-  absl::StatusOr<std::string> id = JobIdFromName(req.job(), "job");
-  if (!id.ok()) return id.status();
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = jobs_->ExperimentOf(*id);
-  if (!exp.ok()) return exp.status();
-  const Experiment& e = **exp;
-  absl::StatusOr<int> a = AlgorithmIndex(e, req.algorithm(), "algorithm");
-  if (!a.ok()) return a.status();
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(req.job(), "job"));
+  AB_ASSIGN_OR_RETURN(const std::shared_ptr<const Experiment> exp, jobs_->ExperimentOf(id));
+  const Experiment& e = *exp;
+  AB_ASSIGN_OR_RETURN(const int a, AlgorithmIndex(e, req.algorithm(), "algorithm"));
   if (req.trial() < 0 || req.trial() >= e.trials()) {
     return Invalid("trial", absl::StrCat(req.trial(), " is outside [0, ", e.trials(), ")"));
   }
-  absl::StatusOr<TrialResult> r = store_->GetTrial(*id, *a, req.trial());
+  absl::StatusOr<TrialResult> r = store_->GetTrial(id, a, req.trial());
   if (!r.ok()) return NotFound(r.status());
   v1::Trial out;
   v1::TrialSummary* s = out.mutable_summary();
@@ -341,7 +332,7 @@ absl::StatusOr<v1::Trial> ResultQueries::GetTrial(const v1::GetTrialRequest& req
     const size_t last = k - 1;
     s->set_final_cum_cost(r->cum_cost[last]);
     s->set_final_regret_path(MetricValue(e, *r, Metric::kRegretPath, last));
-    s->set_final_regret_avg(e.dynamics_of(*a).time_varying()
+    s->set_final_regret_avg(e.dynamics_of(a).time_varying()
                                 ? kNaN
                                 : MetricValue(e, *r, Metric::kRegretAvg, last));
     s->set_final_x_norm2(r->x_norm2[last]);
@@ -359,20 +350,16 @@ absl::StatusOr<v1::Trial> ResultQueries::GetTrial(const v1::GetTrialRequest& req
 }
 
 absl::StatusOr<v1::CompareResponse> ResultQueries::Compare(const v1::CompareRequest& req) {
-  absl::StatusOr<std::string> id = JobIdFromName(req.job(), "job");
-  if (!id.ok()) return id.status();
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = jobs_->ExperimentOf(*id);
-  if (!exp.ok()) return exp.status();
-  const Experiment& e = **exp;
-  absl::StatusOr<int> a = AlgorithmIndex(e, req.algorithm_a(), "algorithm_a");
-  if (!a.ok()) return a.status();
-  absl::StatusOr<int> b = AlgorithmIndex(e, req.algorithm_b(), "algorithm_b");
-  if (!b.ok()) return b.status();
-  if (*a == *b) return Invalid("algorithm_b", "compare two different algorithms");
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(req.job(), "job"));
+  AB_ASSIGN_OR_RETURN(const std::shared_ptr<const Experiment> exp, jobs_->ExperimentOf(id));
+  const Experiment& e = *exp;
+  AB_ASSIGN_OR_RETURN(const int a, AlgorithmIndex(e, req.algorithm_a(), "algorithm_a"));
+  AB_ASSIGN_OR_RETURN(const int b, AlgorithmIndex(e, req.algorithm_b(), "algorithm_b"));
+  if (a == b) return Invalid("algorithm_b", "compare two different algorithms");
   if (!v1::Metric_IsValid(req.metric())) return Invalid("metric", "unknown metric");
   const Metric metric = MetricFromProto(req.metric());
   if (metric == Metric::kRegretAvg &&
-      (e.dynamics_of(*a).time_varying() || e.dynamics_of(*b).time_varying())) {
+      (e.dynamics_of(a).time_varying() || e.dynamics_of(b).time_varying())) {
     return Invalid("metric", "regret_avg is not defined when A_t varies; use regret_path");
   }
   const std::vector<int64_t>& grid = e.checkpoints();
@@ -395,10 +382,10 @@ absl::StatusOr<v1::CompareResponse> ResultQueries::Compare(const v1::CompareRequ
   // Damaged trials are left out (their pairs with them), counted and named.
   std::vector<DamagedTrial> damaged_a, damaged_b;
   absl::StatusOr<std::vector<TrialResult>> ra =
-      store_->LoadResults(*id, *a, FieldsOf(metric), &damaged_a);
+      store_->LoadResults(id, a, FieldsOf(metric), &damaged_a);
   if (!ra.ok()) return NotFound(ra.status());
   absl::StatusOr<std::vector<TrialResult>> rb =
-      store_->LoadResults(*id, *b, FieldsOf(metric), &damaged_b);
+      store_->LoadResults(id, b, FieldsOf(metric), &damaged_b);
   if (!rb.ok()) return NotFound(rb.status());
   // The value a trial contributes; NaN (only from a non-finite state) ranks with the failures.
   auto value = [&](const TrialResult& r) {
@@ -422,7 +409,7 @@ absl::StatusOr<v1::CompareResponse> ResultQueries::Compare(const v1::CompareRequ
     if (y < x) ++b_lower;
   }
   v1::CompareResponse resp;
-  resp.set_job(JobName(*id));
+  resp.set_job(JobName(id));
   resp.set_algorithm_a(req.algorithm_a());
   resp.set_algorithm_b(req.algorithm_b());
   resp.set_metric(MetricToProto(metric));
@@ -440,7 +427,7 @@ absl::StatusOr<v1::CompareResponse> ResultQueries::Compare(const v1::CompareRequ
     if (list->empty()) continue;
     std::vector<int64_t> trials;
     for (const DamagedTrial& damage : *list) trials.push_back(damage.trial);
-    resp.add_warnings(DamageWarning(*id, *label, trials));
+    resp.add_warnings(DamageWarning(id, *label, trials));
   }
   if (d.empty()) {
     return WithReason(absl::FailedPreconditionError(absl::StrCat(
