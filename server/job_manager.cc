@@ -176,9 +176,8 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
 JobManager::~JobManager() { Shutdown(); }
 
 absl::Status JobManager::Resume() {
-  absl::StatusOr<std::vector<JobRecord>> jobs = store_->ListUnfinishedJobs();
-  if (!jobs.ok()) return jobs.status();
-  for (const JobRecord& rec : *jobs) {
+  AB_ASSIGN_OR_RETURN(const std::vector<JobRecord> jobs, store_->ListUnfinishedJobs());
+  for (const JobRecord& rec : jobs) {
     v1::ExperimentSpec spec;
     absl::StatusOr<std::shared_ptr<const Experiment>> exp =
         spec.ParseFromString(rec.spec_bytes)
@@ -341,8 +340,7 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
     }
   }
   AB_RETURN_IF_ERROR(ValidateRequestId(req.request_id()));
-  absl::StatusOr<std::vector<std::string>> labels = EncodeLabels(req.labels());
-  if (!labels.ok()) return labels.status();
+  AB_ASSIGN_OR_RETURN(std::vector<std::string> labels, EncodeLabels(req.labels()));
 
   // The spec, parsed (spec_text) or as sent.
   v1::ExperimentSpec spec;
@@ -408,7 +406,7 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
   rec.id = NewJobId();
   rec.request_id = req.request_id();
   rec.name = spec.name();
-  rec.labels = std::move(*labels);
+  rec.labels = std::move(labels);
   rec.spec_bytes = CanonicalBytes(spec);
   rec.spec_hash = SpecHash(spec);
   rec.code_version = CodeVersion();
@@ -571,12 +569,11 @@ v1::JobProgress JobManager::ProgressLocked(const Active& a) const {
 }
 
 absl::StatusOr<v1::Job> JobManager::GetJob(const std::string& name, v1::JobView view) {
-  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
-  if (!id.ok()) return id.status();
-  absl::StatusOr<JobRecord> rec = store_->GetJob(*id);
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  absl::StatusOr<JobRecord> rec = store_->GetJob(id);
   if (!rec.ok()) {
     if (rec.status().code() == absl::StatusCode::kNotFound) {
-      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(*id)}});
+      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(id)}});
     }
     return rec.status();
   }
@@ -584,17 +581,16 @@ absl::StatusOr<v1::Job> JobManager::GetJob(const std::string& name, v1::JobView 
 }
 
 absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequest& req) {
-  absl::StatusOr<JobFilter> filter = ParseJobFilter(req.filter());
-  if (!filter.ok()) return filter.status();
+  AB_ASSIGN_OR_RETURN(const JobFilter filter, ParseJobFilter(req.filter()));
   if (req.page_size() < 0) {
     return WithField(WithReason(absl::InvalidArgumentError("page_size: negative"),
                                 kReasonInvalidRequest),
                      "page_size");
   }
   JobQuery query;
-  query.state = filter->state;
-  query.label = filter->label;
-  query.label_key = filter->label_key;
+  query.state = filter.state;
+  query.label = filter.label;
+  query.label_key = filter.label_key;
   query.page_size = req.page_size();
   query.page_token = req.page_token();
   // The store stops reading rows once their bytes pass the reply's budget (the spec only counts
@@ -628,38 +624,36 @@ absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequ
 }
 
 absl::Status JobManager::DeleteJob(const std::string& name) {
-  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
-  if (!id.ok()) return id.status();
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
   // create_mu_: no finisher, cancel or resume changes the job between the check and the delete.
   std::lock_guard<std::mutex> create_lock(create_mu_);
   {
     std::lock_guard<std::mutex> lock(mu_);
-    auto it = active_.find(*id);
+    auto it = active_.find(id);
     if (it != active_.end()) {
       // A cancelled job stays here until its running tasks have returned.
       return WithReason(absl::FailedPreconditionError(
-                            absl::StrCat("job ", *id, ": is ", JobStateName(it->second->state),
+                            absl::StrCat("job ", id, ": is ", JobStateName(it->second->state),
                                          it->second->cancel_requested ? " (cancel requested)" : "",
                                          "; cancel it and let it end before deleting it")),
-                        kReasonFailedPrecondition, {{"job", JobName(*id)}});
+                        kReasonFailedPrecondition, {{"job", JobName(id)}});
     }
   }
-  absl::Status s = store_->DeleteJob(*id);
+  absl::Status s = store_->DeleteJob(id);
   if (s.code() == absl::StatusCode::kNotFound) {
-    return WithReason(s, kReasonJobNotFound, {{"job", JobName(*id)}});
+    return WithReason(s, kReasonJobNotFound, {{"job", JobName(id)}});
   }
   if (s.code() == absl::StatusCode::kFailedPrecondition) {
-    return WithReason(s, kReasonFailedPrecondition, {{"job", JobName(*id)}});
+    return WithReason(s, kReasonFailedPrecondition, {{"job", JobName(id)}});
   }
   if (!s.ok()) return s;
-  experiments_.Erase(*id);
-  finished_.Erase(*id);
+  experiments_.Erase(id);
+  finished_.Erase(id);
   return absl::OkStatus();
 }
 
 absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
-  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
-  if (!id.ok()) return id.status();
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
   std::lock_guard<std::mutex> create_lock(create_mu_);
   int64_t unfinished = 0;
   {
@@ -668,21 +662,21 @@ absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
       return WithReason(absl::UnavailableError("the server is shutting down"),
                         kReasonShuttingDown);
     }
-    auto it = active_.find(*id);
+    auto it = active_.find(id);
     if (it != active_.end()) {
       return WithReason(absl::FailedPreconditionError(absl::StrCat(
-                            "job ", *id, ": is ", JobStateName(it->second->state), " already")),
-                        kReasonFailedPrecondition, {{"job", JobName(*id)}});
+                            "job ", id, ": is ", JobStateName(it->second->state), " already")),
+                        kReasonFailedPrecondition, {{"job", JobName(id)}});
     }
     for (const auto& [other, a] : active_) {
       (void)other;
       if (!a->finishing) ++unfinished;
     }
   }
-  absl::StatusOr<JobRecord> rec = store_->GetJob(*id);
+  absl::StatusOr<JobRecord> rec = store_->GetJob(id);
   if (!rec.ok()) {
     if (rec.status().code() == absl::StatusCode::kNotFound) {
-      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(*id)}});
+      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(id)}});
     }
     return rec.status();
   }
@@ -690,9 +684,9 @@ absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
   // stored, e.g. on a full disk). A cancel was the user's decision; a success has nothing left.
   if (rec->state == JobState::kSucceeded || rec->state == JobState::kCancelled) {
     return WithReason(absl::FailedPreconditionError(
-                          absl::StrCat("job ", *id, ": is ", JobStateName(rec->state),
+                          absl::StrCat("job ", id, ": is ", JobStateName(rec->state),
                                        "; only a FAILED job (or one left unfinished) resumes")),
-                      kReasonFailedPrecondition, {{"job", JobName(*id)}});
+                      kReasonFailedPrecondition, {{"job", JobName(id)}});
   }
   if (unfinished >= config_.max_queued_jobs) {
     return WithReason(
@@ -702,18 +696,18 @@ absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
         kReasonLimitExceeded,
         {{"limit", "max_queued_jobs"}, {"value", absl::StrCat(config_.max_queued_jobs)}});
   }
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = ExperimentOf(*id);
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp = ExperimentOf(id);
   if (!exp.ok()) {
     return WithReason(absl::FailedPreconditionError(absl::StrCat(
-                          "job ", *id, ": cannot resume: ", exp.status().message())),
-                      kReasonFailedPrecondition, {{"job", JobName(*id)}});
+                          "job ", id, ": cannot resume: ", exp.status().message())),
+                      kReasonFailedPrecondition, {{"job", JobName(id)}});
   }
   std::vector<std::vector<int64_t>> done((*exp)->algorithms().size());
   for (size_t a = 0; a < done.size(); ++a) {
-    AB_ASSIGN_OR_RETURN(done[a], store_->DoneTrials(*id, static_cast<int>(a)));
+    AB_ASSIGN_OR_RETURN(done[a], store_->DoneTrials(id, static_cast<int>(a)));
   }
   // Durable first: a crash from here on resumes the job at the next start like any other.
-  AB_RETURN_IF_ERROR(store_->SetJobState(*id, JobState::kQueued));
+  AB_RETURN_IF_ERROR(store_->SetJobState(id, JobState::kQueued));
   rec->state = JobState::kQueued;
   rec->error.clear();
   AB_RETURN_IF_ERROR(Activate(*rec, *exp, done, /*resumed=*/true));
@@ -725,12 +719,11 @@ void JobManager::SetRunningWriteHookForTesting(RunningWriteHook hook) {
 }
 
 absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
-  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
-  if (!id.ok()) return id.status();
-  absl::StatusOr<JobRecord> rec = store_->GetJob(*id);
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  absl::StatusOr<JobRecord> rec = store_->GetJob(id);
   if (!rec.ok()) {
     if (rec.status().code() == absl::StatusCode::kNotFound) {
-      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(*id)}});
+      return WithReason(rec.status(), kReasonJobNotFound, {{"job", JobName(id)}});
     }
     return rec.status();
   }
@@ -740,30 +733,30 @@ absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
   std::shared_ptr<Active> a;
   {
     std::lock_guard<std::mutex> lock(mu_);
-    auto it = active_.find(*id);
+    auto it = active_.find(id);
     if (it != active_.end()) a = it->second;
     if (a && (a->cancel_requested || a->finishing)) a.reset();  // nothing (more) to do
   }
   if (a) {
     // Durable first: a crash after this point must not resume the job.
-    AB_RETURN_IF_ERROR(store_->SetJobState(*id, JobState::kCancelled));
+    AB_RETURN_IF_ERROR(store_->SetJobState(id, JobState::kCancelled));
     std::lock_guard<std::mutex> lock(mu_);
     a->cancel_requested = true;
     a->stop.store(true);
-    TaskFinished(a, queue_->DropJob(*id));
+    TaskFinished(a, queue_->DropJob(id));
     Touch();
   } else if (!IsTerminal(rec->state)) {
     bool tracked;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      tracked = active_.count(*id) > 0;
+      tracked = active_.count(id) > 0;
     }
     // Not tracked (a resume failed to start it): cancel in the store alone.
     if (!tracked) {
-      AB_RETURN_IF_ERROR(store_->SetJobState(*id, JobState::kCancelled));
+      AB_RETURN_IF_ERROR(store_->SetJobState(id, JobState::kCancelled));
     }
   }
-  absl::StatusOr<JobRecord> now = store_->GetJob(*id);
+  absl::StatusOr<JobRecord> now = store_->GetJob(id);
   if (!now.ok()) return now.status();
   return JobFromRecord(*now, v1::BASIC);
 }
@@ -1021,8 +1014,7 @@ absl::StatusOr<v1::Job::State> JobManager::StateOf(const std::string& job_id) {
 
 absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Duration timeout,
                                             const std::function<bool()>& abandoned) {
-  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
-  if (!id.ok()) return id.status();
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
   if (timeout < absl::ZeroDuration()) {
     return WithField(WithReason(absl::InvalidArgumentError("timeout: negative"),
                                 kReasonInvalidRequest),
@@ -1062,9 +1054,8 @@ absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Durat
 
 absl::Status JobManager::WatchJob(const std::string& name, const std::string& peer,
                                   WatchHub::Stream* stream) {
-  absl::StatusOr<std::string> id = JobIdFromName(name, "name");
-  if (!id.ok()) return id.status();
-  return watch_hub_->Open(*id, peer, stream);
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  return watch_hub_->Open(id, peer, stream);
 }
 
 int64_t JobManager::ActiveJobsForTesting() {
