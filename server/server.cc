@@ -20,6 +20,7 @@
 #include "server/errors.h"
 #include "server/report_info.h"
 #include "server/results.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench {
 namespace {
@@ -353,7 +354,7 @@ class ServiceImpls {
 };
 
 absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const ServerConfig& config) {
-  if (absl::Status s = ValidateServerConfig(config); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(ValidateServerConfig(config));
   std::unique_ptr<ServiceServer> srv(new ServiceServer());
   srv->config_ = config;
   StoreOptions opts;
