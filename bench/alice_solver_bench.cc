@@ -1,4 +1,4 @@
-// Speed of the per-step solver of Alice, Eq. (9) [k] (worker/alice_solver.h).
+// Speed of the per-step solver of Alice, Eq. (9) [k] (worker/solvers/alice_solver.h).
 //
 // Target: median solve <= 10 us for n = m = 3 with the constraint active and lambda > 0 (it is
 // on the hot path: 500 trials x 1000 steps per experiment). The machines are shared and noisy,
@@ -19,7 +19,7 @@
 #include <utility>
 #include <vector>
 
-#include "worker/alice_solver.h"
+#include "worker/solvers/alice_solver.h"
 
 namespace alicebench {
 namespace {

@@ -7,7 +7,7 @@ target_link_libraries(alicebench_common INTERFACE absl::status absl::statusor)
 # alicebench_engine: the trial engine. No gRPC and no SQLite in here (protobuf messages only).
 add_library(alicebench_engine STATIC
   alice.cc
-  alice_solver.cc
+  solvers/alice_solver.cc
   controller.cc
   curves.cc
   dean_protocol.cc

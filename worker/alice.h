@@ -5,7 +5,7 @@
 #include <memory>
 
 #include "absl/status/statusor.h"
-#include "worker/alice_solver.h"
+#include "worker/solvers/alice_solver.h"
 #include "worker/controller.h"
 #include "worker/spec_io.h"
 

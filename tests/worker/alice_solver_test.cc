@@ -5,7 +5,7 @@
 //   - agreement with an independent general conic solver (cvxopt, run live by
 //     tests/reference/alice_socp_cvxopt.py), infeasible and degenerate instances included;
 //   - Eq. (18) [regA] at the solver level; edge cases; Solve() does not allocate.
-#include "worker/alice_solver.h"
+#include "worker/solvers/alice_solver.h"
 
 #include <unistd.h>
 

@@ -17,7 +17,7 @@
 // part at W_ref in these coordinates, e = U'z + W_ref x_{t-1} and R^2 = radius^2 - ||(I-UU')z||^2.
 // An infeasible step (R^2 < 0) becomes the equality e + D x = 0 ("R = 0"): the least
 // ||x_hat|| is ||(I-UU')z||, reached exactly on that affine set, and J breaks the tie.
-#include "worker/alice_solver.h"
+#include "worker/solvers/alice_solver.h"
 
 #include <algorithm>
 #include <cmath>

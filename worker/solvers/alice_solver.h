@@ -14,8 +14,8 @@
 //   - no K meets the constraint (x_{t-1} = 0, or z_t has a part outside range(B) longer than the
 //     radius): the K of least ||x_hat_t(K)||, ties broken by the Eq. (9) objective; reported as
 //     `infeasible`.
-#ifndef ALICEBENCH_WORKER_ALICE_SOLVER_H_
-#define ALICEBENCH_WORKER_ALICE_SOLVER_H_
+#ifndef ALICEBENCH_WORKER_SOLVERS_ALICE_SOLVER_H_
+#define ALICEBENCH_WORKER_SOLVERS_ALICE_SOLVER_H_
 
 #include <cstdint>
 #include <memory>
@@ -87,4 +87,4 @@ class AliceStepSolver {
 
 }  // namespace alicebench
 
-#endif  // ALICEBENCH_WORKER_ALICE_SOLVER_H_
+#endif  // ALICEBENCH_WORKER_SOLVERS_ALICE_SOLVER_H_
