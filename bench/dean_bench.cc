@@ -16,11 +16,11 @@
 #include <string>
 #include <vector>
 
-#include "worker/curves.h"
-#include "worker/experiment.h"
-#include "worker/runner.h"
-#include "worker/sdp.h"
-#include "worker/spec_io.h"
+#include "worker/analysis/curves.h"
+#include "worker/experiment/experiment.h"
+#include "worker/runner/runner.h"
+#include "worker/solvers/sdp.h"
+#include "worker/model/spec_io.h"
 
 namespace {
 
@@ -72,7 +72,7 @@ std::shared_ptr<const Experiment> Subset(const alicebench::v1::ExperimentSpec& s
 }  // namespace
 
 int main(int argc, char** argv) {
-  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/sdp.h)
+  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/solvers/sdp.h)
   std::string spec_path = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml";
   int threads = 2, repeats = 5;
   bool quantiles = false;

@@ -16,10 +16,10 @@
 #include <string>
 #include <vector>
 
-#include "worker/experiment.h"
-#include "worker/runner.h"
-#include "worker/sdp.h"
-#include "worker/spec_io.h"
+#include "worker/experiment/experiment.h"
+#include "worker/runner/runner.h"
+#include "worker/solvers/sdp.h"
+#include "worker/model/spec_io.h"
 
 #include <fstream>
 #include <google/protobuf/util/json_util.h>
@@ -56,7 +56,7 @@ double TimeProcess(const std::string& cmd) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/sdp.h)
+  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/solvers/sdp.h)
   const int reps = argc > 1 ? std::atoi(argv[1]) : 7;
   const std::string preset = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/alice_exp1.toml";
   auto spec = alicebench::ParseSpecFile(preset);

@@ -33,10 +33,10 @@
 #include "client/service_commands.h"
 #include "server/results.h"
 #include "server/server.h"
-#include "worker/experiment.h"
-#include "worker/runner.h"
-#include "worker/sdp.h"
-#include "worker/spec_io.h"
+#include "worker/experiment/experiment.h"
+#include "worker/runner/runner.h"
+#include "worker/solvers/sdp.h"
+#include "worker/model/spec_io.h"
 
 namespace {
 
@@ -84,7 +84,7 @@ absl::StatusOr<std::unique_ptr<alicebench::ServiceServer>> StartServer(const std
 }  // namespace
 
 int main(int argc, char** argv) {
-  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/sdp.h)
+  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/solvers/sdp.h)
   using namespace alicebench;
   std::string spec_path = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/alice_exp1.toml";
   int threads = 2, reps = 3;

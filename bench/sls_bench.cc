@@ -1,4 +1,4 @@
-// The robust Dean et al. 2018 baselines (worker/sls.h): time per design and per preset run.
+// The robust Dean et al. 2018 baselines (worker/solvers/sls_synthesis.h): time per design and per preset run.
 //
 //   sls_bench [--spec experiments/dean2018.toml] [--threads 2] [--repeats 5] [--trials 500]
 //             [--sdp-trials 50] [--skip-preset] [--quantiles]
@@ -24,13 +24,13 @@
 #include <string>
 #include <vector>
 
-#include "worker/curves.h"
-#include "worker/experiment.h"
-#include "worker/riccati.h"
-#include "worker/runner.h"
-#include "worker/sls.h"
-#include "worker/sdp.h"
-#include "worker/spec_io.h"
+#include "worker/analysis/curves.h"
+#include "worker/experiment/experiment.h"
+#include "worker/solvers/riccati.h"
+#include "worker/runner/runner.h"
+#include "worker/solvers/sls_synthesis.h"
+#include "worker/solvers/sdp.h"
+#include "worker/model/spec_io.h"
 
 namespace {
 
@@ -154,7 +154,7 @@ alicebench::v1::ExperimentSpec Only(const alicebench::v1::ExperimentSpec& spec,
 }  // namespace
 
 int main(int argc, char** argv) {
-  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/sdp.h)
+  alicebench::LimitBlasToOneThread();  // as the alicebench binaries do (worker/solvers/sdp.h)
   std::string spec_path = std::string(ALICEBENCH_SOURCE_DIR) + "/experiments/dean2018.toml";
   int threads = 2, repeats = 5;
   int64_t trials = 500, sdp_trials = 50;

@@ -3,10 +3,10 @@
 
 #include "client/run_command.h"
 #include "client/service_commands.h"
-#include "worker/sdp.h"
+#include "worker/solvers/sdp.h"
 
 int main(int argc, char** argv) {
-  alicebench::LimitBlasToOneThread();  // before any thread starts (worker/sdp.h)
+  alicebench::LimitBlasToOneThread();  // before any thread starts (worker/solvers/sdp.h)
   CLI::App app{"alicebench: Monte-Carlo benchmarks for online control of unknown linear systems"};
   app.require_subcommand(1);
   int exit_code = alicebench::kExitOk;

@@ -13,10 +13,10 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "worker/controller.h"
-#include "worker/curves.h"
-#include "worker/experiment.h"
-#include "worker/trial.h"
+#include "worker/controllers/controller.h"
+#include "worker/analysis/curves.h"
+#include "worker/experiment/experiment.h"
+#include "worker/model/trial.h"
 
 namespace alicebench {
 

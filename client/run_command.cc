@@ -12,9 +12,9 @@
 #include "client/progress.h"
 #include "client/report.h"
 #include "client/service_commands.h"
-#include "worker/experiment.h"
-#include "worker/runner.h"
-#include "worker/spec_io.h"
+#include "worker/experiment/experiment.h"
+#include "worker/runner/runner.h"
+#include "worker/model/spec_io.h"
 
 namespace alicebench {
 namespace {

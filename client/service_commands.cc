@@ -27,7 +27,7 @@
 #include "server/server.h"
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/time_util.h"
-#include "worker/spec_io.h"
+#include "worker/model/spec_io.h"
 
 namespace alicebench {
 namespace {

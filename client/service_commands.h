@@ -18,7 +18,7 @@
 #include "alicebench/v1/service.pb.h"
 #include "client/report.h"
 #include "client/service_client.h"
-#include "worker/experiment.h"
+#include "worker/experiment/experiment.h"
 
 namespace alicebench {
 

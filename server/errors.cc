@@ -8,7 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/types/optional.h"
 #include "grpcpp/support/status.h"
-#include "worker/quote.h"
+#include "worker/model/quote.h"
 
 namespace alicebench {
 namespace {

@@ -17,9 +17,9 @@
 #include "google/protobuf/util/time_util.h"
 #include "server/errors.h"
 #include "server/job_filter.h"
-#include "worker/runner.h"
-#include "worker/quote.h"
-#include "worker/spec_io.h"
+#include "worker/runner/runner.h"
+#include "worker/model/quote.h"
+#include "worker/model/spec_io.h"
 
 #ifndef ALICEBENCH_CODE_VERSION
 #define ALICEBENCH_CODE_VERSION "unknown"
@@ -304,7 +304,7 @@ struct JobManager::Active {
   bool keep_results = false;
   int64_t kept_bytes = 0;
   std::vector<TrialResult> kept;
-  // The draws and comparators its algorithms share, per block (worker/runner.h).
+  // The draws and comparators its algorithms share, per block (worker/runner/runner.h).
   std::unique_ptr<SharedBlocks> shared;
   // Set by RepairTrials: once `repair_target` trials are stored the job goes back to
   // `restore_state` (and `restore_error`) instead of being judged by its trial count, since a

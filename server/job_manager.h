@@ -39,7 +39,7 @@
 #include "server/store.h"
 #include "server/task_queue.h"
 #include "server/watch_hub.h"
-#include "worker/experiment.h"
+#include "worker/experiment/experiment.h"
 
 namespace alicebench {
 

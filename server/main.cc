@@ -17,10 +17,10 @@
 #include "server/config.h"
 #include "server/job_manager.h"
 #include "server/server.h"
-#include "worker/sdp.h"
+#include "worker/solvers/sdp.h"
 
 int main(int argc, char** argv) {
-  alicebench::LimitBlasToOneThread();  // before any thread starts (worker/sdp.h)
+  alicebench::LimitBlasToOneThread();  // before any thread starts (worker/solvers/sdp.h)
   CLI::App app{"alicebench-server: runs alicebench experiments behind a gRPC API"};
   std::string config_file, listen, db;
   int threads = -1;

@@ -1,5 +1,5 @@
 // The result queries of the API (GetCurves, ListTrials, GetTrial, Compare), from the stored
-// trials. Curves come from worker/curves.h's ComputeCurves, the same code path as the local
+// trials. Curves come from worker/analysis/curves.h's ComputeCurves, the same code path as the local
 // runner, so a curve from the service equals the engine's for the same trials.
 #ifndef ALICEBENCH_SERVER_RESULTS_H_
 #define ALICEBENCH_SERVER_RESULTS_H_
@@ -8,7 +8,7 @@
 #include "alicebench/v1/service.pb.h"
 #include "server/job_manager.h"
 #include "server/store.h"
-#include "worker/curves.h"
+#include "worker/analysis/curves.h"
 
 namespace alicebench {
 

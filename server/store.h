@@ -21,7 +21,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "server/trial_codec.h"
-#include "worker/trial.h"
+#include "worker/model/trial.h"
 
 namespace alicebench {
 

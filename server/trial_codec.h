@@ -19,7 +19,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "worker/trial.h"
+#include "worker/model/trial.h"
 
 namespace alicebench {
 

@@ -24,7 +24,7 @@
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
-#include "worker/spec_io.h"
+#include "worker/model/spec_io.h"
 
 namespace alicebench::testing {
 

@@ -23,8 +23,8 @@
 #include "client/service_client.h"
 #include "gtest/gtest.h"
 #include "tests/e2e/e2e_util.h"
-#include "worker/experiment.h"
-#include "worker/runner.h"
+#include "worker/experiment/experiment.h"
+#include "worker/runner/runner.h"
 
 #ifndef ALICEBENCH_SERVER_BIN
 #error "ALICEBENCH_SERVER_BIN must name the alicebench-server binary"

@@ -1,5 +1,5 @@
 // libFuzzer target: what CreateJob does with spec_text from the wire, i.e. the spec parser with
-// file resolution off (TOML or JSON, worker/spec_io.h) and the validation plus the bounded
+// file resolution off (TOML or JSON, worker/model/spec_io.h) and the validation plus the bounded
 // derivation (Experiment::Create without Prepare). Any crash, sanitizer report, hang or
 // unbounded allocation is a bug; a refused input is the expected outcome. Traps: a parsed spec
 // that still names a file, a checkpoint grid past kMaxCheckpoints, a refusal of
@@ -17,9 +17,9 @@
 #include <string>
 #include <string_view>
 
-#include "worker/experiment.h"
-#include "worker/quote.h"
-#include "worker/spec_io.h"
+#include "worker/experiment/experiment.h"
+#include "worker/model/quote.h"
+#include "worker/model/spec_io.h"
 
 namespace {
 

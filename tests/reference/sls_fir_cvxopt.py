@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Independent reference for the FIR system-level synthesis SDP of worker/sls.h.
+"""Independent reference for the FIR system-level synthesis SDP of worker/solvers/sls_synthesis.h.
 
 A direct transcription of Dean et al. 2018's program (their python/sls.py, sls_synth), solved
 with cvxopt's cone LP solver (cvxopt.solvers.conelp). Nothing here uses the C++ formulation:
@@ -21,7 +21,7 @@ in.json:  {"instances": [{"id", "A" (rows), "B", "Q", "R", "eps_A", "eps_B", "F"
            "alpha"}]}
 out.json: {"results": [{"id", "status", "h2" (h^2), "gap", "primal_infeasibility"}]}
 
-It made tests/reference/sls_fir_cvxopt.json (read by tests/worker/sls_test.cc) from
+It made tests/reference/sls_fir_cvxopt.json (read by tests/worker/controllers/dean/sls_test.cc) from
 tests/reference/sls_fir_cvxopt_in.json; it takes about a minute per instance.
 """
 import json

@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "worker/trial.h"
+#include "worker/model/trial.h"
 
 namespace alicebench::testing {
 

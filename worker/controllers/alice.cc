@@ -1,0 +1,153 @@
+#include "worker/controllers/alice.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace alicebench {
+namespace {
+
+// Q and R count as eta I and beta I when they are, to rounding.
+constexpr double kScalarMatrixTol = 1e-12;
+
+bool ScalarMultipleOfIdentity(const Mat& M, double* s) {
+  *s = M(0, 0);
+  return (M - *s * Mat::Identity(M.rows(), M.cols())).norm() <= kScalarMatrixTol * std::abs(*s);
+}
+
+}  // namespace
+
+absl::StatusOr<AliceConfig> MakeAliceConfig(const v1::AliceParams& p, const Experiment& e,
+                                            const std::string& field) {
+  AliceConfig c;
+  if (p.has_alpha()) c.alpha = p.alpha();
+  if (p.has_lambda()) c.lambda = p.lambda();
+  if (p.has_gamma()) c.gamma = p.gamma();
+  if (p.has_t_w()) c.t_w = p.t_w();
+  if (p.has_t_c()) c.t_c = p.t_c();
+  if (p.has_explore_scale()) c.explore_scale = p.explore_scale();
+  c.deadband_hold = p.deadband_action() == v1::AliceParams::HOLD;
+  c.norm = p.lambda_norm() == v1::AliceParams::SPECTRAL ? LambdaNorm::kSpectral
+                                                        : LambdaNorm::kFrobenius;
+  if (p.has_warmup_actions()) c.warmup_actions = FromProto(p.warmup_actions());
+  // Ranges (the validator checks them too; a controller built from an unvalidated spec must
+  // not run on bad values either). The paper: alpha in (1/gamma, 1), gamma > 1.
+  if (!(c.gamma > 1.0) || !std::isfinite(c.gamma))
+    return absl::InvalidArgumentError(absl::StrCat(field, ".gamma: must be > 1, got ", c.gamma));
+  if (!(c.alpha > 1.0 / c.gamma && c.alpha < 1.0))
+    return absl::InvalidArgumentError(absl::StrCat(field, ".alpha: must be in (1/gamma, 1) = (",
+                                                   1.0 / c.gamma, ", 1), got ", c.alpha));
+  if (!(c.lambda >= 0.0) || !std::isfinite(c.lambda))
+    return absl::InvalidArgumentError(absl::StrCat(field, ".lambda: must be >= 0"));
+  if (c.t_w < 1) return absl::InvalidArgumentError(absl::StrCat(field, ".t_w: must be >= 1"));
+  if (c.t_c < 1) return absl::InvalidArgumentError(absl::StrCat(field, ".t_c: must be >= 1"));
+  if (!(c.explore_scale >= 0.0) || !std::isfinite(c.explore_scale))
+    return absl::InvalidArgumentError(absl::StrCat(field, ".explore_scale: must be >= 0"));
+  if (c.warmup_actions.size() > 0 &&
+      (c.warmup_actions.rows() != c.t_w || c.warmup_actions.cols() != e.m()))
+    return absl::InvalidArgumentError(absl::StrCat(field, ".warmup_actions: expected ", c.t_w,
+                                                   "x", e.m()));
+  double s = 0.0;
+  if (p.has_eta()) {
+    c.eta = p.eta();
+  } else if (ScalarMultipleOfIdentity(e.Q(), &s)) {
+    c.eta = s;
+  } else {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".eta: required when cost.Q is not a multiple of I"));
+  }
+  if (p.has_beta()) {
+    c.beta = p.beta();
+  } else if (ScalarMultipleOfIdentity(e.R(), &s)) {
+    c.beta = s;
+  } else {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ".beta: required when cost.R is not a multiple of I"));
+  }
+  if (!(c.eta > 0.0)) return absl::InvalidArgumentError(absl::StrCat(field, ".eta: must be > 0"));
+  if (!(c.beta > 0.0))
+    return absl::InvalidArgumentError(absl::StrCat(field, ".beta: must be > 0"));
+  return c;
+}
+
+AliceController::AliceController(const AliceConfig& config, const Mat& B, const Vec& sigma)
+    : config_(config), B_(B), threshold_(3.0 * config.gamma * sigma.norm()), solver_(B) {
+  const int n = static_cast<int>(B.rows()), m = static_cast<int>(B.cols());
+  problem_.eta = config.eta;
+  problem_.beta = config.beta;
+  problem_.lambda = config.lambda;
+  problem_.norm = config.norm;
+  problem_.S = Mat::Zero(n, n);
+  problem_.Z = Mat::Zero(n, n);
+  problem_.K_prev = Mat::Zero(m, n);
+  problem_.z_t = Vec::Zero(n);
+  problem_.x_prev = Vec::Zero(n);
+  solution_.K = Mat::Zero(m, n);
+  K_ = Mat::Zero(m, n);
+  x_t_ = Vec::Zero(n);
+  u_t_ = Vec::Zero(m);
+  x_prev_ = Vec::Zero(n);
+  z_last_ = Vec::Zero(n);
+}
+
+void AliceController::Reset(const RandomStream& own) {
+  own_ = std::make_unique<RandomStream>(own);
+  counters_ = Counters{};
+  problem_.S.setZero();
+  problem_.Z.setZero();
+  problem_.c = 0.0;
+  K_.setZero();  // K_0 = 0: the K_t of the lambda term before the first solve
+}
+
+void AliceController::Act(int64_t t, const Vec& x_t, Vec* u_t) {
+  x_t_ = x_t;
+  if (t < config_.t_w) {
+    // Warm-up: "Alice takes a random action"; u_t ~ N(0, explore_scale^2 I) from her own
+    // stream, or the spec's explicit actions (so an independent implementation can replay).
+    if (config_.warmup_actions.size() > 0) {
+      *u_t = config_.warmup_actions.row(t).transpose();
+    } else {
+      own_->Normals(static_cast<uint64_t>(t), u_t);
+      *u_t *= config_.explore_scale;
+    }
+  } else if (x_t.norm() <= threshold_) {
+    // Dead band ||x_t|| <= 3 gamma ||sigma||: K unchanged (SPEC section 3).
+    ++counters_.deadband_steps;
+    if (config_.deadband_hold) {
+      u_t->noalias() = K_.lazyProduct(x_t);
+    } else {
+      u_t->setZero();
+    }
+  } else {
+    // Eq. (9) [k]: K_{t+1} = argmin_K J_{1:t}(K) + lambda ||B K - B K_t||
+    //              s.t. ||x_hat_t(K)|| <= alpha ||x_{t-1}|| when t >= t_c,
+    // with x_hat_t(K) = z_t + B K x_{t-1} (Eq. (5) [xhat]).
+    problem_.K_prev = K_;
+    problem_.constrained = t >= config_.t_c;
+    problem_.z_t = z_last_;
+    problem_.x_prev = x_prev_;
+    problem_.radius = config_.alpha * x_prev_.norm();
+    solver_.Solve(problem_, &solution_);
+    ++counters_.solver_calls;
+    if (solution_.status == StepStatus::kInfeasible) ++counters_.infeasible_steps;
+    if (solution_.status == StepStatus::kMaxIter) ++counters_.max_iter_steps;
+    // Invalid input (non-finite statistics) leaves K_t as it was: counted as a fallback.
+    if (solution_.status == StepStatus::kInvalidInput) ++counters_.fallbacks;
+    K_ = solution_.K;
+    u_t->noalias() = K_.lazyProduct(x_t);  // Eq. (10) [u]: u_t = K_{t+1} x_t
+  }
+  u_t_ = *u_t;
+}
+
+void AliceController::Observe(int64_t /*t*/, const Vec& x_next) {
+  // The pair i = t+1 of the sufficient statistics (SPEC section 3):
+  // z_i = x_i - B u_{i-1};  S += x_{i-1} x_{i-1}',  Z += z_i x_{i-1}',  c += ||z_i||^2.
+  z_last_ = x_next;
+  z_last_.noalias() -= B_.lazyProduct(u_t_);
+  problem_.S.noalias() += x_t_ * x_t_.transpose();
+  problem_.Z.noalias() += z_last_ * x_t_.transpose();
+  problem_.c += z_last_.squaredNorm();
+  x_prev_ = x_t_;
+}
+
+}  // namespace alicebench
