@@ -1,4 +1,5 @@
-// The robust Dean et al. 2018 baselines (worker/solvers/sls_synthesis.h): time per design and per preset run.
+// The robust Dean et al. 2018 baselines (worker/controllers/dean/sls.h): time per design and per
+// preset run.
 //
 //   sls_bench [--spec experiments/dean2018.toml] [--threads 2] [--repeats 5] [--trials 500]
 //             [--sdp-trials 50] [--skip-preset] [--quantiles]

@@ -7,7 +7,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "worker/model/spec_io.h"
+#include "worker/model/validate.h"
 
 namespace alicebench {
 

@@ -12,7 +12,7 @@
 #include "absl/strings/str_format.h"
 #include "server/errors.h"
 #include "server/trial_codec.h"
-#include "worker/analysis/stats.h"
+#include "worker/stats/stats.h"
 
 namespace alicebench {
 namespace {

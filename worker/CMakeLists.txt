@@ -1,55 +1,30 @@
-# alicebench_common: the few helpers every layer shares (one hash, one pair of status macros,
-# one clock). Header-only; server/ and client/ reach it through the engine's include path.
-add_library(alicebench_common INTERFACE)
-target_include_directories(alicebench_common INTERFACE ${PROJECT_SOURCE_DIR})
-target_link_libraries(alicebench_common INTERFACE absl::status absl::statusor)
+# The trial engine, in rooms (one target per folder). No gRPC and no SQLite in any of them
+# (protobuf messages only). Dependencies run one way, from the bottom up:
+#   runner, analysis
+#   experiment            (the Experiment, the Dean prime, the registry of algorithms)
+#   controllers/dean      (the Dean baselines)
+#   controllers           (the interface, alice, optimal)
+#   stats                 (statistics across trials)
+#   model, solvers        (spec and records; numerical kernels on Eigen only)
+#   common, linalg
+add_subdirectory(common)
 
-# alicebench_engine: the trial engine. No gRPC and no SQLite in here (protobuf messages only).
-add_library(alicebench_engine STATIC
-  controllers/alice.cc
-  solvers/alice_solver.cc
-  experiment/algorithms.cc
-  analysis/curves.cc
-  controllers/dean/dean_protocol.cc
-  controllers/dean/estimation.cc
-  experiment/experiment.cc
-  controllers/dean/nominal.cc
-  model/numpy_random.cc
-  controllers/dean/ofu.cc
-  model/quote.cc
-  solvers/riccati.cc
-  model/rng.cc
-  runner/runner.cc
-  solvers/sdp.cc
-  solvers/sdp_csdp.cc
-  solvers/sdp_sdpa.cc
-  solvers/sls_synthesis.cc
-  model/spec_io.cc
-  analysis/stats.cc
-  model/trial.cc
-  controllers/dean/ts.cc
-  model/validate.cc
-)
-# numpy's legacy generator is replayed bit for bit: no fused multiply-adds there (numpy's own
-# build for the baseline ISA has none), whatever -march a developer passes.
-set_source_files_properties(model/numpy_random.cc PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
-target_include_directories(alicebench_engine PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(alicebench_engine
-  PUBLIC alicebench_common alicebench_proto Eigen3::Eigen TBB::tbb absl::status absl::statusor absl::strings
-  PRIVATE nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
-target_compile_options(alicebench_engine PRIVATE ${ALICEBENCH_WARNINGS})
-set_target_properties(alicebench_engine PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# alicebench_linalg: worker/linalg.h, the Eigen types every room uses.
+add_library(alicebench_linalg INTERFACE)
+target_include_directories(alicebench_linalg INTERFACE ${PROJECT_SOURCE_DIR})
+target_link_libraries(alicebench_linalg INTERFACE Eigen3::Eigen)
 
-# The SDP libraries of the robust Dean baselines (worker/solvers/sdp.h, docs/sdp-solvers.md): CSDP from
-# libsdp-dev; SDPA from libsdpa-dev, which ships only a static libsdpa.a built against the
-# sequential MUMPS (libmumps-seq-dev) and a BLAS/LAPACK.
-find_library(ALICEBENCH_CSDP_LIBRARY NAMES sdp REQUIRED)
-find_library(ALICEBENCH_SDPA_LIBRARY NAMES libsdpa.a sdpa PATHS /usr/lib REQUIRED)
-find_library(ALICEBENCH_DMUMPS_SEQ_LIBRARY NAMES dmumps_seq REQUIRED)
-find_library(ALICEBENCH_MUMPS_COMMON_SEQ_LIBRARY NAMES mumps_common_seq REQUIRED)
-find_library(ALICEBENCH_MPISEQ_SEQ_LIBRARY NAMES mpiseq_seq REQUIRED)
-find_package(LAPACK REQUIRED)
-find_package(Threads REQUIRED)
-target_link_libraries(alicebench_engine PRIVATE
-  ${ALICEBENCH_SDPA_LIBRARY} ${ALICEBENCH_DMUMPS_SEQ_LIBRARY} ${ALICEBENCH_MUMPS_COMMON_SEQ_LIBRARY}
-  ${ALICEBENCH_MPISEQ_SEQ_LIBRARY} ${ALICEBENCH_CSDP_LIBRARY} LAPACK::LAPACK Threads::Threads)
+add_subdirectory(solvers)
+add_subdirectory(model)
+add_subdirectory(stats)
+add_subdirectory(controllers)
+add_subdirectory(experiment)
+add_subdirectory(runner)
+add_subdirectory(analysis)
+
+# alicebench_engine: the whole engine, for server/, client/, bench/ and tests/.
+add_library(alicebench_engine INTERFACE)
+target_link_libraries(alicebench_engine INTERFACE
+  alicebench_common alicebench_linalg alicebench_solvers alicebench_model alicebench_controllers
+  alicebench_stats alicebench_dean alicebench_experiment alicebench_runner alicebench_analysis
+  alicebench_proto TBB::tbb absl::status absl::statusor absl::strings)

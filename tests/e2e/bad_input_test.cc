@@ -15,6 +15,7 @@
 #include "gtest/gtest.h"
 #include "server/server.h"
 #include "tests/e2e/e2e_util.h"
+#include "worker/model/validate.h"
 
 namespace alicebench {
 namespace {

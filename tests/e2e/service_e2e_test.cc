@@ -38,7 +38,7 @@ using testing::TempDir;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // Type-7 quantile (numpy's default), written here from its definition so the test does not
-// trust worker/analysis/stats.cc: h = (n - 1) p, x[floor h] + (h - floor h) (x[floor h + 1] - x[floor h]).
+// trust worker/stats/stats.cc: h = (n - 1) p, x[floor h] + (h - floor h) (x[floor h + 1] - x[floor h]).
 double Type7(std::vector<double> x, double p) {
   std::sort(x.begin(), x.end());
   const double h = static_cast<double>(x.size() - 1) * p;

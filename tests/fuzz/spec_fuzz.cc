@@ -20,6 +20,7 @@
 #include "worker/experiment/experiment.h"
 #include "worker/model/quote.h"
 #include "worker/model/spec_io.h"
+#include "worker/model/validate.h"
 
 namespace {
 

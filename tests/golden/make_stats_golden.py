@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Reference values for worker/analysis/stats.cc, computed by numpy and scipy (Debian 12: numpy 1.24,
+"""Reference values for worker/stats/stats.cc, computed by numpy and scipy (Debian 12: numpy 1.24,
 scipy 1.10). Run with Debian's interpreter: /usr/bin/python3 tests/golden/make_stats_golden.py
 It rewrites tests/golden/stats_golden.json next to this file; commit both.
 

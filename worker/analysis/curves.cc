@@ -8,7 +8,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "worker/analysis/stats.h"
+#include "worker/stats/stats.h"
 
 namespace alicebench {
 namespace {

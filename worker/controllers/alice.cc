@@ -1,24 +1,10 @@
 #include "worker/controllers/alice.h"
 
-#include <cmath>
-
-#include "absl/strings/str_cat.h"
+#include "worker/model/proto_eigen.h"
 
 namespace alicebench {
-namespace {
 
-// Q and R count as eta I and beta I when they are, to rounding.
-constexpr double kScalarMatrixTol = 1e-12;
-
-bool ScalarMultipleOfIdentity(const Mat& M, double* s) {
-  *s = M(0, 0);
-  return (M - *s * Mat::Identity(M.rows(), M.cols())).norm() <= kScalarMatrixTol * std::abs(*s);
-}
-
-}  // namespace
-
-absl::StatusOr<AliceConfig> MakeAliceConfig(const v1::AliceParams& p, const Experiment& e,
-                                            const std::string& field) {
+AliceConfig MakeAliceConfig(const v1::AliceParams& p, const Mat& Q, const Mat& R) {
   AliceConfig c;
   if (p.has_alpha()) c.alpha = p.alpha();
   if (p.has_lambda()) c.lambda = p.lambda();
@@ -30,43 +16,8 @@ absl::StatusOr<AliceConfig> MakeAliceConfig(const v1::AliceParams& p, const Expe
   c.norm = p.lambda_norm() == v1::AliceParams::SPECTRAL ? LambdaNorm::kSpectral
                                                         : LambdaNorm::kFrobenius;
   if (p.has_warmup_actions()) c.warmup_actions = FromProto(p.warmup_actions());
-  // Ranges (the validator checks them too; a controller built from an unvalidated spec must
-  // not run on bad values either). The paper: alpha in (1/gamma, 1), gamma > 1.
-  if (!(c.gamma > 1.0) || !std::isfinite(c.gamma))
-    return absl::InvalidArgumentError(absl::StrCat(field, ".gamma: must be > 1, got ", c.gamma));
-  if (!(c.alpha > 1.0 / c.gamma && c.alpha < 1.0))
-    return absl::InvalidArgumentError(absl::StrCat(field, ".alpha: must be in (1/gamma, 1) = (",
-                                                   1.0 / c.gamma, ", 1), got ", c.alpha));
-  if (!(c.lambda >= 0.0) || !std::isfinite(c.lambda))
-    return absl::InvalidArgumentError(absl::StrCat(field, ".lambda: must be >= 0"));
-  if (c.t_w < 1) return absl::InvalidArgumentError(absl::StrCat(field, ".t_w: must be >= 1"));
-  if (c.t_c < 1) return absl::InvalidArgumentError(absl::StrCat(field, ".t_c: must be >= 1"));
-  if (!(c.explore_scale >= 0.0) || !std::isfinite(c.explore_scale))
-    return absl::InvalidArgumentError(absl::StrCat(field, ".explore_scale: must be >= 0"));
-  if (c.warmup_actions.size() > 0 &&
-      (c.warmup_actions.rows() != c.t_w || c.warmup_actions.cols() != e.m()))
-    return absl::InvalidArgumentError(absl::StrCat(field, ".warmup_actions: expected ", c.t_w,
-                                                   "x", e.m()));
-  double s = 0.0;
-  if (p.has_eta()) {
-    c.eta = p.eta();
-  } else if (ScalarMultipleOfIdentity(e.Q(), &s)) {
-    c.eta = s;
-  } else {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ".eta: required when cost.Q is not a multiple of I"));
-  }
-  if (p.has_beta()) {
-    c.beta = p.beta();
-  } else if (ScalarMultipleOfIdentity(e.R(), &s)) {
-    c.beta = s;
-  } else {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ".beta: required when cost.R is not a multiple of I"));
-  }
-  if (!(c.eta > 0.0)) return absl::InvalidArgumentError(absl::StrCat(field, ".eta: must be > 0"));
-  if (!(c.beta > 0.0))
-    return absl::InvalidArgumentError(absl::StrCat(field, ".beta: must be > 0"));
+  c.eta = p.has_eta() ? p.eta() : Q(0, 0);
+  c.beta = p.has_beta() ? p.beta() : R(0, 0);
   return c;
 }
 

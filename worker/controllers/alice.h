@@ -4,10 +4,11 @@
 
 #include <memory>
 
-#include "absl/status/statusor.h"
-#include "worker/solvers/alice_solver.h"
+#include "alicebench/v1/spec.pb.h"
 #include "worker/controllers/controller.h"
-#include "worker/model/spec_io.h"
+#include "worker/linalg.h"
+#include "worker/model/validate.h"
+#include "worker/solvers/alice_solver.h"
 
 namespace alicebench {
 
@@ -24,10 +25,10 @@ struct AliceConfig {
   double eta = 1.0, beta = 1.0;
 };
 
-// The paper's defaults overridden by `p`; eta and beta from the cost unless given.
-// InvalidArgument naming `field` (e.g. "algorithms[0].alice") for values out of range.
-absl::StatusOr<AliceConfig> MakeAliceConfig(const v1::AliceParams& p, const Experiment& e,
-                                            const std::string& field);
+// The paper's defaults overridden by `p`; eta and beta from the cost (Q = eta I, R = beta I)
+// unless given. REQUIRES: `p` passed ValidateSpec, which checks Alice's parameters (their
+// ranges, and Q and R multiples of I where eta or beta are absent) in the order of the spec.
+AliceConfig MakeAliceConfig(const v1::AliceParams& p, const Mat& Q, const Mat& R);
 
 class AliceController final : public Controller {
  public:

@@ -1,15 +1,13 @@
-// The controller interface every algorithm implements, and the registry that makes one from an
-// AlgorithmSpec. Our sign is the paper's: u = K x (Eq. (2) [defu]).
+// The controller interface every algorithm implements (the registry that makes one from an
+// AlgorithmSpec is worker/experiment/algorithms.h). Our sign is the paper's: u = K x (Eq. (2)
+// [defu]).
 #ifndef ALICEBENCH_WORKER_CONTROLLERS_CONTROLLER_H_
 #define ALICEBENCH_WORKER_CONTROLLERS_CONTROLLER_H_
 
 #include <cstdint>
-#include <memory>
 #include <string>
 #include <vector>
 
-#include "absl/status/statusor.h"
-#include "worker/experiment/experiment.h"
 #include "worker/linalg.h"
 #include "worker/model/rng.h"
 #include "worker/model/trial.h"
@@ -48,13 +46,6 @@ class Controller {
  protected:
   Counters counters_;
 };
-
-// What the algorithm declares it is given (stored with every result).
-v1::InformationContract ContractFor(const v1::AlgorithmSpec& spec);
-
-// Builds the controller of e.algorithms()[algorithm], handing it only what its contract allows.
-// InvalidArgument (naming "algorithms[i].<field>") for parameters that are out of range.
-absl::StatusOr<std::unique_ptr<Controller>> MakeController(const Experiment& e, int algorithm);
 
 }  // namespace alicebench
 

@@ -6,10 +6,12 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
-#include "worker/controllers/controller.h"
-#include "worker/controllers/dean/dean_protocol.h"
+#include "worker/common/status_macros.h"
+#include "worker/experiment/algorithms.h"
+#include "worker/experiment/prime.h"
+#include "worker/model/proto_eigen.h"
+#include "worker/model/validate.h"
 #include "worker/solvers/riccati.h"
-#include "worker/model/spec_io.h"
 
 namespace alicebench {
 namespace {
@@ -79,7 +81,7 @@ Mat PieceA(const Piece& p, int64_t t) {
 
 absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(const v1::ExperimentSpec& spec,
                                                                      bool prepare) {
-  if (absl::Status st = ValidateSpec(spec); !st.ok()) return st;
+  AB_RETURN_IF_ERROR(ValidateSpec(spec));
   std::shared_ptr<Experiment> e(new Experiment());
   e->spec_ = spec;
   const Mat A0 = FromProto(spec.system().a());
@@ -180,9 +182,8 @@ absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(const v1::E
     return d;
   };
   {
-    absl::StatusOr<Dynamics> d = make_dynamics(spec.system(), "system");
-    if (!d.ok()) return d.status();
-    e->dynamics_.push_back(*std::move(d));
+    AB_ASSIGN_OR_RETURN(Dynamics d, make_dynamics(spec.system(), "system"));
+    e->dynamics_.push_back(std::move(d));
   }
 
   // Checkpoints (SPEC section 2): every step up to dense_until, then a geometric grid to T.
@@ -217,26 +218,20 @@ absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(const v1::E
     if (a.has_system()) {
       v1::System sys = a.system();
       if (!sys.has_b()) *sys.mutable_b() = spec.system().b();
-      absl::StatusOr<Dynamics> d = make_dynamics(sys, absl::StrCat("algorithms[", i, "].system"));
-      if (!d.ok()) return d.status();
-      e->dynamics_.push_back(*std::move(d));
+      AB_ASSIGN_OR_RETURN(Dynamics d,
+                          make_dynamics(sys, absl::StrCat("algorithms[", i, "].system")));
+      e->dynamics_.push_back(std::move(d));
       slot.dynamics = static_cast<int>(e->dynamics_.size() - 1);
     }
     e->algorithms_.push_back(std::move(slot));
   }
   // The Dean protocol (SPEC section 4): validated, K_init designed per schedule.
-  if (absl::StatusOr<std::shared_ptr<const PrimePlan>> prime = PrimePlan::Create(*e); prime.ok())
-    e->prime_ = *std::move(prime);
-  else
-    return prime.status();
-  // Every algorithm's parameters are checked by building its controller once.
+  AB_ASSIGN_OR_RETURN(e->prime_, PrimePlan::Create(*e));
+  // Every algorithm's parameters are checked once, by its factory (worker/experiment/algorithms.h).
   for (int i = 0; i < static_cast<int>(e->algorithms_.size()); ++i) {
-    absl::StatusOr<std::unique_ptr<Controller>> c = MakeController(*e, i);
-    if (!c.ok()) return c.status();
+    AB_ASSIGN_OR_RETURN(e->algorithms_[i].make_controller, MakeControllerFactory(*e, i));
   }
-  if (prepare) {
-    if (absl::Status st = e->Prepare(); !st.ok()) return st;
-  }
+  if (prepare) AB_RETURN_IF_ERROR(e->Prepare());
   return std::shared_ptr<const Experiment>(std::move(e));
 }
 

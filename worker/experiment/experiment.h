@@ -5,6 +5,7 @@
 #define ALICEBENCH_WORKER_EXPERIMENT_EXPERIMENT_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -12,59 +13,16 @@
 
 #include "absl/status/statusor.h"
 #include "alicebench/v1/spec.pb.h"
+#include "worker/controllers/controller.h"
 #include "worker/linalg.h"
+#include "worker/model/dynamics.h"
 #include "worker/model/rng.h"
 
 namespace alicebench {
 
 enum class Convention { kDean, kAlice };
 
-class PrimePlan;  // worker/controllers/dean/dean_protocol.h
-
-// One A_t schedule and its comparator (the LQR gain, or the tracking oracle when A_t varies).
-//
-// A drifting schedule has one A_t and one DARE solution per step: that is horizon x n^3 work and
-// horizon x (n^2 + n m) doubles, too much to pay while a request is validated. Experiment::Create
-// solves only what the spec itself holds (one DARE per constant segment, and the first and last
-// step of each drifting one); the per-step part is computed once, on first need, by
-// Experiment::Prepare() (the job's first task). A(t) and ComparatorGain(t) of a time-varying
-// schedule REQUIRE a successful Prepare().
-class Dynamics {
- public:
-  // A_t for 0 <= t < T.
-  const Mat& A(int64_t t) const { return A_[time_varying_ ? index_[t] : 0]; }
-  // A_0, available without Prepare().
-  const Mat& A_initial() const { return A_initial_; }
-  // The comparator's gain at step t: K* of the DARE with (A_t, B, Q, R), u = K x. Constant when
-  // A is; the tracking oracle (re-solved whenever A_t changes) otherwise.
-  const Mat& ComparatorGain(int64_t t) const { return gain_[time_varying_ ? index_[t] : 0]; }
-  bool time_varying() const { return time_varying_; }
-  // P and K* of A_0; J* = tr(P W) (DEAN) or tr(P W)/2 (ALICE), W = diag(sigma^2). J* is NaN
-  // when A_t varies: R_avg is then not defined (SPEC section 2).
-  const Mat& P_star() const { return P_star_; }
-  const Mat& K_star() const { return K_star_; }
-  double J_star() const { return J_star_; }
-
-  // The piecewise-affine form of a schedule: A_t = A + (t - start) D on a segment.
-  struct Segment {
-    int64_t start = 0;
-    Mat A;
-    Mat D;              // empty: no drift
-    std::string field;  // the spec field A_t of this segment comes from (for messages)
-  };
-
- private:
-  friend class Experiment;
-  bool time_varying_ = false;
-  std::string field_;  // "system" or "algorithms[i].system"
-  std::vector<Segment> segments_;
-  Mat A_initial_;
-  std::vector<Mat> A_;            // the distinct A_t, in order of first use (after Prepare)
-  std::vector<Mat> gain_;         // K*(A_) for each
-  std::vector<int32_t> index_;    // step t -> index into A_ (empty when constant)
-  Mat P_star_, K_star_;
-  double J_star_ = 0.0;
-};
+class PrimePlan;  // worker/experiment/prime.h
 
 struct AlgorithmSlot {
   std::string label;
@@ -72,12 +30,16 @@ struct AlgorithmSlot {
   v1::InformationContract contract;
   uint64_t stream_id = 0;  // the algorithm's own random stream, derived from its label
   int dynamics = 0;        // index into Experiment::dynamics(): its own schedule, or 0
+  // A fresh controller of this algorithm, from the parameters Create checked once
+  // (worker/experiment/algorithms.h). Valid while the experiment lives.
+  std::function<std::unique_ptr<Controller>()> make_controller;
 };
 
 class Experiment {
  public:
-  // Validates (ValidateSpec) and derives. InvalidArgument names the field, e.g.
-  // "system: (A, B) is not stabilisable" when an LQR quantity is needed. With `prepare`, also
+  // Validates (ValidateSpec, then the protocol and every algorithm's own parameters) and
+  // derives. InvalidArgument names the field, e.g. "system: (A, B) is not stabilisable" when an
+  // LQR quantity is needed. With `prepare`, also
   // runs Prepare() and returns its error; without it, the work done is bounded by the size of
   // the spec (plus kMaxDriftWork / kMaxDriftBytes, checked, not paid): what a server does while
   // it answers a request.

@@ -34,7 +34,10 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/strip.h"
+#include "worker/common/fnv.h"
+#include "worker/common/status_macros.h"
 #include "worker/model/quote.h"
+#include "worker/model/validate.h"
 
 namespace alicebench {
 namespace {
@@ -59,12 +62,6 @@ constexpr char kFileReferenceRefused[] =
 // The TOML and JSON parsers' own messages quote the input around an error ("last read:
 // '...'"): kept to this many characters, escaped.
 constexpr size_t kMaxParserMessageChars = 200;
-
-#define AB_RETURN_IF_ERROR(expr)             \
-  do {                                       \
-    absl::Status ab_status_ = (expr);        \
-    if (!ab_status_.ok()) return ab_status_; \
-  } while (0)
 
 // Debian's Abseil has its own string_view (not std::string_view): convert at the boundary.
 absl::string_view Sv(std::string_view s) { return absl::string_view(s.data(), s.size()); }
@@ -753,12 +750,12 @@ absl::Status ResolveCsv(const std::string& base_dir, v1::ExperimentSpec* spec) {
 
 absl::StatusOr<v1::ExperimentSpec> ParseSpec(std::string_view text, SpecFormat format,
                                              const ParseOptions& options) {
-  absl::StatusOr<Json> tree = format == SpecFormat::kToml ? ParseToml(text) : ParseJson(text);
-  if (!tree.ok()) return tree.status();
+  AB_ASSIGN_OR_RETURN(const Json tree,
+                      format == SpecFormat::kToml ? ParseToml(text) : ParseJson(text));
   try {
     Json normalised;
     Walker walker(options.resolve_files);
-    AB_RETURN_IF_ERROR(walker.Message(v1::ExperimentSpec::descriptor(), *tree, "", &normalised));
+    AB_RETURN_IF_ERROR(walker.Message(v1::ExperimentSpec::descriptor(), tree, "", &normalised));
     v1::ExperimentSpec spec;
     pb::util::JsonParseOptions json_options;
     json_options.ignore_unknown_fields = false;
@@ -810,9 +807,7 @@ absl::StatusOr<v1::ExperimentSpec> ParseSpecFile(const std::string& path) {
       }
       return in.status();
     }
-    absl::StatusOr<std::string> all = in->ReadAll(QuotePath(path));
-    if (!all.ok()) return all.status();
-    text = *std::move(all);
+    AB_ASSIGN_OR_RETURN(text, in->ReadAll(QuotePath(path)));
   }
   const std::string base = p.has_parent_path() ? p.parent_path().string() : std::string(".");
   absl::StatusOr<v1::ExperimentSpec> spec = ParseSpec(text, format, base);
@@ -860,16 +855,6 @@ std::string CanonicalBytes(const v1::ExperimentSpec& spec) {
   return out;
 }
 
-uint64_t SpecHash(const v1::ExperimentSpec& spec) {
-  // FNV-1a, 64 bit (offset basis and prime from the FNV specification).
-  constexpr uint64_t kFnvOffset = 0xcbf29ce484222325ULL;
-  constexpr uint64_t kFnvPrime = 0x100000001b3ULL;
-  uint64_t h = kFnvOffset;
-  for (const unsigned char c : CanonicalBytes(spec)) {
-    h ^= c;
-    h *= kFnvPrime;
-  }
-  return h;
-}
+uint64_t SpecHash(const v1::ExperimentSpec& spec) { return FnvBytes(CanonicalBytes(spec)); }
 
 }  // namespace alicebench

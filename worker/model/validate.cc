@@ -1,8 +1,10 @@
-// ValidateSpec (worker/model/spec_io.h): every rule of docs/spec-format.md section "Validation", in the
-// order the checks run. The first violation is returned as "field.path: what is wrong".
+// ValidateSpec (worker/model/validate.h): every rule of docs/spec-format.md section "Validation",
+// in the order the checks run. The first violation is returned as "field.path: what is wrong".
 //
 // Paths use proto field names and 0-based indices (algorithms[1].alice.alpha); rows, columns
 // and matrix entries inside messages are counted from 1, as in mathematics.
+#include "worker/model/validate.h"
+
 #include <google/protobuf/descriptor.h>
 
 #include <Eigen/Dense>
@@ -15,7 +17,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-#include "worker/linalg.h"
+#include "worker/common/status_macros.h"
+#include "worker/model/proto_eigen.h"
 #include "worker/model/quote.h"
 #include "worker/model/spec_io.h"
 
@@ -34,14 +37,9 @@ constexpr double kPsdRelTol = 1e-9;
 // PD (R): the least eigenvalue must exceed kPdRelTol * ||R||_2, i.e. cond(R) < 1e12. Beyond it
 // the R^-1 inside the DARE and the Alice step has lost every significant digit.
 constexpr double kPdRelTol = 1e-12;
-// Labels are stored with every result and shown in every table.
-constexpr size_t kMaxLabelLength = 128;
-
-#define AB_RETURN_IF_ERROR(expr)             \
-  do {                                       \
-    absl::Status ab_status_ = (expr);        \
-    if (!ab_status_.ok()) return ab_status_; \
-  } while (0)
+// An algorithm's label (algorithms[i].label) is stored with every result and shown in every
+// table. Not the server's job labels (server/store.h).
+constexpr size_t kMaxAlgorithmLabelLength = 128;
 
 template <typename... Args>
 absl::Status Invalid(const std::string& path, const Args&... args) {
@@ -503,8 +501,8 @@ absl::Status CheckAlgorithms(const v1::ExperimentSpec& spec, int n, int m) {
     const v1::AlgorithmSpec& a = spec.algorithms(i);
     const std::string path = absl::StrCat("algorithms[", i, "]");
     if (a.label().empty()) return Invalid(path + ".label", "required (non-empty)");
-    if (a.label().size() > kMaxLabelLength) {
-      return Invalid(path + ".label", "at most ", kMaxLabelLength, " characters, got ",
+    if (a.label().size() > kMaxAlgorithmLabelLength) {
+      return Invalid(path + ".label", "at most ", kMaxAlgorithmLabelLength, " characters, got ",
                      a.label().size());
     }
     for (const char c : a.label()) {

@@ -1,17 +1,18 @@
 #include "worker/runner/runner.h"
 
+#include <tbb/info.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <limits>
 #include <mutex>
 
-#include <tbb/info.h>
-#include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
-
 #include "worker/controllers/controller.h"
 #include "worker/controllers/dean/dean_protocol.h"
+#include "worker/experiment/prime.h"
 
 namespace alicebench {
 namespace {
@@ -273,7 +274,7 @@ void DrawShared(const Experiment& e, int64_t trial, SharedTrial* shared) {
 
 TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
                      std::vector<StepRecord>* record, Controller::DesignLog* designs) {
-  std::unique_ptr<Controller> ctrl = *MakeController(e, algorithm);  // checked by Create
+  std::unique_ptr<Controller> ctrl = e.algorithms()[algorithm].make_controller();
   TrialResult r = Simulate(e, algorithm, trial, *ctrl, record);
   if (designs != nullptr) *designs = ctrl->design_log();
   return r;
@@ -284,7 +285,8 @@ std::vector<TrialResult> RunBlock(const Experiment& e, int algorithm, int64_t fi
                                   const SharedBlock* shared) {
   std::vector<TrialResult> out;
   out.reserve(static_cast<size_t>(count));
-  std::unique_ptr<Controller> ctrl = *MakeController(e, algorithm);  // set up once per task
+  std::unique_ptr<Controller> ctrl =
+      e.algorithms()[algorithm].make_controller();  // set up once per task
   for (int64_t i = first; i < first + count; ++i) {
     if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) break;
     const SharedTrial* s =

@@ -10,6 +10,7 @@
 #include <tuple>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/status_macros.h"
 #include "worker/solvers/sdp_internal.h"
 
 namespace alicebench {
@@ -182,7 +183,7 @@ Mat LmiProblem::Evaluate(int block, const Vec& x) const {
 }
 
 absl::StatusOr<SdpSolution> SolveLmi(const LmiProblem& problem, const SdpOptions& options) {
-  if (absl::Status s = problem.Validate(); !s.ok()) return s;
+  AB_RETURN_IF_ERROR(problem.Validate());
   if (options.max_iterations < 1) {
     return absl::InvalidArgumentError("options.max_iterations: must be >= 1");
   }

@@ -13,7 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "worker/runner/runner.h"
-#include "worker/analysis/stats.h"
+#include "worker/stats/stats.h"
 
 namespace alicebench {
 namespace {

@@ -14,8 +14,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
-#include "worker/controllers/dean/dean_protocol.h"
 #include "worker/experiment/experiment.h"
+#include "worker/experiment/prime.h"
 #include "worker/model/spec_io.h"
 
 namespace alicebench {

@@ -21,6 +21,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "worker/model/quote.h"
+#include "worker/model/validate.h"
 
 namespace alicebench {
 namespace {

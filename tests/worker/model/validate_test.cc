@@ -2,6 +2,8 @@
 // otherwise valid spec (tests/data/specs/base.toml: n = 3, m = 2), asserting the status code and
 // the field path the message starts with; plus valid variants near each rule's boundary, so that
 // an over-strict rule fails too.
+#include "worker/model/validate.h"
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 

@@ -1,21 +1,23 @@
 // The trial engine end to end: hand-computed costs and regrets, the Eq. (18) [regA] check,
 // explicit-noise replay, determinism across threads, outcomes.
-#include <cmath>
+#include <gtest/gtest.h>
+
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <string>
 #include <thread>
 #include <vector>
 
-#include <gtest/gtest.h>
-
+#include "worker/analysis/curves.h"
 #include "worker/controllers/alice.h"
 #include "worker/controllers/controller.h"
-#include "worker/analysis/curves.h"
 #include "worker/experiment/experiment.h"
-#include "worker/solvers/riccati.h"
-#include "worker/runner/runner.h"
+#include "worker/model/proto_eigen.h"
 #include "worker/model/spec_io.h"
+#include "worker/model/validate.h"
+#include "worker/runner/runner.h"
+#include "worker/solvers/riccati.h"
 
 namespace alicebench {
 namespace {

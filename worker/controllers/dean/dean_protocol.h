@@ -1,5 +1,6 @@
-// The protocol of Dean et al. 2018's regret comparison (SPEC section 4) and the epoch loop its
-// adaptive baselines share.
+// The protocol of Dean et al. 2018's regret comparison (SPEC section 4) as its baselines see it:
+// the prime's data, the random-stream slots, and the epoch loop they share. The prime rollout
+// itself is worker/experiment/prime.h.
 //
 // Their notebook (notebooks/regret_comparison.ipynb): K_init = dlqr(A, B, 1e-3 I, I) on the true
 // system; a "prime" rollout of 100 steps from x = 0 with u = K_init x + 1.0 N(0, I) whose data
@@ -19,7 +20,6 @@
 #include "absl/status/statusor.h"
 #include "worker/controllers/controller.h"
 #include "worker/controllers/dean/estimation.h"
-#include "worker/experiment/experiment.h"
 #include "worker/linalg.h"
 #include "worker/model/rng.h"
 
@@ -41,7 +41,7 @@ inline constexpr uint64_t kBootstrapSlotBase = 1;     // bootstrap re-fit b: slo
 inline constexpr uint64_t kSamplingSlotBase = 1ULL << 24;  // TS try k: slots base + 2k, 2k + 1
 inline constexpr int64_t kMaxSamplingTries = 1'000'000;    // keeps base + 2 tries < 2^32
 
-// The prime's transitions, handed to Controller::Prime before t = 0.
+// The prime's transitions (PrimePlan::Run), handed to Controller::Prime before t = 0.
 struct PriorData {
   Mat X;       // L x n: x_s
   Mat U;       // L x m: u_s
@@ -53,58 +53,6 @@ struct PriorData {
   uint64_t design_step = 0;
   int64_t length() const { return X.rows(); }
 };
-
-// The validated protocol of an experiment with K_init designed for each of its schedules.
-class PrimePlan {
- public:
-  // Validates spec().protocol() (InvalidArgument naming "protocol.<field>") and designs K_init
-  // on A_0 of every schedule of `e` (its dynamics must be built). nullptr when the spec has no
-  // protocol, or a prime of length 0.
-  static absl::StatusOr<std::shared_ptr<const PrimePlan>> Create(const Experiment& e);
-
-  int64_t length() const { return length_; }
-  double excitation() const { return excitation_; }
-  bool shared() const { return shared_; }
-  // The trial starts from the prime's last state instead of the experiment's x_0.
-  bool continues() const { return continue_; }
-  const Mat& K_init(int dynamics) const { return K_init_[dynamics]; }
-
-  // The prime of `trial` on schedule `dynamics`: x_0 = 0,
-  //   u_s = K_init x_s + excitation g_s,  x_{s+1} = A_0 x_s + B u_s + diag(sigma) h_s,
-  // g, h standard normal from the prime stream (their AdaptiveMethod.prime), or the explicit
-  // draws of the spec.
-  void Run(int dynamics, int64_t trial, PriorData* out) const;
-
- private:
-  PrimePlan() = default;
-  int64_t length_ = 0;
-  double excitation_ = 1.0;
-  bool shared_ = true;
-  bool continue_ = false;
-  uint64_t seed_ = 0;
-  Mat B_;
-  Vec sigma_;
-  Mat excitation_draws_, noise_draws_;  // explicit g_s, h_s (rows), or empty
-  std::vector<Mat> A0_;      // per schedule
-  std::vector<Mat> K_init_;  // per schedule
-};
-
-// The checks every Dean baseline's factory makes: the experiment runs the protocol with a
-// prime (their methods start from the prime's estimate). InvalidArgument naming `field`.
-absl::Status RequirePrime(const Experiment& e, const std::string& field);
-// The oracle of algorithm `algorithm`'s true system, for ORACLE error bounds. InvalidArgument
-// when its A_t varies (the true error of one estimate is then not defined).
-absl::StatusOr<ErrorOracle> MakeErrorOracle(const Experiment& e, int algorithm,
-                                            const std::string& field);
-// The error-bound source of a Dean baseline from its `error_bound` parameters (`field` is the
-// algorithm's parameter message, e.g. "algorithms[2].ofu"): the oracle above for ORACLE.
-absl::StatusOr<ErrorBoundSource> MakeErrorBoundSource(const Experiment& e, int algorithm,
-                                                      const v1::ErrorBoundParams& p,
-                                                      const std::string& field);
-// The information contract of a Dean baseline: it estimates A and B (knows neither), knows the
-// cost, and gets the prime's data, which a stabilising K_init designed on the true system made
-// (knows_K_init). With ORACLE error bounds it knows the true error.
-v1::InformationContract DeanContract(bool oracle_error);
 
 // Their AdaptiveMethod: the data of the prime and of every step, the current gain, and the
 // epoch loop. After each step: add (x_t, u_t, x_{t+1}); if the epoch ends, OnEpochEnd() and a
@@ -134,7 +82,7 @@ class DeanAdaptiveController : public Controller {
   // Exploration added to K x_t at step t (none by default).
   virtual void Explore(int64_t /*t*/, Vec* /*u_t*/) {}
   // The feedback part of u_t, before Explore: u = K x by default. sls_fir overrides it with
-  // its dynamic controller (worker/solvers/sls_synthesis.h).
+  // its dynamic controller (worker/controllers/dean/sls.h).
   virtual void Feedback(int64_t /*t*/, const Vec& x_t, Vec* u_t) { u_t->noalias() = K_ * x_t; }
 
   const int n_, m_;
@@ -149,6 +97,26 @@ class DeanAdaptiveController : public Controller {
  private:
   void Redesign(const RandomStream& rs, uint64_t step);
   Vec x_t_, u_t_;
+};
+
+// The baselines that design from the estimate and the size of its error (ofu, ts, sls_fir,
+// sls_cl) share this prologue of every design: the ridge estimate on all data so far, then its
+// error bounds from the algorithm's ErrorBoundSource.
+class DeanBoundedController : public DeanAdaptiveController {
+ protected:
+  DeanBoundedController(int n, int m, double reg, ErrorBoundSource bounds, Mat Q, Mat R);
+
+  struct BoundedEstimate {
+    RidgeEstimate estimate;
+    ErrorBounds bounds;
+  };
+  // The estimate's error (RidgeRegression::Estimate) when there is none. Bootstrap draws come
+  // from (rs, step, slots from kBootstrapSlotBase); `spectral` as ErrorBoundSource::Bounds.
+  absl::StatusOr<BoundedEstimate> EstimateWithBounds(const RandomStream& rs, uint64_t step,
+                                                     bool spectral) const;
+
+ private:
+  ErrorBoundSource bounds_;
 };
 
 }  // namespace alicebench

@@ -5,7 +5,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "worker/analysis/stats.h"
+#include "worker/stats/stats.h"
 
 namespace alicebench {
 namespace {

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/status_macros.h"
 #include "worker/solvers/riccati.h"
 
 namespace alicebench {
@@ -59,11 +60,9 @@ NominalController::NominalController(const NominalConfig& c, int n, int m, Mat Q
     : DeanAdaptiveController(n, m, c.reg, std::move(Q), std::move(R)), config_(c), noise_(m) {}
 
 absl::StatusOr<Mat> NominalController::Design(const RandomStream&, uint64_t) {
-  absl::StatusOr<RidgeEstimate> est = data_.Estimate();
-  if (!est.ok()) return est.status();
-  absl::StatusOr<DareSolution> dare = SolveDare(est->A_hat, est->B_hat, Q_, R_);
-  if (!dare.ok()) return dare.status();
-  return std::move(dare->K);
+  AB_ASSIGN_OR_RETURN(const RidgeEstimate est, data_.Estimate());
+  AB_ASSIGN_OR_RETURN(DareSolution dare, SolveDare(est.A_hat, est.B_hat, Q_, R_));
+  return std::move(dare.K);
 }
 
 bool NominalController::EpochEnds() const {
@@ -75,15 +74,6 @@ void NominalController::Explore(int64_t t, Vec* u_t) {
   if (s == 0.0) return;
   own_.Normals(static_cast<uint64_t>(t), &noise_, kExploreSlot);
   *u_t += s * noise_;
-}
-
-absl::StatusOr<std::unique_ptr<Controller>> MakeNominalController(const Experiment& e,
-                                                                  int algorithm) {
-  const std::string field = absl::StrCat("algorithms[", algorithm, "].nominal");
-  absl::StatusOr<NominalConfig> c = MakeNominalConfig(e.algorithms()[algorithm].spec.nominal(), field);
-  if (!c.ok()) return c.status();
-  if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
-  return std::unique_ptr<Controller>(new NominalController(*c, e.n(), e.m(), e.Q(), e.R()));
 }
 
 }  // namespace alicebench

@@ -9,7 +9,6 @@
 #define ALICEBENCH_WORKER_CONTROLLERS_DEAN_NOMINAL_H_
 
 #include <cstdint>
-#include <memory>
 #include <string>
 
 #include "absl/status/statusor.h"
@@ -32,10 +31,6 @@ absl::StatusOr<NominalConfig> MakeNominalConfig(const v1::NominalParams& p,
 // The schedule of epoch i >= 0 (their _epoch_length and _explore_stddev).
 int64_t NominalEpochLength(const NominalConfig& c, int64_t epoch);
 double NominalExploreStddev(const NominalConfig& c, int64_t epoch);
-
-// The controller of e.algorithms()[algorithm] (its params are `nominal`).
-absl::StatusOr<std::unique_ptr<Controller>> MakeNominalController(const Experiment& e,
-                                                                  int algorithm);
 
 class NominalController final : public DeanAdaptiveController {
  public:

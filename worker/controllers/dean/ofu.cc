@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench {
 namespace {
@@ -268,10 +269,8 @@ absl::StatusOr<OfuConfig> MakeOfuConfig(const v1::OfuParams& p, const std::strin
     *out = v;
     return absl::OkStatus();
   };
-  if (absl::Status s = positive(p.has_reg(), p.reg(), "reg", &c.reg); !s.ok()) return s;
-  if (absl::Status s = positive(p.has_step_size(), p.step_size(), "step_size", &c.step_size);
-      !s.ok())
-    return s;
+  AB_RETURN_IF_ERROR(positive(p.has_reg(), p.reg(), "reg", &c.reg));
+  AB_RETURN_IF_ERROR(positive(p.has_step_size(), p.step_size(), "step_size", &c.step_size));
   if (p.has_det_factor()) {
     if (!std::isfinite(p.det_factor()) || p.det_factor() < 1.0)
       return absl::InvalidArgumentError(
@@ -303,21 +302,17 @@ absl::StatusOr<OfuConfig> MakeOfuConfig(const v1::OfuParams& p, const std::strin
 
 OfuController::OfuController(const OfuConfig& c, ErrorBoundSource bounds, int n, int m, Mat Q,
                              Mat R)
-    : DeanAdaptiveController(n, m, c.reg, std::move(Q), std::move(R)),
+    : DeanBoundedController(n, m, c.reg, std::move(bounds), std::move(Q), std::move(R)),
       config_(c),
-      bounds_(std::move(bounds)),
       log_det_factor_(std::log(c.det_factor)) {}
 
 absl::StatusOr<Mat> OfuController::Design(const RandomStream& rs, uint64_t step) {
-  absl::StatusOr<RidgeEstimate> est = data_.Estimate();
-  if (!est.ok()) return est.status();
-  const ErrorBounds eb =
-      bounds_.Bounds(data_, *est, rs, step, kBootstrapSlotBase, /*spectral=*/false);
-  const WeightedBallProjector ball(est->theta, est->V_n, eb.weighted);
-  absl::StatusOr<OfuSolution> sol = OfuProjectedGradient(est->theta, ball, Q_, R_, config_);
-  if (!sol.ok()) return sol.status();
-  if (sol->hit_cap) ++counters_.max_iter_steps;
-  return std::move(sol->dare.K);
+  AB_ASSIGN_OR_RETURN(const BoundedEstimate be, EstimateWithBounds(rs, step, /*spectral=*/false));
+  const RidgeEstimate& est = be.estimate;
+  const WeightedBallProjector ball(est.theta, est.V_n, be.bounds.weighted);
+  AB_ASSIGN_OR_RETURN(OfuSolution sol, OfuProjectedGradient(est.theta, ball, Q_, R_, config_));
+  if (sol.hit_cap) ++counters_.max_iter_steps;
+  return std::move(sol.dare.K);
 }
 
 bool OfuController::EpochEnds() const {
@@ -327,19 +322,5 @@ bool OfuController::EpochEnds() const {
 }
 
 void OfuController::OnEpochEnd() { log_det_last_ = data_.LogDetV(); }
-
-absl::StatusOr<std::unique_ptr<Controller>> MakeOfuController(const Experiment& e,
-                                                              int algorithm) {
-  const std::string field = absl::StrCat("algorithms[", algorithm, "].ofu");
-  const v1::OfuParams& p = e.algorithms()[algorithm].spec.ofu();
-  absl::StatusOr<OfuConfig> c = MakeOfuConfig(p, field);
-  if (!c.ok()) return c.status();
-  absl::StatusOr<ErrorBoundSource> bounds =
-      MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
-  if (!bounds.ok()) return bounds.status();
-  if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
-  return std::unique_ptr<Controller>(
-      new OfuController(*c, *std::move(bounds), e.n(), e.m(), e.Q(), e.R()));
-}
 
 }  // namespace alicebench

@@ -84,11 +84,7 @@ absl::StatusOr<OfuSolution> OfuProjectedGradient(const Mat& theta_hat,
 
 absl::StatusOr<OfuConfig> MakeOfuConfig(const v1::OfuParams& p, const std::string& field);
 
-// The controller of e.algorithms()[algorithm] (its params are `ofu`).
-absl::StatusOr<std::unique_ptr<Controller>> MakeOfuController(const Experiment& e,
-                                                              int algorithm);
-
-class OfuController final : public DeanAdaptiveController {
+class OfuController final : public DeanBoundedController {
  public:
   OfuController(const OfuConfig& c, ErrorBoundSource bounds, int n, int m, Mat Q, Mat R);
 
@@ -99,7 +95,6 @@ class OfuController final : public DeanAdaptiveController {
 
  private:
   OfuConfig config_;
-  ErrorBoundSource bounds_;
   double log_det_last_ = 0.0;
   double log_det_factor_;
 };

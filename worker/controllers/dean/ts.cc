@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/status_macros.h"
 #include "worker/solvers/riccati.h"
 
 namespace alicebench {
@@ -93,19 +94,14 @@ absl::StatusOr<TsConfig> MakeTsConfig(const v1::TsParams& p, const std::string& 
   return c;
 }
 
-TsController::TsController(const TsConfig& c, ErrorBoundSource bounds, int n, int m, Mat Q,
-                           Mat R)
-    : DeanAdaptiveController(n, m, c.reg, std::move(Q), std::move(R)),
+TsController::TsController(const TsConfig& c, ErrorBoundSource bounds, int n, int m, Mat Q, Mat R)
+    : DeanBoundedController(n, m, c.reg, std::move(bounds), std::move(Q), std::move(R)),
       config_(c),
-      bounds_(std::move(bounds)),
       log_det_factor_(std::log(c.det_factor)) {}
 
 absl::StatusOr<Mat> TsController::Design(const RandomStream& rs, uint64_t step) {
-  absl::StatusOr<RidgeEstimate> est = data_.Estimate();
-  if (!est.ok()) return est.status();
-  const ErrorBounds eb =
-      bounds_.Bounds(data_, *est, rs, step, kBootstrapSlotBase, /*spectral=*/false);
-  const EllipsoidSampler sampler(est->theta, est->V_n, eb.weighted);
+  AB_ASSIGN_OR_RETURN(const BoundedEstimate be, EstimateWithBounds(rs, step, /*spectral=*/false));
+  const EllipsoidSampler sampler(be.estimate.theta, be.estimate.V_n, be.bounds.weighted);
   if (!sampler.ok())
     return absl::FailedPreconditionError("ts: V_n not positive definite enough for V_n^{-1/2}");
   std::optional<Mat> theta = sampler.Draw(rs, step, kSamplingSlotBase, config_.max_tries);
@@ -113,10 +109,9 @@ absl::StatusOr<Mat> TsController::Design(const RandomStream& rs, uint64_t step) 
     ++counters_.max_iter_steps;
     return absl::FailedPreconditionError("ts: rejection sampling exhausted max_tries");
   }
-  absl::StatusOr<DareSolution> dare =
-      SolveDare(theta->leftCols(n_), theta->rightCols(m_), Q_, R_);
-  if (!dare.ok()) return dare.status();
-  return std::move(dare->K);
+  AB_ASSIGN_OR_RETURN(DareSolution dare,
+                      SolveDare(theta->leftCols(n_), theta->rightCols(m_), Q_, R_));
+  return std::move(dare.K);
 }
 
 bool TsController::EpochEnds() const {
@@ -127,19 +122,5 @@ bool TsController::EpochEnds() const {
 }
 
 void TsController::OnEpochEnd() { log_det_last_ = data_.LogDetV(); }
-
-absl::StatusOr<std::unique_ptr<Controller>> MakeTsController(const Experiment& e,
-                                                              int algorithm) {
-  const std::string field = absl::StrCat("algorithms[", algorithm, "].ts");
-  const v1::TsParams& p = e.algorithms()[algorithm].spec.ts();
-  absl::StatusOr<TsConfig> c = MakeTsConfig(p, field);
-  if (!c.ok()) return c.status();
-  absl::StatusOr<ErrorBoundSource> bounds =
-      MakeErrorBoundSource(e, algorithm, p.error_bound(), field);
-  if (!bounds.ok()) return bounds.status();
-  if (absl::Status st = RequirePrime(e, field); !st.ok()) return st;
-  return std::unique_ptr<Controller>(
-      new TsController(*c, *std::move(bounds), e.n(), e.m(), e.Q(), e.R()));
-}
 
 }  // namespace alicebench

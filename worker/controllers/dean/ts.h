@@ -53,11 +53,7 @@ struct TsConfig {
 
 absl::StatusOr<TsConfig> MakeTsConfig(const v1::TsParams& p, const std::string& field);
 
-// The controller of e.algorithms()[algorithm] (its params are `ts`).
-absl::StatusOr<std::unique_ptr<Controller>> MakeTsController(const Experiment& e,
-                                                              int algorithm);
-
-class TsController final : public DeanAdaptiveController {
+class TsController final : public DeanBoundedController {
  public:
   TsController(const TsConfig& c, ErrorBoundSource bounds, int n, int m, Mat Q, Mat R);
 
@@ -68,7 +64,6 @@ class TsController final : public DeanAdaptiveController {
 
  private:
   TsConfig config_;
-  ErrorBoundSource bounds_;
   double log_det_last_ = 0.0;
   double log_det_factor_;
 };

@@ -3,19 +3,22 @@
 // information contracts, and dean2018 at reduced size bit-identical across thread counts.
 #include "worker/controllers/dean/dean_protocol.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <set>
 #include <string>
 #include <vector>
 
-#include <gtest/gtest.h>
-
 #include "tests/worker/controllers/dean/dean_test_util.h"
 #include "worker/controllers/controller.h"
 #include "worker/controllers/dean/nominal.h"
+#include "worker/experiment/algorithms.h"
+#include "worker/experiment/prime.h"
 #include "worker/model/numpy_random.h"
-#include "worker/solvers/riccati.h"
+#include "worker/model/proto_eigen.h"
 #include "worker/runner/runner.h"
+#include "worker/solvers/riccati.h"
 
 namespace alicebench {
 namespace {
@@ -125,8 +128,8 @@ TEST(DeanProtocolTest, SharedPrimeIsTheSameForEveryTrialPerTrialIsNot) {
   for (const char* label : {"nominal", "ts"}) {
     for (auto* exp : {shared.get(), per_trial.get()}) {
       const int alg = exp->FindAlgorithm(label);
-      std::unique_ptr<Controller> c0 = *MakeController(*exp, alg);
-      std::unique_ptr<Controller> c2 = *MakeController(*exp, alg);
+      std::unique_ptr<Controller> c0 = exp->algorithms()[alg].make_controller();
+      std::unique_ptr<Controller> c2 = exp->algorithms()[alg].make_controller();
       exp->prime()->Run(0, 0, &a);
       exp->prime()->Run(0, 2, &b);
       c0->Reset(RandomStream(exp->seed(), 0, exp->algorithms()[alg].stream_id));

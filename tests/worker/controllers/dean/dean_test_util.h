@@ -2,6 +2,7 @@
 #ifndef ALICEBENCH_TESTS_WORKER_DEAN_TEST_UTIL_H_
 #define ALICEBENCH_TESTS_WORKER_DEAN_TEST_UTIL_H_
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -9,14 +10,13 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <string>
 
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
-
 #include "worker/experiment/experiment.h"
 #include "worker/linalg.h"
+#include "worker/model/proto_eigen.h"
 #include "worker/model/spec_io.h"
 
 namespace alicebench::dean_test {

@@ -1,8 +1,9 @@
-// worker/solvers/sls_synthesis.h: the FIR SLS synthesis and the common-Lyapunov relaxation of Dean et al. 2018,
-// their own checks (eps -> 0 gives the nominal LQR: h^2 -> tr P, Phi_x[k] -> (A + BK)^{k-1},
-// K_cl -> K_nom), the realised controller's impulse response, agreement of the formulations and
-// libraries on an instance where the H-infinity bound is active, and the fallbacks.
-#include "worker/solvers/sls_synthesis.h"
+// worker/solvers/sls_synthesis.h and worker/controllers/dean/sls.h: the FIR SLS synthesis and the
+// common-Lyapunov relaxation of Dean et al. 2018, their own checks (eps -> 0 gives the nominal LQR:
+// h^2 -> tr P, Phi_x[k] -> (A + BK)^{k-1}, K_cl -> K_nom), the realised controller's impulse
+// response, agreement of the formulations and libraries on an instance where the H-infinity bound
+// is active, and the fallbacks.
+#include "worker/controllers/dean/sls.h"
 
 #include <algorithm>
 #include <fstream>
@@ -14,9 +15,10 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
-#include "worker/solvers/riccati.h"
-#include "worker/runner/runner.h"
 #include "worker/model/spec_io.h"
+#include "worker/runner/runner.h"
+#include "worker/solvers/riccati.h"
+#include "worker/solvers/sls_synthesis.h"
 
 namespace alicebench {
 namespace {

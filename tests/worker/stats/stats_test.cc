@@ -1,6 +1,6 @@
-// worker/analysis/stats.cc against numpy/scipy golden values (tests/golden/make_stats_golden.py writes
+// worker/stats/stats.cc against numpy/scipy golden values (tests/golden/make_stats_golden.py writes
 // tests/golden/stats_golden.json; rerun it with /usr/bin/python3 after changing a case).
-#include "worker/analysis/stats.h"
+#include "worker/stats/stats.h"
 
 #include <algorithm>
 #include <cmath>

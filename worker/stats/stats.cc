@@ -1,7 +1,7 @@
 // Statistics across trials (SPEC section 6). Each test reproduces scipy 1.10's defaults (the
 // Debian 12 version that tests/golden/make_stats_golden.py runs), including how method="auto"
 // chooses between the exact distribution and the normal approximation.
-#include "worker/analysis/stats.h"
+#include "worker/stats/stats.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,6 +1,6 @@
 // Statistics across trials (SPEC section 6). Golden values come from scipy (tests/golden).
-#ifndef ALICEBENCH_WORKER_ANALYSIS_STATS_H_
-#define ALICEBENCH_WORKER_ANALYSIS_STATS_H_
+#ifndef ALICEBENCH_WORKER_STATS_STATS_H_
+#define ALICEBENCH_WORKER_STATS_STATS_H_
 
 #include <cstdint>
 #include <span>
@@ -58,4 +58,4 @@ std::vector<double> BenjaminiHochberg(std::span<const double> p_values);
 
 }  // namespace alicebench::stats
 
-#endif  // ALICEBENCH_WORKER_ANALYSIS_STATS_H_
+#endif  // ALICEBENCH_WORKER_STATS_STATS_H_

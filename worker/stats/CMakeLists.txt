@@ -1,0 +1,9 @@
+# alicebench_stats: statistics across trials (SPEC section 6): quantiles, intervals, tests. The
+# Dean baselines' bootstrap uses its quantile; curves and the server's results use the rest.
+add_library(alicebench_stats STATIC
+  stats.cc
+)
+target_include_directories(alicebench_stats PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(alicebench_stats PRIVATE alicebench_model)
+target_compile_options(alicebench_stats PRIVATE ${ALICEBENCH_WARNINGS})
+set_target_properties(alicebench_stats PROPERTIES POSITION_INDEPENDENT_CODE ON)
