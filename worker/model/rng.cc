@@ -6,6 +6,8 @@
 #include <Random123/philox.h>
 #include <Random123/uniform.hpp>
 
+#include "worker/common/fnv.h"
+
 namespace alicebench {
 namespace {
 
@@ -23,11 +25,7 @@ Philox::ctr_type Block(uint64_t seed, uint64_t trial, uint64_t stream, uint64_t 
 }  // namespace
 
 uint64_t StreamIdForLabel(std::string_view label) {
-  uint64_t h = 0xcbf29ce484222325ULL;
-  for (unsigned char c : label) {
-    h ^= c;
-    h *= 0x100000001b3ULL;
-  }
+  const uint64_t h = FnvBytes(label);
   return h == kEnvironmentStream ? 1 : h;
 }
 
