@@ -29,14 +29,13 @@ TrialResult RunTrial(const Experiment& e, int algorithm, int64_t trial,
 // The inputs the algorithms of a block of trials share under common random numbers (SPEC
 // section 1): per trial, x_0 and w_1..w_T, and the comparator's cumulative costs at the
 // checkpoints for every dynamics (when it starts from x_0: not after a Dean prime that
-// continues). Drawn once for all algorithms instead of once each: the draws were a third of
-// alice_exp1's CPU (Philox, log, sincos).
+// continues). Drawn once for all algorithms instead of once each (docs/engine.md has the
+// measurements).
 class SharedBlock;
 
 // The SharedBlocks of an experiment's recent blocks (thread-safe). Each trial of a block is drawn
 // by the first task that reaches it (a task of the same block that reaches it meanwhile waits
-// for it, ~60 us for alice_exp1), and the `keep` most recent blocks stay cached; a task keeps
-// its own reference.
+// for it), and the `keep` most recent blocks stay cached; a task keeps its own reference.
 class SharedBlocks {
  public:
   // Tasks are handed out block by block, so only the blocks the threads are on are in use: a

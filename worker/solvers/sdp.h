@@ -39,8 +39,7 @@ const char* SdpLibraryName(SdpLibrary library);
 // that BLAS is OpenBLAS (found with dlsym; any other BLAS is left alone). alicebench runs one
 // solve per trial thread, so BLAS threads only compete with the trials, and OpenBLAS's pthread
 // build (Debian 12's libblas.so.3) starts a thread per core at load that spins in sched_yield
-// for about 0.1 s (perf record of `alicebench run --local` on 2 cores: its system time went from
-// 106 to 54 ms, its wall time from 277 to 235 ms). Call it first thing in main(). When the user
+// (docs/sdp-solvers.md has the measurements). Call it first thing in main(). When the user
 // sets OPENBLAS_NUM_THREADS, nothing is done. Returns true if it changed anything.
 bool LimitBlasToOneThread();
 
@@ -108,9 +107,8 @@ class LmiProblem {
 };
 
 struct SdpOptions {
-  // CSDP by default: on the SLS problems it is 1.1-2.5x (FIR) and 5-20x (common Lyapunov) faster
-  // than SDPA at equal accuracy, and SDPA writes diagnostics to std::cout that cannot be turned
-  // off (docs/sdp-solvers.md).
+  // CSDP by default: on the SLS problems it is faster than SDPA at equal accuracy, and SDPA
+  // writes diagnostics to std::cout that cannot be turned off (docs/sdp-solvers.md, "Why CSDP").
   SdpLibrary library = SdpLibrary::kCsdp;
   // Interior-point iterations before giving up; both libraries default to 100 and our problems
   // converge in 10-20.
