@@ -6,7 +6,7 @@
 #include "client/report.h"
 #include "server/report_info.h"
 #include "server/results.h"
-#include "worker/curves.h"
+#include "worker/analysis/curves.h"
 
 namespace alicebench {
 

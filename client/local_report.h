@@ -11,9 +11,9 @@
 
 #include "absl/status/statusor.h"
 #include "alicebench/v1/service.pb.h"
-#include "worker/controller.h"
-#include "worker/experiment.h"
-#include "worker/trial.h"
+#include "worker/controllers/controller.h"
+#include "worker/experiment/experiment.h"
+#include "worker/model/trial.h"
 
 namespace alicebench {
 

@@ -17,9 +17,9 @@
 #include "client/service_commands.h"
 #include "client/service_run.h"
 #include "server/report_info.h"
-#include "worker/experiment.h"
-#include "worker/runner.h"
-#include "worker/spec_io.h"
+#include "worker/experiment/experiment.h"
+#include "worker/model/spec_io.h"
+#include "worker/runner/runner.h"
 
 namespace alicebench {
 namespace {

@@ -22,7 +22,7 @@
 namespace alicebench {
 
 // Reads a spec file (TOML or JSON, files it names resolved): `submit` sends what it returns.
-// The binary passes the engine's parser (worker/spec_io.h's ParseSpecFile); its errors name
+// The binary passes the engine's parser (worker/model/spec_io.h's ParseSpecFile); its errors name
 // the file's field.
 using SpecFileReader = std::function<absl::StatusOr<v1::ExperimentSpec>(const std::string& path)>;
 

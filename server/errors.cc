@@ -10,7 +10,7 @@
 #include "absl/types/optional.h"
 #include "grpcpp/support/status.h"
 #include "worker/common/field_error.h"
-#include "worker/quote.h"
+#include "worker/model/quote.h"
 
 namespace alicebench {
 namespace {

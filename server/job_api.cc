@@ -9,7 +9,7 @@
 #include "google/protobuf/util/time_util.h"
 #include "server/errors.h"
 #include "worker/common/status_macros.h"
-#include "worker/quote.h"
+#include "worker/model/quote.h"
 
 namespace alicebench {
 namespace {

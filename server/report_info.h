@@ -10,8 +10,8 @@
 #include "absl/status/statusor.h"
 #include "alicebench/v1/service.pb.h"
 #include "server/job_manager.h"
-#include "worker/curves.h"
-#include "worker/experiment.h"
+#include "worker/analysis/curves.h"
+#include "worker/experiment/experiment.h"
 
 namespace alicebench {
 

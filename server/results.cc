@@ -14,7 +14,7 @@
 #include "server/report_info.h"
 #include "server/trial_codec.h"
 #include "worker/common/status_macros.h"
-#include "worker/stats.h"
+#include "worker/stats/stats.h"
 
 namespace alicebench {
 namespace {

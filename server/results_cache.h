@@ -16,8 +16,8 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
-#include "worker/experiment.h"
-#include "worker/trial.h"
+#include "worker/experiment/experiment.h"
+#include "worker/model/trial.h"
 
 namespace alicebench {
 
