@@ -44,9 +44,13 @@ LocalExecutor::LocalExecutor(TaskQueue* queue, int threads, RunFn run)
 LocalExecutor::~LocalExecutor() { Stop(); }
 
 void LocalExecutor::Notify(int64_t n) {
-  if (n <= 0 || stopping_.load()) return;
+  if (n <= 0) return;
   {
+    // stopping_ is tested under mu_, where Stop sets it: either Stop then waits for these n
+    // jobs, or none is enqueued (a test outside mu_ could pass, then Stop return with
+    // outstanding_ 0 and the executor be destroyed while this call still enqueues on it).
     std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_.load()) return;
     outstanding_ += n;
   }
   for (int64_t i = 0; i < n; ++i) arena_->enqueue([this] { RunOne(); });
@@ -65,8 +69,8 @@ void LocalExecutor::RunOne() {
 }
 
 void LocalExecutor::Stop() {
-  stopping_.store(true);
   std::unique_lock<std::mutex> lock(mu_);
+  stopping_.store(true);
   idle_.wait(lock, [this] { return outstanding_ == 0; });
 }
 
