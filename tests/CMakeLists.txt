@@ -8,6 +8,13 @@ if(NOT ALICEBENCH_PYTHON)
   find_program(ALICEBENCH_PYTHON NAMES python3 REQUIRED)
 endif()
 
+# The tests of the concurrent parts (store, job manager, executor, service end to end), labelled
+# `concurrent`: CI builds target concurrent_tests in the tsan preset and runs them under
+# ThreadSanitizer (deploy/test.sh, ctest preset tsan-concurrent).
+set(ALICEBENCH_CONCURRENT_TESTS store_test service_parts_test service_e2e_test)
+add_custom_target(concurrent_tests)
+add_dependencies(concurrent_tests ${ALICEBENCH_CONCURRENT_TESTS})
+
 # ab_gtest(name src...): one gtest binary, its cases registered with CTest.
 function(ab_gtest name)
   add_executable(${name} ${ARGN})
@@ -15,7 +22,11 @@ function(ab_gtest name)
   target_compile_options(${name} PRIVATE ${ALICEBENCH_WARNINGS})
   target_compile_definitions(${name} PRIVATE
     ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}" ALICEBENCH_PYTHON="${ALICEBENCH_PYTHON}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  set(labels "")
+  if(name IN_LIST ALICEBENCH_CONCURRENT_TESTS)
+    set(labels LABELS concurrent)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 ${labels})
 endfunction()
 
 # One line per test binary (kept one per line so parallel work edits distinct lines).
