@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <mutex>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -68,22 +69,34 @@ class WatchStream final : public grpc::ServerWriteReactor<v1::JobProgress>,
   explicit WatchStream(WatchHub* hub) : hub_(hub) {}
 
   void Send(const v1::JobProgress& p) override {
+    std::lock_guard<std::mutex> lock(mu_);
     message_ = p;  // read by gRPC until OnWriteDone
     StartWrite(&message_);
   }
   void SendLast(const v1::JobProgress& p) override {
+    std::lock_guard<std::mutex> lock(mu_);
     message_ = p;
     StartWriteAndFinish(&message_, grpc::WriteOptions(), grpc::Status::OK);
   }
-  void End(const absl::Status& s) override { Finish(ToGrpcStatus(s)); }
+  void End(const absl::Status& s) override {
+    std::lock_guard<std::mutex> lock(mu_);
+    Finish(ToGrpcStatus(s));
+  }
 
   void OnWriteDone(bool ok) override { hub_->WriteDone(this, ok); }
   // A stream the hub has already let go of (or never took) is ignored there.
   void OnCancel() override { hub_->Cancel(this); }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    { std::lock_guard<std::mutex> lock(mu_); }
+    delete this;
+  }
 
  private:
   WatchHub* const hub_;
+  // gRPC already orders the last Send/SendLast/End before OnDone, inside libgrpc where
+  // ThreadSanitizer cannot see it (tests/sanitizers/README.md); this mutex makes the order
+  // visible to it, so it can still report a stream used after OnDone.
+  std::mutex mu_;
   v1::JobProgress message_;
 };
 
