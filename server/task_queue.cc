@@ -57,7 +57,15 @@ void LocalExecutor::Notify(int64_t n) {
 }
 
 void LocalExecutor::RunOne() {
-  if (!stopping_.load()) {
+  bool stopping;
+  {
+    // Read under mu_: the Notify that enqueued this job released mu_ before, so everything
+    // before it (the executor's construction included) happens before this job in a way
+    // ThreadSanitizer sees; TBB's own enqueue -> run edge is in the uninstrumented libtbb.
+    std::lock_guard<std::mutex> lock(mu_);
+    stopping = stopping_.load();
+  }
+  if (!stopping) {
     if (std::optional<Task> t = queue_->TryPop()) {
       running_.fetch_add(1);
       run_(*t);
