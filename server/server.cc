@@ -66,7 +66,7 @@ absl::Duration ToAbsl(const google::protobuf::Duration& d) {
 class WatchStream final : public grpc::ServerWriteReactor<v1::JobProgress>,
                           public WatchHub::Stream {
  public:
-  explicit WatchStream(WatchHub* hub) : hub_(hub) {}
+  explicit WatchStream(WatchHub* hub) : hub_(hub) { std::lock_guard<std::mutex> lock(mu_); }
 
   void Send(const v1::JobProgress& p) override {
     std::lock_guard<std::mutex> lock(mu_);
@@ -83,9 +83,9 @@ class WatchStream final : public grpc::ServerWriteReactor<v1::JobProgress>,
     Finish(ToGrpcStatus(s));
   }
 
-  void OnWriteDone(bool ok) override { hub_->WriteDone(this, ok); }
+  void OnWriteDone(bool ok) override { hub()->WriteDone(this, ok); }
   // A stream the hub has already let go of (or never took) is ignored there.
-  void OnCancel() override { hub_->Cancel(this); }
+  void OnCancel() override { hub()->Cancel(this); }
   void OnDone() override {
     { std::lock_guard<std::mutex> lock(mu_); }
     delete this;
@@ -93,9 +93,15 @@ class WatchStream final : public grpc::ServerWriteReactor<v1::JobProgress>,
 
  private:
   WatchHub* const hub_;
-  // gRPC already orders the last Send/SendLast/End before OnDone, inside libgrpc where
-  // ThreadSanitizer cannot see it (tests/sanitizers/README.md); this mutex makes the order
-  // visible to it, so it can still report a stream used after OnDone.
+  WatchHub* hub() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return hub_;
+  }
+
+  // gRPC already orders the construction and the last Send/SendLast/End before the reactions
+  // and OnDone, inside libgrpc where ThreadSanitizer cannot see it (tests/sanitizers/README.md);
+  // this mutex (taken by each of them) makes the order visible to it, so it can still report a
+  // stream used after OnDone.
   std::mutex mu_;
   v1::JobProgress message_;
 };
