@@ -96,6 +96,7 @@ void AliceController::Reset(const RandomStream& own) {
   problem_.S.setZero();
   problem_.Z.setZero();
   problem_.c = 0.0;
+  problem_.s_terms = 0;
   K_.setZero();  // K_0 = 0: the K_t of the lambda term before the first solve
 }
 
@@ -147,6 +148,7 @@ void AliceController::Observe(int64_t /*t*/, const Vec& x_next) {
   problem_.S.noalias() += x_t_ * x_t_.transpose();
   problem_.Z.noalias() += z_last_ * x_t_.transpose();
   problem_.c += z_last_.squaredNorm();
+  ++problem_.s_terms;  // one more product summed into S: its rounding bound (alice_solver.h)
   x_prev_ = x_t_;
 }
 

@@ -33,11 +33,17 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // Rank of B: singular values <= max(n, m) * eps * sigma_max are rounding (numpy's matrix_rank
 // convention); B comes from a spec file, so a smaller singular value is not information.
 constexpr double kBRankTolFactor = 1.0;
-// Null space of S: eigenvalues <= kSNullRelTol * s_max are treated as 0. S is a sum of up to
-// ~1e3-1e4 rank-one terms, each adding ~eps * s_max of rounding, so eigenvalues below ~1e4 eps
-// s_max carry no information; the gradient there is 0 in exact arithmetic (Z v = 0 when
-// S v = 0) and is zeroed, so those directions are pinned (lambda > 0) or minimum-norm.
-constexpr double kSNullRelTol = 1e-12;
+// Null space of S (R2). S is a sum of k = s_terms rank-one products x x' summed in double
+// precision, so each entry's rounding is at most gamma_k sum_i |x_i| |x_i|' with
+// gamma_k = k u / (1 - k u), u = eps / 2 (Higham, Accuracy and Stability of Numerical
+// Algorithms, 2nd ed., eq. (3.4), the dot product bound), and the 2-norm of the whole error
+// at most gamma_k tr(S) (the sum is PSD). By Weyl's theorem no eigenvalue moves further. The
+// Jacobi eigensolver adds at most ~eps ||S|| per eigenvalue (Demmel and Veselic 1992);
+// kJacobiEigenErrorFactor n eps ||S||_F bounds that generously. An eigenvalue at or below the
+// sum of the two may be a rounded 0 and is null(S); above it the data says S is positive
+// there, and its cost is kept however small it is against s_max (issue 10: a fixed 1e-12
+// s_max dropped eigenvalues ~1e4 above the rounding and returned a non-minimiser).
+constexpr double kJacobiEigenErrorFactor = 4.0;
 // Cyclic Jacobi for S: converges quadratically; 30 sweeps is far beyond the ~6-10 a double
 // precision symmetric matrix of the sizes used here needs. A rotation is skipped when the
 // off-diagonal entry is below kJacobiSkipRel * ||S||_F (it cannot change any eigenvalue).
@@ -94,48 +100,57 @@ constexpr double kSpectralBindingRel = 1e-6;
 // Halvings of a step that, by rounding, left the domain (should never trigger: the damped
 // step 1/(1 + decrement) is feasible in exact arithmetic).
 constexpr int kMaxFeasibilityHalvings = 60;
+// The step's certificate (header: optimality_gap, kkt_residual) must be at most this, in
+// units of the objective's scale (and of the radius, of the dual norm 1). The certificate is
+// recomputed in long double from K, so it measures the double-precision solve: exact steps
+// give ~1e-16..1e-13 on the test corpora and whole trials (docs/alice-solver.md), a
+// non-minimiser O(1) or more. 1e-9 leaves four decades above the worst measured.
+constexpr double kCertificateTol = 1e-9;
 
 // Cyclic Jacobi eigendecomposition of the symmetric A (overwritten). On return diag(A) holds
 // the eigenvalues and A = V diag V'. Accurate to ~eps ||A|| in every eigenvalue.
-void JacobiEigen(Mat* A_in, Mat* V_in) {
-  Mat& A = *A_in;
-  Mat& V = *V_in;
+// Templated on the scalar: double for S, long double for the certificate's Hessian.
+template <typename M>
+void JacobiEigen(M* A_in, M* V_in) {
+  using T = typename M::Scalar;
+  M& A = *A_in;
+  M& V = *V_in;
   const Eigen::Index n = A.rows();
   V.setIdentity();
-  const double skip = kJacobiSkipRel * A.norm();
+  const T skip = T(kJacobiSkipRel) * A.norm();
   for (int sweep = 0; sweep < kJacobiMaxSweeps; ++sweep) {
     bool rotated = false;
     for (Eigen::Index p = 0; p < n; ++p) {
       for (Eigen::Index q = p + 1; q < n; ++q) {
-        const double apq = A(p, q);
+        const T apq = A(p, q);
         if (std::abs(apq) <= skip) {
-          A(p, q) = A(q, p) = 0.0;
+          A(p, q) = A(q, p) = T(0);
           continue;
         }
         // The rotation annihilating A(p, q): tan(phi) = t, the smaller root of
         // t^2 + 2 theta t - 1 = 0 (|phi| <= pi/4, the stable choice).
-        const double theta = (A(q, q) - A(p, p)) / (2.0 * apq);
-        const double t = (theta >= 0.0 ? 1.0 : -1.0) /
-                         (std::abs(theta) + std::sqrt(theta * theta + 1.0));
-        if (t == 0.0) {  // |theta| overflowed: A(p, q) is negligible against the diagonal
-          A(p, q) = A(q, p) = 0.0;
+        const T theta = (A(q, q) - A(p, p)) / (T(2) * apq);
+        const T t = (theta >= T(0) ? T(1) : T(-1)) /
+                    (std::abs(theta) + std::sqrt(theta * theta + T(1)));
+        if (t == T(0)) {  // |theta| overflowed: A(p, q) is negligible against the diagonal
+          A(p, q) = A(q, p) = T(0);
           continue;
         }
         rotated = true;
-        const double c = 1.0 / std::sqrt(t * t + 1.0), s = t * c;
+        const T c = T(1) / std::sqrt(t * t + T(1)), s = t * c;
         for (Eigen::Index k = 0; k < n; ++k) {
-          const double akp = A(k, p), akq = A(k, q);
+          const T akp = A(k, p), akq = A(k, q);
           A(k, p) = c * akp - s * akq;
           A(k, q) = s * akp + c * akq;
         }
         for (Eigen::Index k = 0; k < n; ++k) {
-          const double apk = A(p, k), aqk = A(q, k);
+          const T apk = A(p, k), aqk = A(q, k);
           A(p, k) = c * apk - s * aqk;
           A(q, k) = s * apk + c * aqk;
         }
-        A(p, q) = A(q, p) = 0.0;
+        A(p, q) = A(q, p) = T(0);
         for (Eigen::Index k = 0; k < n; ++k) {
-          const double vkp = V(k, p), vkq = V(k, q);
+          const T vkp = V(k, p), vkq = V(k, q);
           V(k, p) = c * vkp - s * vkq;
           V(k, q) = s * vkp + c * vkq;
         }
@@ -143,6 +158,16 @@ void JacobiEigen(Mat* A_in, Mat* V_in) {
     }
     if (!rotated) break;
   }
+}
+
+// The rank decision of R2 (constants above): eigenvalues of S at or below it are null(S).
+// gamma_k tr(S) bounds the accumulation's rounding (tr(S) = sum of the ||x_i||^2, computed
+// from S's diagonal without cancellation), and Jacobi adds its own.
+double SNullTolerance(const Mat& S, int64_t s_terms) {
+  const double ku = 0.5 * kEps * static_cast<double>(std::max<int64_t>(s_terms, 0));
+  const double gamma_k = ku < 1.0 ? ku / (1.0 - ku) : kInf;
+  return gamma_k * std::max(0.0, S.trace()) +
+         kJacobiEigenErrorFactor * static_cast<double>(S.rows()) * kEps * S.norm();
 }
 
 double NuclearNorm(const Mat& M) {
@@ -177,6 +202,8 @@ struct AliceStepSolver::Impl {
   void SolveSpectral(int* iterations, bool* converged);
   // D(sigma) of the secular equation (R3); returns ||D||, and H, dH/dsigma.
   double EvalSecular(double sigma, bool derivative, double* H, double* dH);
+  // The certificate of out's K, Lambda and p (header), in long double.
+  void Certify(const AliceStepProblem& p, AliceStepSolution* out);
 
   bool valid_ = true;
   Eigen::Index n_ = 0, m_ = 0, r_ = 0;
@@ -194,6 +221,12 @@ struct AliceStepSolver::Impl {
   // From EvalSecular at the accepted sigma: kappa (share of w removed) and sigma * beta.
   double kappa_ = 0.0, sigma_beta_ = 0.0;
   bool binding_ = false;  // the constraint (or its equality replacement) binds at the solution
+
+  // The certificate's workspace, in long double (sized once: no allocation in Solve).
+  using LMat = Eigen::Matrix<long double, Eigen::Dynamic, Eigen::Dynamic>;
+  using LVec = Eigen::Matrix<long double, Eigen::Dynamic, 1>;
+  LMat Bl_, Ul_, Sl_, Zl_, Kl_, Yl_, Dl_, Ml_, Ll_, Hl_, Vl_, Mrl_, Tl_;
+  LVec xl_, xhl_, pl_;
 };
 
 AliceStepSolver::Impl::Impl(const Mat& B) : n_(B.rows()), m_(B.cols()) {
@@ -222,6 +255,12 @@ AliceStepSolver::Impl::Impl(const Mat& B) : n_(B.rows()), m_(B.cols()) {
   Sw_ = V_ = LtVt_ = Mat::Zero(n, n);
   s_ = a_ = x_ = null_mask_ = qinv_ = y_ = dy_ = u_ = du_ = zperp_ = Vec::Zero(n);
   e_ = w_ = mu_ = zr_ = xhat_r_ = dw_ = Du_ = Vec::Zero(r);
+  Bl_ = B.cast<long double>();
+  Ul_ = U_.cast<long double>();
+  Sl_ = Zl_ = Yl_ = Dl_ = Ml_ = Ll_ = Hl_ = Vl_ = LMat::Zero(n, n);
+  Kl_ = LMat::Zero(m_, n);
+  Mrl_ = Tl_ = LMat::Zero(r, n);
+  xl_ = xhl_ = pl_ = LVec::Zero(n);
 }
 
 // R3. For sigma = 1/rho > 0 (rho = lambda / ||D|| at the solution) the minimiser of
@@ -769,6 +808,9 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
     out->status = StepStatus::kInvalidInput;
     out->objective = kInf;
     out->constraint_value = kInf;
+    out->certified_objective = out->certified_constraint = kInf;
+    out->optimality_gap = out->kkt_residual = kInf;
+    out->certified = false;
     return;
   }
   const double eta = p.eta, beta = p.beta;
@@ -782,13 +824,10 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
   // R2: eigen-coordinates of S (symmetrised; negative rounding clamped to 0).
   Sw_ = 0.5 * (p.S + p.S.transpose());
   JacobiEigen(&Sw_, &V_);
-  double s_max = 0.0;
+  for (Eigen::Index j = 0; j < n; ++j) s_(j) = std::max(0.0, Sw_(j, j));
+  const double s_null_tol = SNullTolerance(p.S, p.s_terms);
   for (Eigen::Index j = 0; j < n; ++j) {
-    s_(j) = std::max(0.0, Sw_(j, j));
-    s_max = std::max(s_max, s_(j));
-  }
-  for (Eigen::Index j = 0; j < n; ++j) {
-    const bool null = !(s_(j) > kSNullRelTol * s_max);
+    const bool null = !(s_(j) > s_null_tol);
     null_mask_(j) = null ? 1.0 : 0.0;
     a_(j) = null ? 0.0 : (eta + beta) * s_(j);
   }
@@ -894,12 +933,139 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
   out->status = infeasible   ? StepStatus::kInfeasible
                 : converged  ? StepStatus::kOptimal
                              : StepStatus::kMaxIter;
+  Certify(p, out);
+}
+
+void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, AliceStepSolution* out) {
+  using LD = long double;
+  const Eigen::Index n = n_, r = r_;
+  // Delta with one row or column: the two norms coincide (the solver used FROBENIUS too).
+  const bool frobenius_norms = p.norm == LambdaNorm::kFrobenius || r == 1 || n == 1;
+  const bool infeasible = out->status == StepStatus::kInfeasible;
+  const double s_null_tol = SNullTolerance(p.S, p.s_terms);
+  const LD eta = p.eta, beta = p.beta, lambda = p.lambda;
+  const bool have_zx = p.z_t.size() == n && p.x_prev.size() == n;
+  // The problem's own data (S symmetrised as the solver reads it), K as returned.
+  Sl_ = p.S.cast<LD>();
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (Eigen::Index j = i + 1; j < n; ++j) Sl_(i, j) = Sl_(j, i) = (Sl_(i, j) + Sl_(j, i)) / 2;
+  Zl_ = p.Z.cast<LD>();
+  Kl_ = out->K.cast<LD>();
+  Yl_.noalias() = Bl_.lazyProduct(Kl_);  // Y = B K
+  Kl_ = p.K_prev.cast<LD>();
+  Dl_ = Yl_;
+  Dl_.noalias() -= Bl_.lazyProduct(Kl_);  // Delta = B K - B K_t
+  // Eq. (9) [k] objective through the statistics (Eqs. (7) [fhat], (8)):
+  // J = eta/2 c + eta tr(Z'Y) + (eta + beta)/2 tr(Y S Y').
+  Ml_.noalias() = Yl_.lazyProduct(Sl_);
+  const LD c_term = eta * LD(p.c) / 2;
+  const LD lin = eta * Zl_.cwiseProduct(Yl_).sum();
+  const LD quad = (eta + beta) * Ml_.cwiseProduct(Yl_).sum() / 2;
+  Ll_ = out->norm_subgradient.cast<LD>();
+  LD norm_delta = 0, dual_norm = 0;
+  if (lambda > 0) {
+    if (frobenius_norms) {
+      norm_delta = Dl_.norm();
+      dual_norm = Ll_.norm();
+    } else {  // SPECTRAL with a Delta of rank > 1: not the hot path (it allocates anyway)
+      norm_delta = Eigen::JacobiSVD<LMat>(Dl_).singularValues()(0);
+      dual_norm = Eigen::JacobiSVD<LMat>(Ll_).singularValues().sum();
+    }
+  }
+  const LD f = c_term + lin + quad + lambda * norm_delta;
+  const LD f_scale = std::abs(c_term) + std::abs(lin) + std::abs(quad) + lambda * norm_delta +
+                     lambda * (Yl_ - Dl_).norm() + std::numeric_limits<LD>::min();
+  if (dual_norm > 1) Ll_ /= dual_norm;  // a dual-feasible Lambda: the bound needs <= 1
+  // x_hat = z + Y x (Eq. (5) [xhat]) and the multiplier: p = nu x_hat on a feasible step.
+  LD xhat_norm = 0, nu = 0;
+  xl_.setZero();
+  if (have_zx) {
+    xl_ = p.x_prev.cast<LD>();
+    xhl_ = p.z_t.cast<LD>();
+    xhl_.noalias() += Yl_.lazyProduct(xl_);
+    xhat_norm = xhl_.norm();
+  }
+  pl_.setZero();
+  if (have_zx && p.constrained) {
+    if (infeasible) {
+      pl_ = out->constraint_multiplier.cast<LD>();
+    } else if (xhat_norm > 0) {
+      nu = std::max(LD(0), out->constraint_multiplier.cast<LD>().dot(xhl_) /
+                               (xhat_norm * xhat_norm));
+      pl_ = nu * xhl_;
+    }
+  }
+  // M = eta Z + (eta + beta) Y S + lambda Lambda + p x', H = (eta + beta) S + nu x x'.
+  Ml_ *= eta + beta;
+  Ml_ += eta * Zl_ + lambda * Ll_;
+  for (Eigen::Index j = 0; j < n; ++j) Ml_.col(j) += xl_(j) * pl_;
+  Hl_ = (eta + beta) * Sl_;
+  for (Eigen::Index j = 0; j < n; ++j) Hl_.col(j) += (nu * xl_(j)) * xl_;
+  const LD st_scale =
+      Bl_.norm() * (eta * Zl_.norm() + (eta + beta) * Yl_.norm() * Sl_.norm() +
+                    lambda * Ll_.norm() + pl_.norm() * xl_.norm()) +
+      std::numeric_limits<LD>::min();
+  JacobiEigen(&Hl_, &Vl_);
+  // H's null directions: S's (its rounding, scaled) where nu x x' adds nothing beyond rounding.
+  const LD h_tol = (eta + beta) * LD(s_null_tol) +
+                   LD(kJacobiEigenErrorFactor) * LD(n) * LD(kEps) * Hl_.norm();
+  LD gap_quad = 0, null_residual = 0;
+  if (r > 0) {
+    Mrl_.noalias() = Ul_.transpose().lazyProduct(Ml_);
+    Tl_.noalias() = Mrl_.lazyProduct(Vl_);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const LD h = Hl_(j, j), t2 = Tl_.col(j).squaredNorm();
+      if (h > h_tol) {
+        gap_quad += t2 / (2 * h);
+      } else {
+        null_residual = std::max(null_residual, std::sqrt(t2) / st_scale);
+      }
+    }
+  }
+  LD gap = gap_quad;
+  if (lambda > 0) gap += lambda * (norm_delta - Ll_.cwiseProduct(Dl_).sum());
+  const LD radius = p.radius;
+  if (have_zx && p.constrained) {
+    if (infeasible) {
+      gap -= pl_.dot(xhl_);
+    } else {
+      gap += nu * (radius * radius - xhat_norm * xhat_norm) / 2;
+    }
+  }
+  LD kkt = std::max(gap / f_scale, null_residual);
+  if (dual_norm > 1) kkt = std::max(kkt, dual_norm - 1);
+  if (have_zx && p.constrained && !infeasible && xhat_norm > radius)
+    kkt = std::max(kkt, (xhat_norm - radius) / (radius + LD(p.z_t.norm()) +
+                                                std::numeric_limits<LD>::min()));
+  out->certified_objective = static_cast<double>(f);
+  out->certified_constraint = static_cast<double>(xhat_norm);
+  out->optimality_gap = static_cast<double>(gap);
+  out->kkt_residual = static_cast<double>(kkt);
+  out->certified =
+      out->status != StepStatus::kInvalidInput && std::isfinite(out->kkt_residual) &&
+      out->kkt_residual <= kCertificateTol &&
+      std::abs(f - LD(out->objective)) <= LD(kCertificateTol) * f_scale &&
+      std::abs(xhat_norm - LD(out->constraint_value)) <=
+          LD(kCertificateTol) * (xhat_norm + radius + std::numeric_limits<LD>::min());
 }
 
 AliceStepSolver::AliceStepSolver(const Mat& B) : impl_(std::make_shared<Impl>(B)) {}
 
 void AliceStepSolver::Solve(const AliceStepProblem& p, AliceStepSolution* out) {
   impl_->Solve(p, out);
+}
+
+void AliceStepSolver::Certify(const AliceStepProblem& p, AliceStepSolution* s) {
+  if (!impl_->valid_ || s->K.rows() != impl_->m_ || s->K.cols() != impl_->n_ ||
+      p.S.rows() != impl_->n_ || p.S.cols() != impl_->n_ || p.Z.rows() != impl_->n_ ||
+      p.Z.cols() != impl_->n_ || p.K_prev.rows() != impl_->m_ || p.K_prev.cols() != impl_->n_ ||
+      s->norm_subgradient.rows() != impl_->n_ || s->norm_subgradient.cols() != impl_->n_ ||
+      s->constraint_multiplier.size() != impl_->n_) {
+    s->certified = false;
+    s->optimality_gap = s->kkt_residual = kInf;
+    return;
+  }
+  impl_->Certify(p, s);
 }
 
 }  // namespace alicebench

@@ -41,6 +41,10 @@ struct AliceStepProblem {
   Vec z_t;      // x_t - B u_{t-1}
   Vec x_prev;   // x_{t-1}
   double radius = 0.0;  // alpha ||x_{t-1}||_2
+  // How many rank-one terms x x' were summed into S in double precision (0: S is exact data).
+  // It sets the rank decision: an eigenvalue of S counts as 0 only when it is below the bound
+  // on the rounding that summation can leave (docs/alice-solver.md R2), never for being small.
+  int64_t s_terms = 0;
 };
 
 enum class StepStatus {
@@ -67,6 +71,27 @@ struct AliceStepSolution {
   // U'x_hat = 0, U a basis of range(B)).
   Mat norm_subgradient;       // Lambda, n x n
   Vec constraint_multiplier;  // p, n
+  // The certificate every returned step carries, recomputed in long double from the returned
+  // K and the problem's own data (S, Z, c, B), not from the solver's reduced coordinates:
+  double certified_objective = 0.0;   // the Eq. (9) objective at K
+  double certified_constraint = 0.0;  // ||x_hat_t(K)||_2
+  // An upper bound on (objective at K) - (the true minimum), by Lagrangian duality at
+  // (K, Lambda, p), valid for any K (so it also convicts a non-minimiser). With Lambda scaled
+  // to dual norm <= 1 and p = nu x_hat (nu >= 0), on the feasible set the objective is at
+  // least the convex quadratic
+  //   q(Y') = J(Y') + lambda <Lambda, Y' - B K_t> + nu/2 (||x_hat(Y')||^2 - radius^2)
+  // (on an infeasible step <p, x_hat(Y')>, which is 0 on the least-violation set), whose
+  // minimum over Y' in range(B) is q(Y) - 1/2 sum_rows m H^+ m' with m the rows of U'M,
+  // M = eta Z + (eta + beta) Y S + lambda Lambda + p x' (the stationarity matrix) and
+  // H = (eta + beta) S + nu x x'. Hence
+  //   gap = lambda (||Delta|| - <Lambda, Delta>) + nu/2 (radius^2 - ||x_hat||^2)
+  //         + 1/2 sum_rows m H^+ m',
+  // +inf when m has a part beyond rounding on a null direction of H.
+  double optimality_gap = 0.0;
+  // max(optimality_gap / the objective's scale, infeasibility ||x_hat|| / radius - 1 on a
+  // feasible step, dual norm of Lambda - 1): a relative measure, 0 at an exact minimiser.
+  double kkt_residual = 0.0;
+  bool certified = false;
 };
 
 // Set up once per (B, n): factorises B; Solve() then allocates nothing on the hot path.
@@ -79,6 +104,12 @@ class AliceStepSolver {
   // `out` is reused across calls, so a trial's loop does not allocate on the FROBENIUS path
   // (SPECTRAL with lambda > 0 runs an interior-point method that allocates; it is not hot).
   void Solve(const AliceStepProblem& p, AliceStepSolution* out);
+
+  // Recomputes s's certificate (certified_objective ... certified) for its K, norm_subgradient
+  // and constraint_multiplier as given, with s->status saying whether the step was infeasible.
+  // Solve() calls it on every step; tests call it on a perturbed or foreign K. Shapes must
+  // match p's (else certified = false).
+  void Certify(const AliceStepProblem& p, AliceStepSolution* s);
 
  private:
   struct Impl;

@@ -131,6 +131,7 @@ Instance MakeInstance(Gen& g, const InstanceSpec& sp) {
     p.Z += z * x.transpose();
     p.c += z.squaredNorm();
   }
+  p.s_terms = sp.samples;  // as the controller counts them: its rank tolerance
   in.x_in_range_S = !sp.x_outside_S && sp.samples > 0;
   p.x_prev = sp.x_outside_S || sp.samples == 0 ? g.RandV(n) : x;
   p.z_t = A * p.x_prev + 0.1 * g.RandV(n);
@@ -347,6 +348,7 @@ void ExpectCoverage(const Coverage& c, bool need_stays) {
 
 TEST(AliceSolverKktTest, FrobeniusRandomInstances) {
   Coverage cov;
+  double worst = 0.0;
   for (const Instance& in : Corpus(1234, 600, LambdaNorm::kFrobenius)) {
     AliceStepSolver solver(in.B);
     AliceStepSolution s;
@@ -354,13 +356,19 @@ TEST(AliceSolverKktTest, FrobeniusRandomInstances) {
     ASSERT_TRUE(CheckKkt(in, s, kFrobeniusTol))
         << "n " << in.B.rows() << " m " << in.B.cols() << " lambda " << in.p.lambda
         << " cons " << static_cast<int>(in.cons);
+    // The solver's own certificate (long double, duality gap) agrees.
+    EXPECT_TRUE(s.certified) << "kkt_residual " << s.kkt_residual << " gap "
+                             << s.optimality_gap;
+    worst = std::max(worst, s.kkt_residual);
     Count(in, s, &cov);
   }
+  std::printf("worst certified kkt_residual: %.3g\n", worst);
   ExpectCoverage(cov, true);
 }
 
 TEST(AliceSolverKktTest, SpectralRandomInstances) {
   Coverage cov;
+  double worst = 0.0;
   for (const Instance& in : Corpus(4321, 200, LambdaNorm::kSpectral)) {
     AliceStepSolver solver(in.B);
     AliceStepSolution s;
@@ -368,8 +376,13 @@ TEST(AliceSolverKktTest, SpectralRandomInstances) {
     ASSERT_TRUE(CheckKkt(in, s, kSpectralTol))
         << "n " << in.B.rows() << " m " << in.B.cols() << " lambda " << in.p.lambda
         << " cons " << static_cast<int>(in.cons);
+    // The solver's own certificate (long double, duality gap) agrees.
+    EXPECT_TRUE(s.certified) << "kkt_residual " << s.kkt_residual << " gap "
+                             << s.optimality_gap;
+    worst = std::max(worst, s.kkt_residual);
     Count(in, s, &cov);
   }
+  std::printf("worst certified kkt_residual: %.3g\n", worst);
   ExpectCoverage(cov, false);
 }
 
@@ -399,6 +412,19 @@ TEST(AliceSolverKktTest, CheckRejectsPerturbedSolutions) {
     bad = s;
     bad.constraint_multiplier *= 1.01;
     EXPECT_FALSE(CheckKkt(in, bad, kSpectralTol));
+    // The solver's certificate convicts them too: it measures the objective's distance from
+    // the optimum, so the move must matter at the objective's scale (a 1e-5 move of K costs
+    // only ~1e-10 of it, below kCertificateTol).
+    EXPECT_TRUE(s.certified);
+    bad = s;
+    bad.K(0, 0) += 1e-2;
+    solver.Certify(in.p, &bad);
+    EXPECT_FALSE(bad.certified) << "gap " << bad.optimality_gap;
+    EXPECT_GT(bad.optimality_gap, 1e-6 * std::abs(bad.certified_objective));
+    bad = s;
+    bad.constraint_multiplier *= 1.5;
+    solver.Certify(in.p, &bad);
+    EXPECT_FALSE(bad.certified) << "gap " << bad.optimality_gap;
   }
 }
 
@@ -806,6 +832,78 @@ TEST(AliceSolverTest, OutputReuseGivesIdenticalResults) {
 }
 
 #ifdef ALICEBENCH_COUNT_MALLOC
+// Issue 10: the problem Alice solved at step 185 of alice_exp3's trial 50, written from the
+// controller's own state before the fix (tests/data/alice_exp3_trial50_step185.json). The
+// smallest eigenvalue of S, 49.3, is 4.0e-13 of the largest (1.2e14), but ~20 times above the
+// rounding its 185 summed products can carry (gamma_185 tr S ~ 2.5): it is information. The
+// old rule (null below 1e-12 s_max) dropped its cost and met the constraint "for free" with
+// a gain of ~-1.5e8 there; that answer's true objective is ~+5.9e18 against a minimum of
+// ~-2.07e17 (the issue's figures). The rounding bound of s_terms = 1e4 products reproduces
+// that rule here (gamma tr S = 136 > 49.3).
+AliceStepProblem Exp3Trial50Step185(Mat* B) {
+  std::ifstream f(std::string(ALICEBENCH_SOURCE_DIR) +
+                  "/tests/data/alice_exp3_trial50_step185.json");
+  const json j = json::parse(f);
+  *B = JsonMat(j.at("B"), 3, 3);
+  AliceStepProblem p;
+  p.S = JsonMat(j.at("S"), 3, 3);
+  p.Z = JsonMat(j.at("Z"), 3, 3);
+  p.c = j.at("c").get<double>();
+  p.eta = j.at("eta").get<double>();
+  p.beta = j.at("beta").get<double>();
+  p.lambda = j.at("lambda").get<double>();
+  p.K_prev = JsonMat(j.at("K_prev"), 3, 3);
+  p.constrained = true;  // t = 185 >= t_c = 1
+  p.z_t = JsonMat(json::array({j.at("z_t")}), 1, 3).transpose();
+  p.x_prev = JsonMat(json::array({j.at("x_prev")}), 1, 3).transpose();
+  p.radius = j.at("radius").get<double>();
+  p.s_terms = j.at("s_terms").get<int64_t>();
+  return p;
+}
+
+TEST(AliceSolverTest, IllConditionedSOfExp3Trial50IsMinimisedAndCertified) {
+  Mat B;
+  const AliceStepProblem p = Exp3Trial50Step185(&B);
+  AliceStepSolver solver(B);
+  AliceStepSolution s;
+  solver.Solve(p, &s);
+  EXPECT_EQ(s.status, StepStatus::kOptimal);
+  EXPECT_TRUE(s.certified) << "kkt_residual " << s.kkt_residual;
+  // The issue's figures are the objective without its constant eta c / 2 (2.29e17 here).
+  const double constant = 0.5 * p.eta * p.c;
+  EXPECT_NEAR(s.certified_objective - constant, -2.07e17, 0.01e17);
+  EXPECT_NEAR(s.objective, s.certified_objective, 1e-12 * constant);
+  EXPECT_LE(s.certified_constraint, p.radius * (1.0 + 1e-12));
+  std::printf("exp3 trial 50 step 185: objective - eta c/2 = %.6g, gap %.3g, kkt %.3g\n",
+              s.certified_objective - constant, s.optimality_gap, s.kkt_residual);
+  Instance in;
+  in.B = B;
+  in.p = p;
+  in.cons = Cons::kActive;
+  EXPECT_TRUE(CheckKkt(in, s, kFrobeniusTol));
+  // The independent reference (cvxopt, which meets its 1e-13 tolerance here): the same
+  // minimum to 1e-12 of the variable part (measured: 1.2e-14 apart, cvxopt's point being
+  // 3e-12 infeasible).
+  const std::vector<json> ref = RunCvxopt({in});
+  ASSERT_EQ(ref.size(), 1u);
+  EXPECT_FALSE(ref[0].at("infeasible").get<bool>());
+  EXPECT_NEAR(s.objective, ref[0].at("objective").get<double>(),
+              1e-12 * std::abs(s.objective - constant));
+
+  // The old rule's answer, and the certificate that convicts it.
+  AliceStepProblem old_rule = p;
+  old_rule.s_terms = 10'000;
+  AliceStepSolution bad;
+  solver.Solve(old_rule, &bad);
+  EXPECT_NEAR(bad.objective - constant, -2.08e17, 0.01e17);  // what it believed of itself
+  solver.Certify(p, &bad);
+  EXPECT_FALSE(bad.certified);
+  EXPECT_NEAR(bad.certified_objective - constant, 5.9e18, 0.1e18);  // what it was
+  EXPECT_GT(bad.optimality_gap, 5e18);
+  std::printf("old rule: believed %.6g, was %.6g, gap bound %.3g\n", bad.objective - constant,
+              bad.certified_objective - constant, bad.optimality_gap);
+}
+
 TEST(AliceSolverTest, FrobeniusSolveDoesNotAllocate) {
   Gen g(13);
   for (int k = 0; k < 40; ++k) {
