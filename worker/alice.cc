@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 namespace alicebench {
 namespace {
@@ -78,6 +79,7 @@ AliceController::AliceController(const AliceConfig& config, const Mat& B, const 
   problem_.lambda = config.lambda;
   problem_.norm = config.norm;
   problem_.S = Mat::Zero(n, n);
+  problem_.x_prev_in_S = true;  // Observe adds x_{t-1} x_{t-1}' before the step that uses it
   problem_.Z = Mat::Zero(n, n);
   problem_.K_prev = Mat::Zero(m, n);
   problem_.z_t = Vec::Zero(n);
@@ -97,6 +99,7 @@ void AliceController::Reset(const RandomStream& own) {
   problem_.Z.setZero();
   problem_.c = 0.0;
   problem_.s_terms = 0;
+  solves_.clear();
   K_.setZero();  // K_0 = 0: the K_t of the lambda term before the first solve
 }
 
@@ -134,6 +137,9 @@ void AliceController::Act(int64_t t, const Vec& x_t, Vec* u_t) {
     if (solution_.status == StepStatus::kMaxIter) ++counters_.max_iter_steps;
     // Invalid input (non-finite statistics) leaves K_t as it was: counted as a fallback.
     if (solution_.status == StepStatus::kInvalidInput) ++counters_.fallbacks;
+    solves_.push_back({t, solution_.status, solution_.iterations, solution_.constraint_active,
+                       solution_.certified_objective, solution_.optimality_gap,
+                       solution_.kkt_residual, solution_.certified});
     K_ = solution_.K;
     u_t->noalias() = K_.lazyProduct(x_t);  // Eq. (10) [u]: u_t = K_{t+1} x_t
   }
@@ -150,6 +156,23 @@ void AliceController::Observe(int64_t /*t*/, const Vec& x_next) {
   problem_.c += z_last_.squaredNorm();
   ++problem_.s_terms;  // one more product summed into S: its rounding bound (alice_solver.h)
   x_prev_ = x_t_;
+}
+
+Controller::DesignLog AliceController::design_log() const {
+  DesignLog log;
+  log.columns = {"step",      "status",         "iterations",   "constraint_active",
+                 "objective", "optimality_gap", "kkt_residual", "certified"};
+  for (const SolveRecord& r : solves_) {
+    const char* status = r.status == StepStatus::kOptimal      ? "OPTIMAL"
+                         : r.status == StepStatus::kInfeasible ? "INFEASIBLE"
+                         : r.status == StepStatus::kMaxIter    ? "MAX_ITER"
+                                                               : "INVALID_INPUT";
+    log.rows.push_back({absl::StrCat(r.t), status, absl::StrCat(r.iterations),
+                        r.constraint_active ? "1" : "0", absl::StrFormat("%.17g", r.objective),
+                        absl::StrFormat("%.3g", r.optimality_gap),
+                        absl::StrFormat("%.3g", r.kkt_residual), r.certified ? "1" : "0"});
+  }
+  return log;
 }
 
 }  // namespace alicebench

@@ -3,6 +3,7 @@
 #define ALICEBENCH_WORKER_ALICE_H_
 
 #include <memory>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "worker/alice_solver.h"
@@ -40,7 +41,20 @@ class AliceController final : public Controller {
 
   const Mat& K() const { return K_; }  // K_t, the last solved gain
 
+  // One row per solve of this trial: the step, the solver's status, and the step's
+  // certificate (alice_solver.h): objective recomputed in long double, duality-gap bound,
+  // relative KKT measure, certified 1/0.
+  DesignLog design_log() const override;
+
  private:
+  struct SolveRecord {
+    int64_t t = 0;
+    StepStatus status = StepStatus::kOptimal;
+    int iterations = 0;
+    bool constraint_active = false;
+    double objective = 0.0, optimality_gap = 0.0, kkt_residual = 0.0;
+    bool certified = false;
+  };
   AliceConfig config_;
   Mat B_;
   double threshold_;  // 3 gamma ||sigma||_2
@@ -52,6 +66,7 @@ class AliceController final : public Controller {
   Vec x_t_, u_t_;    // this step's state and action
   Vec x_prev_;       // x_{t-1}
   Vec z_last_;       // z_t = x_t - B u_{t-1}
+  std::vector<SolveRecord> solves_;  // this trial's; capacity kept across trials
 };
 
 }  // namespace alicebench

@@ -49,10 +49,11 @@ constexpr double kJacobiEigenErrorFactor = 4.0;
 // off-diagonal entry is below kJacobiSkipRel * ||S||_F (it cannot change any eigenvalue).
 constexpr int kJacobiMaxSweeps = 30;
 constexpr double kJacobiSkipRel = 1e-18;
-// lambda = 0 and S singular: x_{t-1} counts as having a component in null(S) (free directions
-// that meet the constraint at no cost) when it exceeds kXNullRelTol ||x_{t-1}||. In the
-// controller x_{t-1} x_{t-1}' is part of S, so a real component is O(1) and rounding is
-// O(eps cond); 1e-8 separates the two.
+// S singular: x_{t-1} counts as having a component in null(S) when it exceeds
+// kXNullRelTol ||x_{t-1}||. Such a direction is free (lambda = 0: it meets the constraint at
+// no cost), unless x_{t-1} x_{t-1}' is a term of S (x_prev_in_S, the controller's case): then
+// its curvature is at least that component squared (alice_solver.h). A real component is O(1)
+// and rounding is O(eps cond); 1e-8 separates the two.
 constexpr double kXNullRelTol = 1e-8;
 // x_{t-1} is negligible (the constraint cannot be steered by K) when ||x|| * kXNegligible <=
 // ||e|| + R: meeting it would need a gain above ~1e100 times the data's scale, whose J (a
@@ -214,6 +215,10 @@ struct AliceStepSolver::Impl {
   // Per-call workspace, sized once in the constructor (no allocation in Solve).
   Mat Zr_, Wp_, Sw_, V_, ZrV_, WpV_, G_, D_, Lt_, Wt_, W_, LtVt_;
   Vec s_, a_, x_, e_, w_, mu_, zr_, zperp_, xhat_r_, null_mask_;
+  // x_ on the columns that can steer the constraint: 0 on null(S) columns where x's component
+  // is rounding (below kXNullRelTol ||x||), so a cost-free column never absorbs the
+  // correction through a rounding-sized lever (R3; issue 10, diverging trials).
+  Vec xs_;
   // Secular-equation scratch.
   Vec qinv_, y_, dy_, u_, du_, dw_, Du_;
   double lambda_ = 0.0, R_ = 0.0;
@@ -253,7 +258,7 @@ AliceStepSolver::Impl::Impl(const Mat& B) : n_(B.rows()), m_(B.cols()) {
   const Eigen::Index n = n_, r = r_;
   Zr_ = Wp_ = ZrV_ = WpV_ = G_ = D_ = Lt_ = Wt_ = W_ = Mat::Zero(r, n);
   Sw_ = V_ = LtVt_ = Mat::Zero(n, n);
-  s_ = a_ = x_ = null_mask_ = qinv_ = y_ = dy_ = u_ = du_ = zperp_ = Vec::Zero(n);
+  s_ = a_ = x_ = xs_ = null_mask_ = qinv_ = y_ = dy_ = u_ = du_ = zperp_ = Vec::Zero(n);
   e_ = w_ = mu_ = zr_ = xhat_r_ = dw_ = Du_ = Vec::Zero(r);
   Bl_ = B.cast<long double>();
   Ul_ = U_.cast<long double>();
@@ -279,8 +284,8 @@ double AliceStepSolver::Impl::EvalSecular(double sigma, bool derivative, double*
   kappa_ = 0.0;
   double beta = 0.0, nw = 0.0;
   if (mode_ != BallMode::kNone) {
-    for (Eigen::Index j = 0; j < n; ++j) y_(j) = x_(j) * qinv_(j);
-    beta = x_.dot(y_);
+    for (Eigen::Index j = 0; j < n; ++j) y_(j) = xs_(j) * qinv_(j);
+    beta = xs_.dot(y_);
     w_ = e_;
     w_.noalias() += D_ * x_;  // e - sigma G y
     nw = w_.norm();
@@ -314,8 +319,8 @@ double AliceStepSolver::Impl::EvalSecular(double sigma, bool derivative, double*
     for (Eigen::Index j = 0; j < n; ++j) dw_ -= (qinv_(j) * qinv_(j) * x_(j)) * G_.col(j);
     double dbeta = 0.0;
     for (Eigen::Index j = 0; j < n; ++j) {
-      dy_(j) = -a_(j) * x_(j) * qinv_(j) * qinv_(j);
-      dbeta += x_(j) * dy_(j);
+      dy_(j) = -a_(j) * xs_(j) * qinv_(j) * qinv_(j);
+      dbeta += xs_(j) * dy_(j);
     }
     du_ = dy_ / beta - (dbeta / (beta * beta)) * y_;
     const double dkappa =
@@ -825,11 +830,22 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
   Sw_ = 0.5 * (p.S + p.S.transpose());
   JacobiEigen(&Sw_, &V_);
   for (Eigen::Index j = 0; j < n; ++j) s_(j) = std::max(0.0, Sw_(j, j));
+  if (have_zx) x_.noalias() = V_.transpose() * p.x_prev;
   const double s_null_tol = SNullTolerance(p.S, p.s_terms);
   for (Eigen::Index j = 0; j < n; ++j) {
     const bool null = !(s_(j) > s_null_tol);
-    null_mask_(j) = null ? 1.0 : 0.0;
-    a_(j) = null ? 0.0 : (eta + beta) * s_(j);
+    // On null(S) the curvature is 0, or at least (v'x)^2 when x x' is a term of S (header).
+    // A component below kXNullRelTol ||x|| is rounding and stays null (no floor, not used).
+    const double floor = null && p.x_prev_in_S && have_zx &&
+                                 std::abs(x_(j)) > kXNullRelTol * p.x_prev.norm()
+                             ? x_(j) * x_(j)
+                             : 0.0;
+    null_mask_(j) = null && !(floor > 0.0) ? 1.0 : 0.0;
+    a_(j) = null ? (eta + beta) * floor : (eta + beta) * s_(j);
+    xs_(j) = null_mask_(j) > 0.0 && have_zx &&
+                     !(std::abs(x_(j)) > kXNullRelTol * p.x_prev.norm())
+                 ? 0.0
+                 : x_(j);
   }
   ZrV_.noalias() = Zr_ * V_;
   if (lambda_ > 0.0) {
@@ -837,10 +853,13 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
   } else {
     WpV_.setZero();  // lambda = 0: the reference point is 0 (minimum-norm W)
   }
-  // G = eta Zr V + (eta + beta) W_ref S V = eta Zr V + W_ref V diag(a); zero on null(S).
+  // G = eta Zr V + (eta + beta) W_ref S V = eta Zr V + W_ref V diag(a). On null(S) Z v = 0
+  // in exact arithmetic: only the curvature floor's part (if any) remains.
   for (Eigen::Index j = 0; j < n; ++j) {
     if (null_mask_(j) > 0.0) {
       G_.col(j).setZero();
+    } else if (!(s_(j) > s_null_tol)) {
+      G_.col(j) = a_(j) * WpV_.col(j);
     } else {
       G_.col(j) = eta * ZrV_.col(j) + a_(j) * WpV_.col(j);
     }
@@ -853,7 +872,6 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
     zperp_ = p.z_t;
     zperp_.noalias() -= U_ * zr_;
     zperp2 = zperp_.squaredNorm();
-    x_.noalias() = V_.transpose() * p.x_prev;
   }
   mode_ = BallMode::kNone;
   R_ = 0.0;
@@ -902,7 +920,11 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
     out->K.noalias() = BpU_ * W_;
     // J = eta/2 c + eta <Zr V, W V> + 1/2 sum_j a_j ||(W V)_j||^2 + lambda ||D||.
     double quad = 0.0;
-    for (Eigen::Index j = 0; j < n; ++j) quad += a_(j) * Wt_.col(j).squaredNorm();
+    // On null(S) the reported objective keeps S's own (rounding-sized) curvature, which the
+    // solve ignored: it is what the certificate recomputes (a pinned column may carry a
+    // large W_t). Elsewhere std::max(a_j, .) is a_j itself.
+    for (Eigen::Index j = 0; j < n; ++j)
+      quad += std::max(a_(j), (eta + beta) * s_(j)) * Wt_.col(j).squaredNorm();
     objective += eta * ZrV_.cwiseProduct(Wt_).sum() + 0.5 * quad;
     if (lambda_ > 0.0)
       objective += lambda_ * (frobenius || rank_one ? D_.norm() : SpectralNorm(D_));
@@ -943,12 +965,24 @@ void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, AliceStepSolution
   const bool frobenius_norms = p.norm == LambdaNorm::kFrobenius || r == 1 || n == 1;
   const bool infeasible = out->status == StepStatus::kInfeasible;
   const double s_null_tol = SNullTolerance(p.S, p.s_terms);
-  const LD eta = p.eta, beta = p.beta, lambda = p.lambda;
   const bool have_zx = p.z_t.size() == n && p.x_prev.size() == n;
+  const LD eta = p.eta, beta = p.beta, lambda = p.lambda;
   // The problem's own data (S symmetrised as the solver reads it), K as returned.
   Sl_ = p.S.cast<LD>();
   for (Eigen::Index i = 0; i < n; ++i)
     for (Eigen::Index j = i + 1; j < n; ++j) Sl_(i, j) = Sl_(j, i) = (Sl_(i, j) + Sl_(j, i)) / 2;
+  if (p.x_prev_in_S && have_zx) {
+    // S' (header): S plus the curvature floor (v'x)^2 on S's null directions.
+    Hl_ = Sl_;
+    JacobiEigen(&Hl_, &Vl_);
+    xl_ = p.x_prev.cast<LD>();
+    for (Eigen::Index j = 0; j < n; ++j) {
+      const LD xv = Vl_.col(j).dot(xl_);
+      if (Hl_(j, j) > LD(s_null_tol) || !(std::abs(xv) > LD(kXNullRelTol) * xl_.norm())) continue;
+      const LD lift = xv * xv - std::max(LD(0), Hl_(j, j));
+      if (lift > 0) Sl_.noalias() += lift * Vl_.col(j) * Vl_.col(j).transpose();
+    }
+  }
   Zl_ = p.Z.cast<LD>();
   Kl_ = out->K.cast<LD>();
   Yl_.noalias() = Bl_.lazyProduct(Kl_);  // Y = B K

@@ -45,6 +45,12 @@ struct AliceStepProblem {
   // It sets the rank decision: an eigenvalue of S counts as 0 only when it is below the bound
   // on the rounding that summation can leave (docs/alice-solver.md R2), never for being small.
   int64_t s_terms = 0;
+  // x_prev x_prev' is one of the terms of S (the controller's case): then S >= x x' exactly,
+  // so along an eigenvector v of null(S) the curvature is at least (v'x)^2, which S's
+  // rounding can hide once ||x|| is large. The solver and the certificate then read S as
+  // S' = S + sum over null(S) of ((v'x)^2 - s_v)_+ v v' (within S's rounding of S), so that
+  // such a direction does not meet the constraint "for free" (issue 10, diverging trials).
+  bool x_prev_in_S = false;
 };
 
 enum class StepStatus {

@@ -134,6 +134,7 @@ Instance MakeInstance(Gen& g, const InstanceSpec& sp) {
   p.s_terms = sp.samples;  // as the controller counts them: its rank tolerance
   in.x_in_range_S = !sp.x_outside_S && sp.samples > 0;
   p.x_prev = sp.x_outside_S || sp.samples == 0 ? g.RandV(n) : x;
+  p.x_prev_in_S = in.x_in_range_S;  // the controller's case: x_{t-1} x_{t-1}' is in S
   p.z_t = A * p.x_prev + 0.1 * g.RandV(n);
   p.eta = g.U(0.0, 1.0) < 0.5 ? 1.0 : 10.0;
   p.beta = g.U(0.0, 1.0) < 0.5 ? 1.0 : 0.5;
@@ -838,8 +839,7 @@ TEST(AliceSolverTest, OutputReuseGivesIdenticalResults) {
 // rounding its 185 summed products can carry (gamma_185 tr S ~ 2.5): it is information. The
 // old rule (null below 1e-12 s_max) dropped its cost and met the constraint "for free" with
 // a gain of ~-1.5e8 there; that answer's true objective is ~+5.9e18 against a minimum of
-// ~-2.07e17 (the figures). The rounding bound of s_terms = 1e4 products reproduces
-// that rule here (gamma tr S = 136 > 49.3).
+// ~-2.07e17 (the figures).
 AliceStepProblem Exp3Trial50Step185(Mat* B) {
   std::ifstream f(std::string(ALICEBENCH_SOURCE_DIR) +
                   "/tests/data/alice_exp3_trial50_step185.json");
@@ -858,6 +858,7 @@ AliceStepProblem Exp3Trial50Step185(Mat* B) {
   p.x_prev = JsonMat(json::array({j.at("x_prev")}), 1, 3).transpose();
   p.radius = j.at("radius").get<double>();
   p.s_terms = j.at("s_terms").get<int64_t>();
+  p.x_prev_in_S = true;  // x_184 x_184' is the last term of S
   return p;
 }
 
@@ -890,18 +891,16 @@ TEST(AliceSolverTest, IllConditionedSOfExp3Trial50IsMinimisedAndCertified) {
   EXPECT_NEAR(s.objective, ref[0].at("objective").get<double>(),
               1e-12 * std::abs(s.objective - constant));
 
-  // The old rule's answer, and the certificate that convicts it.
-  AliceStepProblem old_rule = p;
-  old_rule.s_terms = 10'000;
-  AliceStepSolution bad;
-  solver.Solve(old_rule, &bad);
-  EXPECT_NEAR(bad.objective - constant, -2.08e17, 0.01e17);  // what it believed of itself
+  // The certificate convicts an answer that moves along S's weakest eigenvector (the old
+  // rule's error: ~1e4 times too large a gain there). Moving Y by 1e6 along it costs about
+  // (eta + beta)/2 * 49.3 * 1e12 = 2.7e14 of objective: far above kCertificateTol's share.
+  Eigen::SelfAdjointEigenSolver<Mat> es(p.S);
+  AliceStepSolution bad = s;
+  bad.K += Pinv(B) * (1e6 * Vec::Ones(3).normalized()) * es.eigenvectors().col(0).transpose();
   solver.Certify(p, &bad);
   EXPECT_FALSE(bad.certified);
-  EXPECT_NEAR(bad.certified_objective - constant, 5.9e18, 0.1e18);  // what it was
-  EXPECT_GT(bad.optimality_gap, 5e18);
-  std::printf("old rule: believed %.6g, was %.6g, gap bound %.3g\n", bad.objective - constant,
-              bad.certified_objective - constant, bad.optimality_gap);
+  EXPECT_GT(bad.certified_objective - s.certified_objective, 1e14);
+  EXPECT_GT(bad.optimality_gap, 1e14);
 }
 
 TEST(AliceSolverTest, FrobeniusSolveDoesNotAllocate) {
