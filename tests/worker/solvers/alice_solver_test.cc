@@ -347,44 +347,34 @@ void ExpectCoverage(const Coverage& c, bool need_stays) {
   EXPECT_GE(c.lambda_zero, 10);
 }
 
-TEST(AliceSolverKktTest, FrobeniusRandomInstances) {
+// Every instance of a corpus meets the KKT check and carries the solver's own certificate
+// (long double, duality gap); the coverage of each kind is required.
+void ExpectCorpusOptimalAndCertified(uint64_t seed, int count, LambdaNorm norm,
+                                     const KktTol& tol) {
   Coverage cov;
   double worst = 0.0;
-  for (const Instance& in : Corpus(1234, 600, LambdaNorm::kFrobenius)) {
+  for (const Instance& in : Corpus(seed, count, norm)) {
     AliceStepSolver solver(in.B);
     AliceStepSolution s;
     solver.Solve(in.p, &s);
-    ASSERT_TRUE(CheckKkt(in, s, kFrobeniusTol))
+    ASSERT_TRUE(CheckKkt(in, s, tol))
         << "n " << in.B.rows() << " m " << in.B.cols() << " lambda " << in.p.lambda
         << " cons " << static_cast<int>(in.cons);
-    // The solver's own certificate (long double, duality gap) agrees.
     EXPECT_TRUE(s.certified) << "kkt_residual " << s.kkt_residual << " gap "
                              << s.optimality_gap;
     worst = std::max(worst, s.kkt_residual);
     Count(in, s, &cov);
   }
   std::printf("worst certified kkt_residual: %.3g\n", worst);
-  ExpectCoverage(cov, true);
+  ExpectCoverage(cov, norm == LambdaNorm::kFrobenius);
+}
+
+TEST(AliceSolverKktTest, FrobeniusRandomInstances) {
+  ExpectCorpusOptimalAndCertified(1234, 600, LambdaNorm::kFrobenius, kFrobeniusTol);
 }
 
 TEST(AliceSolverKktTest, SpectralRandomInstances) {
-  Coverage cov;
-  double worst = 0.0;
-  for (const Instance& in : Corpus(4321, 200, LambdaNorm::kSpectral)) {
-    AliceStepSolver solver(in.B);
-    AliceStepSolution s;
-    solver.Solve(in.p, &s);
-    ASSERT_TRUE(CheckKkt(in, s, kSpectralTol))
-        << "n " << in.B.rows() << " m " << in.B.cols() << " lambda " << in.p.lambda
-        << " cons " << static_cast<int>(in.cons);
-    // The solver's own certificate (long double, duality gap) agrees.
-    EXPECT_TRUE(s.certified) << "kkt_residual " << s.kkt_residual << " gap "
-                             << s.optimality_gap;
-    worst = std::max(worst, s.kkt_residual);
-    Count(in, s, &cov);
-  }
-  std::printf("worst certified kkt_residual: %.3g\n", worst);
-  ExpectCoverage(cov, false);
+  ExpectCorpusOptimalAndCertified(4321, 200, LambdaNorm::kSpectral, kSpectralTol);
 }
 
 // The KKT check must be able to fail: a perturbed solution is rejected.
