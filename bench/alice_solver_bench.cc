@@ -66,8 +66,8 @@ Corpus MakeCorpus(bool constrained, double lambda, LambdaNorm norm) {
       p.z_t = z;
     }
     p.x_prev = x_prev;
-    p.s_terms = kSteps;     // as the controller counts: the rank tolerance of S
-    p.x_prev_in_S = true;   // x_prev x_prev' is S's last term
+    p.s_terms = kSteps;    // as the controller counts: the rank tolerance of S
+    p.x_prev_in_S = true;  // x_prev x_prev' is S's last term
     p.K_prev = Mat::Zero(n, n);
     for (int i = 0; i < n * n; ++i) p.K_prev.data()[i] = -0.5 * (i % 4 == 0) + 0.05 * N(rng);
     p.constrained = false;
