@@ -308,7 +308,8 @@ double AliceStepSolver::Impl::EvalSecular(double sigma, bool derivative, double*
   }
   *H = lambda_ * sigma / nD - 1.0;
   if (!derivative) return nD;
-  // d/dsigma: dD0_j = -g_j q_j^-2; dy_j = -a_j x_j q_j^-2; dw = dD0 x;
+  // d/dsigma: dD0_j = -g_j q_j^-2; dy_j = -a_j xs_j q_j^-2 (xs: x on the steering columns);
+  // dw = dD0 x;
   // dkappa = R <w, dw> / ||w||^3 (kBall); du = dy/beta - y dbeta/beta^2;
   // dD = dD0 - dkappa w u' - kappa dw u' - kappa w du'.
   // <D, dD> is accumulated without forming dD.
