@@ -203,8 +203,9 @@ struct AliceStepSolver::Impl {
   void SolveSpectral(int* iterations, bool* converged);
   // D(sigma) of the secular equation (R3); returns ||D||, and H, dH/dsigma.
   double EvalSecular(double sigma, bool derivative, double* H, double* dH);
-  // The certificate of out's K, Lambda and p (header), in long double.
-  void Certify(const AliceStepProblem& p, AliceStepSolution* out);
+  // The certificate of out's K, Lambda and p (header), in long double; s_null_tol is
+  // SNullTolerance(p.S, p.s_terms), which Solve has already computed.
+  void Certify(const AliceStepProblem& p, double s_null_tol, AliceStepSolution* out);
 
   bool valid_ = true;
   Eigen::Index n_ = 0, m_ = 0, r_ = 0;
@@ -956,27 +957,31 @@ void AliceStepSolver::Impl::Solve(const AliceStepProblem& p, AliceStepSolution* 
   out->status = infeasible   ? StepStatus::kInfeasible
                 : converged  ? StepStatus::kOptimal
                              : StepStatus::kMaxIter;
-  Certify(p, out);
+  Certify(p, s_null_tol, out);
 }
 
-void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, AliceStepSolution* out) {
+void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, double s_null_tol,
+                                    AliceStepSolution* out) {
   using LD = long double;
   const Eigen::Index n = n_, r = r_;
   // Delta with one row or column: the two norms coincide (the solver used FROBENIUS too).
   const bool frobenius_norms = p.norm == LambdaNorm::kFrobenius || r == 1 || n == 1;
   const bool infeasible = out->status == StepStatus::kInfeasible;
-  const double s_null_tol = SNullTolerance(p.S, p.s_terms);
   const bool have_zx = p.z_t.size() == n && p.x_prev.size() == n;
   const LD eta = p.eta, beta = p.beta, lambda = p.lambda;
   // The problem's own data (S symmetrised as the solver reads it), K as returned.
   Sl_ = p.S.cast<LD>();
   for (Eigen::Index i = 0; i < n; ++i)
     for (Eigen::Index j = i + 1; j < n; ++j) Sl_(i, j) = Sl_(j, i) = (Sl_(i, j) + Sl_(j, i)) / 2;
+  if (have_zx) {
+    xl_ = p.x_prev.cast<LD>();
+  } else {
+    xl_.setZero();
+  }
   if (p.x_prev_in_S && have_zx) {
     // S' (header): S plus the curvature floor (v'x)^2 on S's null directions.
     Hl_ = Sl_;
     JacobiEigen(&Hl_, &Vl_);
-    xl_ = p.x_prev.cast<LD>();
     for (Eigen::Index j = 0; j < n; ++j) {
       const LD xv = Vl_.col(j).dot(xl_);
       if (Hl_(j, j) > LD(s_null_tol) || !(std::abs(xv) > LD(kXNullRelTol) * xl_.norm())) continue;
@@ -1013,9 +1018,7 @@ void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, AliceStepSolution
   if (dual_norm > 1) Ll_ /= dual_norm;  // a dual-feasible Lambda: the bound needs <= 1
   // x_hat = z + Y x (Eq. (5) [xhat]) and the multiplier: p = nu x_hat on a feasible step.
   LD xhat_norm = 0, nu = 0;
-  xl_.setZero();
   if (have_zx) {
-    xl_ = p.x_prev.cast<LD>();
     xhl_ = p.z_t.cast<LD>();
     xhl_.noalias() += Yl_.lazyProduct(xl_);
     xhat_norm = xhl_.norm();
@@ -1100,7 +1103,7 @@ void AliceStepSolver::Certify(const AliceStepProblem& p, AliceStepSolution* s) {
     s->optimality_gap = s->kkt_residual = kInf;
     return;
   }
-  impl_->Certify(p, s);
+  impl_->Certify(p, SNullTolerance(p.S, p.s_terms), s);
 }
 
 }  // namespace alicebench
