@@ -214,7 +214,9 @@ absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(const v1::E
     slot.label = a.label();
     slot.spec = a;
     slot.contract = ContractFor(a);
-    slot.stream_id = StreamIdForLabel(a.label());
+    // An entry's own draws come from its label's stream, or from `stream_label`'s when set
+    // (common random numbers across variants; docs/engine.md).
+    slot.stream_id = StreamIdForLabel(a.stream_label().empty() ? a.label() : a.stream_label());
     if (a.has_system()) {
       v1::System sys = a.system();
       if (!sys.has_b()) *sys.mutable_b() = spec.system().b();

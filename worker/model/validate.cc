@@ -496,21 +496,28 @@ bool ValidLabelChar(char c) {
          c == '.' || c == '-';
 }
 
+// A label's length and characters (a `label` or a `stream_label`).
+absl::Status CheckLabelText(const std::string& label, const std::string& path) {
+  if (label.size() > kMaxAlgorithmLabelLength) {
+    return Invalid(path, "at most ", kMaxAlgorithmLabelLength, " characters, got ", label.size());
+  }
+  for (const char c : label) {
+    if (!ValidLabelChar(c)) {
+      return Invalid(path, QuoteInput(label), " may contain only A-Z a-z 0-9 _ . -");
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::Status CheckAlgorithms(const v1::ExperimentSpec& spec, int n, int m) {
   std::unordered_map<std::string, int> labels;
   for (int i = 0; i < spec.algorithms_size(); ++i) {
     const v1::AlgorithmSpec& a = spec.algorithms(i);
     const std::string path = absl::StrCat("algorithms[", i, "]");
     if (a.label().empty()) return Invalid(path + ".label", "required (non-empty)");
-    if (a.label().size() > kMaxAlgorithmLabelLength) {
-      return Invalid(path + ".label", "at most ", kMaxAlgorithmLabelLength, " characters, got ",
-                     a.label().size());
-    }
-    for (const char c : a.label()) {
-      if (!ValidLabelChar(c)) {
-        return Invalid(path + ".label", QuoteInput(a.label()),
-                       " may contain only A-Z a-z 0-9 _ . -");
-      }
+    AB_RETURN_IF_ERROR(CheckLabelText(a.label(), path + ".label"));
+    if (!a.stream_label().empty()) {
+      AB_RETURN_IF_ERROR(CheckLabelText(a.stream_label(), path + ".stream_label"));
     }
     if (const auto [it, inserted] = labels.emplace(a.label(), i); !inserted) {
       return Invalid(path + ".label", QuoteInput(a.label()), " is already used by algorithms[",

@@ -602,6 +602,11 @@ const std::vector<Case>& Cases() {
        "algorithms[1].label"},
       {"LabelDuplicate", [](auto* s) { Alg(s, 1)->set_label("alice"); }, kIA,
        "algorithms[1].label"},
+      {"StreamLabelBadCharacter", [](auto* s) { Alg(s, 1)->set_stream_label("al ice"); }, kIA,
+       "algorithms[1].stream_label"},
+      {"StreamLabelTooLong",
+       [](auto* s) { Alg(s, 1)->set_stream_label(std::string(129, 'a')); }, kIA,
+       "algorithms[1].stream_label"},
       {"ParamsNotSet", [](auto* s) { Alg(s, 1)->clear_params(); }, kIA, "algorithms[1]"},
       // alice
       {"GammaOne", [](auto* s) { Alice(s)->set_gamma(1.0); }, kIA, "algorithms[0].alice.gamma"},

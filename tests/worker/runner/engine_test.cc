@@ -292,6 +292,38 @@ TEST(EngineTest, CommonRandomNumbersAndZeroRegretOfOptimal) {
     ASSERT_EQ(MetricValue(*e, opt, Metric::kRegretPath, i), 0.0) << i;
 }
 
+// `stream_label`: an entry drawing from another label's stream plays that entry's warm-up draws
+// exactly (common random numbers across variants); without it, its own label's stream differs.
+TEST(EngineTest, StreamLabelSharesTheNamedEntrysDraws) {
+  std::string spec = kGaussianSpec;
+  spec += R"(
+[[algorithms]]
+label = "alice_crn"
+stream_label = "alice"
+[algorithms.alice]
+t_w = 3
+[[algorithms]]
+label = "alice_own"
+[algorithms.alice]
+t_w = 3
+)";
+  std::shared_ptr<const Experiment> e = Make(spec);
+  ASSERT_NE(e, nullptr);
+  ASSERT_EQ(e->algorithms().size(), 4u);
+  std::vector<StepRecord> base, crn, own;
+  const TrialResult rb = RunTrial(*e, 0, 2, &base);
+  const TrialResult rc = RunTrial(*e, 2, 2, &crn);
+  RunTrial(*e, 3, 2, &own);
+  ASSERT_EQ(base.size(), crn.size());
+  for (size_t t = 0; t < base.size(); ++t) {
+    ASSERT_EQ(base[t].u, crn[t].u) << t;
+    ASSERT_EQ(base[t].x, crn[t].x) << t;
+  }
+  EXPECT_EQ(rb.digest, rc.digest);
+  // The warm-up u_0 (t_w = 3) of its own stream is another draw.
+  EXPECT_NE(base[0].u, own[0].u);
+}
+
 TEST(EngineTest, DivergedTrialsRankWorstFromTheirFailureStep) {
   std::string spec = kGaussianSpec;
   spec.replace(spec.find("seed = 20261214"), 15, "seed = 1\ndivergence_cap = 3.0");
