@@ -47,10 +47,9 @@ struct ServerConfig {
   int64_t watch_interval_ms = 200;
   // WatchJob streams open at once, in all and from one client host (RESOURCE_EXHAUSTED beyond
   // either). An open stream holds no thread (one dispatcher thread drives them all), but it
-  // holds its call's state and one pending message, ~100 KiB with the client's side (4000
-  // streams once cost 2.5 GB when each had a thread): the total bounds that memory, and the
-  // per-peer share keeps one client from taking every stream (all loopback clients count as one
-  // host).
+  // holds its call's state and one pending message (docs/cli.md, Limits, has what that costs):
+  // the total bounds that memory, and the per-peer share keeps one client from taking every
+  // stream (all loopback clients count as one host).
   int64_t max_watch_streams = 1024;
   int64_t max_watch_streams_per_peer = 256;
   // SIGTERM: health NOT_SERVING at once, then in-flight calls get this long to finish.

@@ -266,7 +266,7 @@ class Store {
   // server/trial_codec.h; the other series are left empty (and r.digest then describes the full
   // stored result, not the partial one). A curve needs one or two series: skipping the rest cuts
   // the memory written per trial from 88 to 8-16 bytes per checkpoint, which is most of the
-  // cost of a large load (bench/store_bench.cc).
+  // cost of a large load (docs/storage.md, Performance).
   absl::StatusOr<std::vector<TrialResult>> LoadResults(const std::string& job_id, int algorithm,
                                                        uint32_t fields);
   // The same, but a stored blob that does not decode is skipped and listed in *damaged
@@ -334,7 +334,8 @@ class Store {
                                           const std::vector<std::pair<int, int64_t>>& trials);
 
   // Rows per read transaction of VerifyResults: 256 blobs of a 1000-checkpoint trial are about
-  // 8 MB, a few milliseconds of reading, so no transaction holds the WAL back for long.
+  // 8 MB (docs/storage.md, Verify, has what reading them costs), so no transaction holds the WAL
+  // back for long.
   static constexpr int kVerifyChunkRows = 256;
 
   static constexpr int kDefaultPageSize = 50;
