@@ -674,7 +674,9 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
                     absl::StrCat("does not match the series (algorithm ", r.algorithm, ", trial ",
                                  r.trial, ")"));
     } else if (blob = EncodeTrialSeries(r); !blob.ok()) {
-      bad = absl::InvalidArgumentError(absl::StrCat(field, ".", blob.status().message()));
+      // The codec names the series ("cum_cost"); the result's index goes in front.
+      const std::optional<FieldErrorInfo> f = GetFieldError(blob.status());
+      bad = f ? Invalid(absl::StrCat(field, ".", f->path), f->description) : blob.status();
     }
     if (!bad.ok()) {  // the whole call is rejected: nothing of it is stored
       writer_->Complete(std::move(op.done), std::move(bad), op.deferred);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
@@ -409,23 +410,24 @@ uint64_t TrialBlobChecksum(std::string_view bytes) {
 absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
   const size_t n = r.cum_cost.size();
   if (static_cast<uint64_t>(n) > static_cast<uint64_t>(kMaxTrialCheckpoints)) {
-    return absl::InvalidArgumentError(absl::StrCat("cum_cost: ", n, " checkpoints, more than ",
-                                                   kMaxTrialCheckpoints));
+    return FieldError(absl::StatusCode::kInvalidArgument, "cum_cost",
+                      absl::StrCat(n, " checkpoints, more than ", kMaxTrialCheckpoints));
   }
   for (int s = 0; s < kSeriesCount; ++s) {
     const size_t len = (r.*kSeries[s]).size();
     if (len != n) {
-      return absl::InvalidArgumentError(absl::StrCat(kSeriesNames[s], ": ", len,
-                                                     " checkpoints, cum_cost has ", n));
+      return FieldError(absl::StatusCode::kInvalidArgument, kSeriesNames[s],
+                        absl::StrCat(len, " checkpoints, cum_cost has ", n));
     }
   }
   if (r.counters.size() != n) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("counters: ", r.counters.size(), " checkpoints, cum_cost has ", n));
+    return FieldError(absl::StatusCode::kInvalidArgument, "counters",
+                      absl::StrCat(r.counters.size(), " checkpoints, cum_cost has ", n));
   }
   const int outcome = static_cast<int>(r.outcome);
   if (outcome < 0 || outcome > static_cast<int>(Outcome::kAlgorithmFailed)) {
-    return absl::InvalidArgumentError(absl::StrCat("outcome: unknown value ", outcome));
+    return FieldError(absl::StatusCode::kInvalidArgument, "outcome",
+                      absl::StrCat("unknown value ", outcome));
   }
 
   // Worst case of the header and series (each: mode, a varint, control bytes, n doubles, a

@@ -5,6 +5,6 @@ add_library(alicebench_analysis STATIC
 )
 target_link_libraries(alicebench_analysis
   PUBLIC alicebench_experiment alicebench_stats absl::statusor
-  PRIVATE absl::strings)
+  PRIVATE alicebench_common absl::strings)
 target_compile_options(alicebench_analysis PRIVATE ${ALICEBENCH_WARNINGS})
 set_target_properties(alicebench_analysis PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/stats/stats.h"
 
 namespace alicebench {
@@ -94,21 +95,21 @@ absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(
   for (size_t q = 0; q < req.quantiles.size(); ++q) {
     const double p = req.quantiles[q];
     if (!(p >= 0.0 && p <= 1.0)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("quantiles[", q, "]: ", p, " is outside [0, 1]"));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat("quantiles[", q, "]"),
+                        absl::StrCat(p, " is outside [0, 1]"));
     }
   }
   if (!(req.ci_level > 0.0 && req.ci_level < 1.0)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("ci_level: ", req.ci_level, " is outside (0, 1)"));
+    return FieldError(absl::StatusCode::kInvalidArgument, "ci_level",
+                      absl::StrCat(req.ci_level, " is outside (0, 1)"));
   }
   const int algorithms = static_cast<int>(e.algorithms().size());
   if (req.metric == Metric::kRegretAvg) {
     for (int a = 0; a < algorithms; ++a) {
       if (e.dynamics_of(a).time_varying()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("metric: regret_avg is not defined when A_t varies (algorithm \"",
-                         e.algorithms()[a].label, "\"); use regret_path"));
+        return FieldError(absl::StatusCode::kInvalidArgument, "metric",
+                          absl::StrCat("regret_avg is not defined when A_t varies (algorithm \"",
+                                       e.algorithms()[a].label, "\"); use regret_path"));
       }
     }
   }
@@ -122,8 +123,8 @@ absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(
     for (size_t j = 0; j < req.at.size(); ++j) {
       const auto it = std::lower_bound(grid.begin(), grid.end(), req.at[j]);
       if (it == grid.end() || *it != req.at[j]) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("at[", j, "]: step ", req.at[j], " is not a checkpoint"));
+        return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat("at[", j, "]"),
+                          absl::StrCat("step ", req.at[j], " is not a checkpoint"));
       }
       columns.push_back(static_cast<size_t>(it - grid.begin()));
     }
@@ -135,18 +136,19 @@ absl::StatusOr<std::vector<AlgorithmCurve>> ComputeCurves(
   for (size_t j = 0; j < results.size(); ++j) {
     const TrialResult& r = *results[j];
     if (r.algorithm < 0 || r.algorithm >= algorithms) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("results[", j, "].algorithm: ", r.algorithm, " is not an algorithm"));
+      return FieldError(absl::StatusCode::kInvalidArgument,
+                        absl::StrCat("results[", j, "].algorithm"),
+                        absl::StrCat(r.algorithm, " is not an algorithm"));
     }
     if (!seen.emplace(r.algorithm, r.trial).second) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "results[", j, "]: trial ", r.trial, " of \"", e.algorithms()[r.algorithm].label,
-          "\" appears twice"));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat("results[", j, "]"),
+                        absl::StrCat("trial ", r.trial, " of \"", e.algorithms()[r.algorithm].label,
+                                     "\" appears twice"));
     }
     if (!SeriesComplete(r, req.metric, grid.size())) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("results[", j, "]: series of length ", SeriesOf(r, req.metric)->size(),
-                       ", expected one value per checkpoint (", grid.size(), ")"));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat("results[", j, "]"),
+                        absl::StrCat("series of length ", SeriesOf(r, req.metric)->size(),
+                                     ", expected one value per checkpoint (", grid.size(), ")"));
     }
     by_algorithm[r.algorithm].push_back(&r);
   }

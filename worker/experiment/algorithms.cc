@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/controllers/alice.h"
 #include "worker/controllers/dean/estimation.h"
@@ -39,10 +40,9 @@ v1::InformationContract DeanContract(bool oracle_error) {
 // The experiment runs the protocol with a prime: their methods start from the prime's estimate.
 absl::Status RequirePrime(const Experiment& e, const std::string& field) {
   if (e.prime() == nullptr) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field,
-                     ": a Dean baseline needs the Dean protocol with a prime rollout "
-                     "(protocol.prime.length >= 1)"));
+    return FieldError(absl::StatusCode::kInvalidArgument, field,
+                      "a Dean baseline needs the Dean protocol with a prime rollout "
+                      "(protocol.prime.length >= 1)");
   }
   return absl::OkStatus();
 }
@@ -57,10 +57,9 @@ absl::StatusOr<ErrorBoundSource> MakeErrorBoundSource(const Experiment& e, int a
   if (IsOracle(p)) {
     const Dynamics& d = e.dynamics_of(algorithm);
     if (d.time_varying()) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          field,
-          ".error_bound: ORACLE needs a constant A (the true error is not defined when "
-          "A_t varies); use BOOTSTRAP"));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".error_bound"),
+                        "ORACLE needs a constant A (the true error is not defined when "
+                        "A_t varies); use BOOTSTRAP");
     }
     oracle.emplace(d.A(0), e.B());
   }
@@ -195,8 +194,9 @@ absl::StatusOr<ControllerFactory> MakeControllerFactory(const Experiment& e, int
   if (a == nullptr) {
     std::vector<std::string> names;
     for (const Algorithm& known : kAlgorithms) names.push_back(known.name);
-    return absl::InvalidArgumentError(absl::StrCat(
-        field, ": no algorithm parameters (one of: ", absl::StrJoin(names, ", "), ")"));
+    return FieldError(
+        absl::StatusCode::kInvalidArgument, field,
+        absl::StrCat("no algorithm parameters (one of: ", absl::StrJoin(names, ", "), ")"));
   }
   return a->factory(e, algorithm, absl::StrCat(field, ".", a->name));
 }

@@ -6,6 +6,7 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/experiment/algorithms.h"
 #include "worker/experiment/prime.h"
@@ -139,17 +140,17 @@ absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(const v1::E
     d.time_varying_ = pieces.size() > 1 || drift_steps > 0;
     const double n3 = static_cast<double>(n) * n * n;
     if (static_cast<double>(drift_steps) * n3 > static_cast<double>(kMaxDriftWork)) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat(field, ".schedule: a drifting A_t needs one DARE per step: ", drift_steps,
-                       " steps x n^3 = ", static_cast<double>(drift_steps) * n3, "; the limit is ",
-                       kMaxDriftWork, " (kMaxDriftWork)"));
+      return FieldError(absl::StatusCode::kResourceExhausted, absl::StrCat(field, ".schedule"),
+                        absl::StrCat("a drifting A_t needs one DARE per step: ", drift_steps,
+                                     " steps x n^3 = ", static_cast<double>(drift_steps) * n3,
+                                     "; the limit is ", kMaxDriftWork, " (kMaxDriftWork)"));
     }
     const double bytes = static_cast<double>(drift_steps) * (n * n + n * m) * sizeof(double);
     if (bytes > static_cast<double>(kMaxDriftBytes)) {
-      return absl::ResourceExhaustedError(absl::StrCat(
-          field, ".schedule: a drifting A_t keeps A_t and K*(A_t) for every step: ", drift_steps,
-          " steps x (n^2 + n m) doubles = ", bytes, " bytes; the limit is ", kMaxDriftBytes,
-          " (kMaxDriftBytes)"));
+      return FieldError(absl::StatusCode::kResourceExhausted, absl::StrCat(field, ".schedule"),
+                        absl::StrCat("a drifting A_t keeps A_t and K*(A_t) for every step: ",
+                                     drift_steps, " steps x (n^2 + n m) doubles = ", bytes,
+                                     " bytes; the limit is ", kMaxDriftBytes, " (kMaxDriftBytes)"));
     }
     // The DAREs the spec names: every constant segment, the first and last step of a drifting
     // one (the steps between are solved by Prepare()).
@@ -160,10 +161,10 @@ absl::StatusOr<std::shared_ptr<const Experiment>> Experiment::Create(const v1::E
       for (const int64_t t : steps) {
         absl::StatusOr<DareSolution> dare = SolveDare(PieceA(pieces[p], t), e->B_, e->Q_, e->R_);
         if (!dare.ok()) {
-          return absl::InvalidArgumentError(
-              absl::StrCat(d.time_varying_ ? pieces[p].field : field,
-                           d.time_varying_ ? absl::StrCat(": A_t at t = ", t) : "",
-                           ": no LQR comparator: ", dare.status().message()));
+          return FieldError(
+              absl::StatusCode::kInvalidArgument, d.time_varying_ ? pieces[p].field : field,
+              absl::StrCat(d.time_varying_ ? absl::StrCat("A_t at t = ", t, ": ") : "",
+                           "no LQR comparator: ", dare.status().message()));
         }
         if (p == 0 && t == 0) {
           d.P_star_ = dare->P;
@@ -250,9 +251,9 @@ absl::Status Experiment::Prepare() const {
           A.push_back(PieceA(pieces[p], t));
           absl::StatusOr<DareSolution> dare = SolveDare(A.back(), B_, Q_, R_);
           if (!dare.ok()) {
-            prepare_status_ = absl::InvalidArgumentError(
-                absl::StrCat(pieces[p].field, ": A_t at t = ", t,
-                             ": no LQR comparator: ", dare.status().message()));
+            prepare_status_ = FieldError(
+                absl::StatusCode::kInvalidArgument, pieces[p].field,
+                absl::StrCat("A_t at t = ", t, ": no LQR comparator: ", dare.status().message()));
             return;
           }
           gain.push_back(dare->K);

@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/model/numpy_random.h"
 #include "worker/model/proto_eigen.h"
@@ -29,13 +30,13 @@ constexpr int64_t kMaxNumpyPrimeDraws = 1'000'000;
 absl::Status CheckMatrix(const v1::Matrix& M, int rows, int cols, const std::string& field) {
   if (static_cast<int>(M.rows()) != rows || static_cast<int>(M.cols()) != cols ||
       M.data_size() != static_cast<int>(M.rows() * M.cols())) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ": expected ", rows, "x", cols, ", got ",
-                                                   M.rows(), "x", M.cols(), " with ", M.data_size(),
-                                                   " entries"));
+    return FieldError(absl::StatusCode::kInvalidArgument, field,
+                      absl::StrCat("expected ", rows, "x", cols, ", got ", M.rows(), "x", M.cols(),
+                                   " with ", M.data_size(), " entries"));
   }
   for (double v : M.data())
     if (!std::isfinite(v))
-      return absl::InvalidArgumentError(absl::StrCat(field, ": non-finite entry"));
+      return FieldError(absl::StatusCode::kInvalidArgument, field, "non-finite entry");
   return absl::OkStatus();
 }
 
@@ -49,8 +50,9 @@ absl::Status CheckWeight(const Mat& M, bool pd, const std::string& field) {
                                          .minCoeff()
                                    : 0.0;
   if (!symmetric || (pd ? !(min_eig > 0.0) : min_eig < -kWeightSymmetryTol * scale)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ": must be symmetric positive ", pd ? "definite" : "semidefinite"));
+    return FieldError(
+        absl::StatusCode::kInvalidArgument, field,
+        absl::StrCat("must be symmetric positive ", pd ? "definite" : "semidefinite"));
   }
   return absl::OkStatus();
 }
@@ -67,13 +69,13 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
   const v1::PrimeRollout& pr = p.prime();
   plan->length_ = pr.has_length() ? pr.length() : kDefaultPrimeLength;
   if (plan->length_ < 0 || plan->length_ > kMaxPrimeLength) {
-    return absl::InvalidArgumentError(absl::StrCat("protocol.prime.length: must be in [0, ",
-                                                   kMaxPrimeLength, "], got ", plan->length_));
+    return FieldError(absl::StatusCode::kInvalidArgument, "protocol.prime.length",
+                      absl::StrCat("must be in [0, ", kMaxPrimeLength, "], got ", plan->length_));
   }
   plan->excitation_ = pr.has_excitation() ? pr.excitation() : kDefaultExcitation;
   if (!std::isfinite(plan->excitation_) || plan->excitation_ < 0.0) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "protocol.prime.excitation: must be finite and >= 0, got ", plan->excitation_));
+    return FieldError(absl::StatusCode::kInvalidArgument, "protocol.prime.excitation",
+                      absl::StrCat("must be finite and >= 0, got ", plan->excitation_));
   }
   plan->shared_ = pr.seeding() != v1::PrimeRollout::PER_TRIAL;
   plan->continue_ = pr.after() == v1::PrimeRollout::CONTINUE;
@@ -81,13 +83,13 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
   plan->B_ = e.B();
   plan->sigma_ = e.sigma();
   if (pr.has_excitation_draws() != pr.has_noise_draws()) {
-    return absl::InvalidArgumentError(
-        "protocol.prime: excitation_draws and noise_draws go together");
+    return FieldError(absl::StatusCode::kInvalidArgument, "protocol.prime",
+                      "excitation_draws and noise_draws go together");
   }
   if (pr.has_excitation_draws()) {
     if (!plan->shared_) {
-      return absl::InvalidArgumentError(
-          "protocol.prime.excitation_draws: explicit draws need seeding SHARED");
+      return FieldError(absl::StatusCode::kInvalidArgument, "protocol.prime.excitation_draws",
+                        "explicit draws need seeding SHARED");
     }
     const int L = static_cast<int>(plan->length_);
     AB_RETURN_IF_ERROR(CheckMatrix(pr.excitation_draws(), L, m, "protocol.prime.excitation_draws"));
@@ -96,30 +98,29 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
     plan->noise_draws_ = FromProto(pr.noise_draws());
   }
   if (!v1::PrimeRollout::Generator_IsValid(pr.generator())) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("protocol.prime.generator: unknown value ", static_cast<int>(pr.generator())));
+    return FieldError(absl::StatusCode::kInvalidArgument, "protocol.prime.generator",
+                      absl::StrCat("unknown value ", static_cast<int>(pr.generator())));
   }
   if (pr.generator() == v1::PrimeRollout::NUMPY_LEGACY) {
     if (pr.has_excitation_draws()) {
-      return absl::InvalidArgumentError(
-          "protocol.prime.generator: NUMPY_LEGACY draws g_s and h_s itself; give it or "
-          "explicit draws, not both");
+      return FieldError(
+          absl::StatusCode::kInvalidArgument, "protocol.prime.generator",
+          "NUMPY_LEGACY draws g_s and h_s itself; give it or explicit draws, not both");
     }
     if (!plan->shared_) {
-      return absl::InvalidArgumentError(
-          "protocol.prime.generator: NUMPY_LEGACY replays one shared prime; it needs seeding "
-          "SHARED");
+      return FieldError(absl::StatusCode::kInvalidArgument, "protocol.prime.generator",
+                        "NUMPY_LEGACY replays one shared prime; it needs seeding SHARED");
     }
     if (!pr.has_seed() || pr.seed() > 0xffffffffULL) {
-      return absl::InvalidArgumentError(
-          "protocol.prime.seed: NUMPY_LEGACY needs a seed in [0, 2^32) (numpy's RandomState)");
+      return FieldError(absl::StatusCode::kInvalidArgument, "protocol.prime.seed",
+                        "NUMPY_LEGACY needs a seed in [0, 2^32) (numpy's RandomState)");
     }
     const int64_t draws = plan->length_ * (n + m);
     if (draws > kMaxNumpyPrimeDraws) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat("protocol.prime.length: NUMPY_LEGACY makes length x (n + m) = ", draws,
-                       " draws while the spec is validated; the limit is ", kMaxNumpyPrimeDraws,
-                       " (kMaxNumpyPrimeDraws)"));
+      return FieldError(absl::StatusCode::kResourceExhausted, "protocol.prime.length",
+                        absl::StrCat("NUMPY_LEGACY makes length x (n + m) = ", draws,
+                                     " draws while the spec is validated; the limit is ",
+                                     kMaxNumpyPrimeDraws, " (kMaxNumpyPrimeDraws)"));
     }
     // Their AdaptiveMethod.prime(): per step, rng.normal(size=(m,)) for the excitation, then
     // rng.normal(size=(n,)) for the process noise (normal(0, 1) is standard_normal() exactly).
@@ -136,8 +137,8 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
   // K_init: explicit, or the LQR design on the true A_0 of each schedule (their set_up_example).
   const bool explicit_gain = p.has_k_init();
   if (explicit_gain && (p.has_q_init() || p.has_r_init())) {
-    return absl::InvalidArgumentError(
-        "protocol.K_init: give either K_init or the design weights Q_init/R_init, not both");
+    return FieldError(absl::StatusCode::kInvalidArgument, "protocol.K_init",
+                      "give either K_init or the design weights Q_init/R_init, not both");
   }
   Mat K_explicit, Q_init, R_init;
   if (explicit_gain) {
@@ -165,18 +166,21 @@ absl::StatusOr<std::shared_ptr<const PrimePlan>> PrimePlan::Create(const Experim
     } else {
       absl::StatusOr<DareSolution> dare = SolveDare(A0, e.B(), Q_init, R_init);
       if (!dare.ok()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "protocol: no K_init design (LQR of A_0, B, Q_init, R_init",
-            d > 0 ? absl::StrCat(" on schedule ", d) : "", "): ", dare.status().message()));
+        return FieldError(absl::StatusCode::kInvalidArgument, "protocol",
+                          absl::StrCat("no K_init design (LQR of A_0, B, Q_init, R_init",
+                                       d > 0 ? absl::StrCat(" on schedule ", d) : "",
+                                       "): ", dare.status().message()));
       }
       K = dare->K;
     }
     // Their notebook: assert spectral_radius(A_star + B_star K_init) < 1.
     const double rho = SpectralRadius(A0 + e.B() * K);
     if (!(rho < 1.0)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          explicit_gain ? "protocol.K_init" : "protocol", ": K_init does not stabilise A_0",
-          d > 0 ? absl::StrCat(" of schedule ", d) : "", " (spectral radius ", rho, ")"));
+      return FieldError(absl::StatusCode::kInvalidArgument,
+                        explicit_gain ? "protocol.K_init" : "protocol",
+                        absl::StrCat("K_init does not stabilise A_0",
+                                     d > 0 ? absl::StrCat(" of schedule ", d) : "",
+                                     " (spectral radius ", rho, ")"));
     }
     plan->A0_.push_back(A0);
     plan->K_init_.push_back(std::move(K));

@@ -702,9 +702,9 @@ absl::Status LoadCsv(const std::string& file, v1::Matrix* out) {
     if (rows == 0) {
       cols = fields.size();
       if (cols > static_cast<size_t>(kMaxDimension)) {
-        return absl::ResourceExhaustedError(
-            absl::StrCat(kPath, ": ", where, " has ", cols,
-                         " columns; the limit is kMaxDimension = ", kMaxDimension));
+        return FieldError(absl::StatusCode::kResourceExhausted, kPath,
+                          absl::StrCat(where, " has ", cols,
+                                       " columns; the limit is kMaxDimension = ", kMaxDimension));
       }
     } else if (fields.size() != cols) {
       return Error(kPath, absl::StrCat(where, " has ", fields.size(), " columns, expected ", cols));
@@ -717,8 +717,8 @@ absl::Status LoadCsv(const std::string& file, v1::Matrix* out) {
       out->add_data(values[c]);
     }
     if (++rows > kMaxHorizon) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat(kPath, ": ", name, " has more than kMaxHorizon = ", kMaxHorizon, " rows"));
+      return FieldError(absl::StatusCode::kResourceExhausted, kPath,
+                        absl::StrCat(name, " has more than kMaxHorizon = ", kMaxHorizon, " rows"));
     }
   }
   if (too_long) {
@@ -764,8 +764,8 @@ absl::StatusOr<v1::ExperimentSpec> ParseSpec(std::string_view text, SpecFormat f
     const auto status = pb::util::JsonStringToMessage(normalised.dump(), &spec, json_options);
     if (!status.ok()) {
       // The walk should have caught everything protobuf refuses; report it anyway.
-      return absl::InvalidArgumentError(absl::StrCat(
-          "spec: ", EscapeText(status.message().ToString(), kMaxParserMessageChars, false)));
+      return FieldError(absl::StatusCode::kInvalidArgument, "spec",
+                        EscapeText(status.message().ToString(), kMaxParserMessageChars, false));
     }
     if (!options.resolve_files) {
       // The walk refused them already; this holds whatever the walk becomes.
@@ -775,8 +775,8 @@ absl::StatusOr<v1::ExperimentSpec> ParseSpec(std::string_view text, SpecFormat f
     AB_RETURN_IF_ERROR(ResolveCsv(options.base_dir, &spec));
     return spec;
   } catch (const Json::exception& e) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("spec: ", EscapeText(e.what(), kMaxParserMessageChars, false)));
+    return FieldError(absl::StatusCode::kInvalidArgument, "spec",
+                      EscapeText(e.what(), kMaxParserMessageChars, false));
   }
 }
 

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/stats/stats.h"
 
 namespace alicebench {
@@ -155,16 +156,16 @@ absl::StatusOr<ErrorBoundSource> ErrorBoundSource::Create(const v1::ErrorBoundPa
   ErrorBoundSource s;
   if (p.has_multiplier()) {
     if (!std::isfinite(p.multiplier()) || p.multiplier() <= 0.0)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".multiplier: must be finite and > 0, got ", p.multiplier()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".multiplier"),
+                        absl::StrCat("must be finite and > 0, got ", p.multiplier()));
     s.multiplier_ = p.multiplier();
   }
   if (IsOracle(p)) {
     if (p.has_bootstrap_samples() || p.has_bootstrap_delta())
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ": bootstrap_samples / bootstrap_delta need mode BOOTSTRAP"));
+      return FieldError(absl::StatusCode::kInvalidArgument, field,
+                        "bootstrap_samples / bootstrap_delta need mode BOOTSTRAP");
     if (!oracle.has_value())
-      return absl::InternalError(absl::StrCat(field, ": ORACLE mode without the true system"));
+      return FieldError(absl::StatusCode::kInternal, field, "ORACLE mode without the true system");
     s.oracle_ = std::move(oracle);
     return s;
   }
@@ -172,16 +173,17 @@ absl::StatusOr<ErrorBoundSource> ErrorBoundSource::Create(const v1::ErrorBoundPa
   if (p.has_bootstrap_samples()) {
     if (p.bootstrap_samples() < kMinBootstrapSamples ||
         p.bootstrap_samples() > kMaxBootstrapSamples)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".bootstrap_samples: must be in [", kMinBootstrapSamples, ", ",
-                       kMaxBootstrapSamples, "], got ", p.bootstrap_samples()));
+      return FieldError(absl::StatusCode::kInvalidArgument,
+                        absl::StrCat(field, ".bootstrap_samples"),
+                        absl::StrCat("must be in [", kMinBootstrapSamples, ", ",
+                                     kMaxBootstrapSamples, "], got ", p.bootstrap_samples()));
     s.samples_ = static_cast<int>(p.bootstrap_samples());
   }
   s.delta_ = kDefaultBootstrapDelta;
   if (p.has_bootstrap_delta()) {
     if (!(p.bootstrap_delta() > 0.0 && p.bootstrap_delta() < 1.0))
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".bootstrap_delta: must be in (0, 1), got ", p.bootstrap_delta()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".bootstrap_delta"),
+                        absl::StrCat("must be in (0, 1), got ", p.bootstrap_delta()));
     s.delta_ = p.bootstrap_delta();
   }
   return s;

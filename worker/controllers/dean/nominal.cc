@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/solvers/riccati.h"
 
@@ -21,21 +22,21 @@ absl::StatusOr<NominalConfig> MakeNominalConfig(const v1::NominalParams& p,
   NominalConfig c;
   if (p.has_reg()) {
     if (!std::isfinite(p.reg()) || p.reg() <= 0.0)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".reg: must be finite and > 0, got ", p.reg()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".reg"),
+                        absl::StrCat("must be finite and > 0, got ", p.reg()));
     c.reg = p.reg();
   }
   if (p.has_sigma_explore()) {
     if (!std::isfinite(p.sigma_explore()) || p.sigma_explore() < 0.0)
-      return absl::InvalidArgumentError(absl::StrCat(
-          field, ".sigma_explore: must be finite and >= 0, got ", p.sigma_explore()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".sigma_explore"),
+                        absl::StrCat("must be finite and >= 0, got ", p.sigma_explore()));
     c.sigma_explore = p.sigma_explore();
   }
   if (p.has_epoch_multiplier()) {
     if (p.epoch_multiplier() < 1 || p.epoch_multiplier() > kMaxEpochMultiplier)
-      return absl::InvalidArgumentError(absl::StrCat(field, ".epoch_multiplier: must be in [1, ",
-                                                     kMaxEpochMultiplier, "], got ",
-                                                     p.epoch_multiplier()));
+      return FieldError(
+          absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".epoch_multiplier"),
+          absl::StrCat("must be in [1, ", kMaxEpochMultiplier, "], got ", p.epoch_multiplier()));
     c.epoch_multiplier = p.epoch_multiplier();
   }
   c.exponential = p.epoch_schedule() == v1::NominalParams::EXPONENTIAL;

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
@@ -34,16 +35,17 @@ absl::StatusOr<SdpOptions> MakeSdpOptions(const v1::SdpSettings& p, const std::s
   o.library = p.library() == v1::SdpSettings::SDPA ? SdpLibrary::kSdpa : SdpLibrary::kCsdp;
   if (p.has_tolerance()) {
     if (!(p.tolerance() > 0.0 && p.tolerance() <= kMaxSdpTolerance)) {
-      return absl::InvalidArgumentError(absl::StrCat(field, ".tolerance: must be in (0, ",
-                                                     kMaxSdpTolerance, "], got ", p.tolerance()));
+      return FieldError(
+          absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".tolerance"),
+          absl::StrCat("must be in (0, ", kMaxSdpTolerance, "], got ", p.tolerance()));
     }
     o.tolerance = p.tolerance();
   }
   if (p.has_max_iterations()) {
     if (p.max_iterations() < 1 || p.max_iterations() > kMaxSdpIterations) {
-      return absl::InvalidArgumentError(absl::StrCat(field, ".max_iterations: must be in [1, ",
-                                                     kMaxSdpIterations, "], got ",
-                                                     p.max_iterations()));
+      return FieldError(
+          absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".max_iterations"),
+          absl::StrCat("must be in [1, ", kMaxSdpIterations, "], got ", p.max_iterations()));
     }
     o.max_iterations = static_cast<int>(p.max_iterations());
   }
@@ -52,7 +54,8 @@ absl::StatusOr<SdpOptions> MakeSdpOptions(const v1::SdpSettings& p, const std::s
 
 absl::Status OpenUnit(double v, const std::string& name) {
   if (!(v > 0.0 && v < 1.0)) {
-    return absl::InvalidArgumentError(absl::StrCat(name, ": must be in (0, 1), got ", v));
+    return FieldError(absl::StatusCode::kInvalidArgument, name,
+                      absl::StrCat("must be in (0, 1), got ", v));
   }
   return absl::OkStatus();
 }
@@ -89,8 +92,8 @@ absl::StatusOr<SlsFirConfig> MakeSlsFirConfig(const v1::SlsFirParams& p, const s
                      p.epoch_multiplier(), p.has_epoch_multiplier(), p.epoch_schedule(), field));
   if (p.has_fir_length()) {
     if (p.fir_length() < 2 || p.fir_length() > kMaxFirLength) {
-      return absl::InvalidArgumentError(absl::StrCat(field, ".fir_length: must be in [2, ",
-                                                     kMaxFirLength, "], got ", p.fir_length()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".fir_length"),
+                        absl::StrCat("must be in [2, ", kMaxFirLength, "], got ", p.fir_length()));
     }
     c.synthesis.fir_length = static_cast<int>(p.fir_length());
   }
@@ -115,8 +118,8 @@ absl::StatusOr<SlsClConfig> MakeSlsClConfig(const v1::SlsClParams& p, const std:
                      p.epoch_multiplier(), p.has_epoch_multiplier(), p.epoch_schedule(), field));
   if (p.has_tau()) {
     if (!(p.tau() > 0.0 && p.tau() <= 1.0)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".tau: must be in (0, 1], got ", p.tau()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".tau"),
+                        absl::StrCat("must be in (0, 1], got ", p.tau()));
     }
     c.synthesis.tau = p.tau();
   }

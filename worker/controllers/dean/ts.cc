@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/solvers/riccati.h"
 
@@ -63,32 +64,34 @@ absl::StatusOr<TsConfig> MakeTsConfig(const v1::TsParams& p, const std::string& 
   TsConfig c;
   if (p.has_reg()) {
     if (!std::isfinite(p.reg()) || p.reg() <= 0.0)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".reg: must be finite and > 0, got ", p.reg()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".reg"),
+                        absl::StrCat("must be finite and > 0, got ", p.reg()));
     c.reg = p.reg();
   }
   if (p.has_det_factor()) {
     if (!std::isfinite(p.det_factor()) || p.det_factor() < 1.0)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".det_factor: must be finite and >= 1, got ", p.det_factor()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".det_factor"),
+                        absl::StrCat("must be finite and >= 1, got ", p.det_factor()));
     c.det_factor = p.det_factor();
   }
   if (p.has_min_epoch_length()) {
     if (p.min_epoch_length() < 1)
-      return absl::InvalidArgumentError(absl::StrCat(
-          field, ".min_epoch_length: must be >= 1, got ", p.min_epoch_length()));
+      return FieldError(absl::StatusCode::kInvalidArgument,
+                        absl::StrCat(field, ".min_epoch_length"),
+                        absl::StrCat("must be >= 1, got ", p.min_epoch_length()));
     c.min_epoch_length = p.min_epoch_length();
   }
   if (p.has_tau()) c.tau = p.tau();
   // Their assert: "make tau larger, or min_epoch_time smaller".
   if (c.tau <= c.min_epoch_length)
-    return absl::InvalidArgumentError(absl::StrCat(field, ".tau: must exceed min_epoch_length (",
-                                                   c.min_epoch_length, "), got ", c.tau));
+    return FieldError(
+        absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".tau"),
+        absl::StrCat("must exceed min_epoch_length (", c.min_epoch_length, "), got ", c.tau));
   if (p.has_max_tries()) {
     if (p.max_tries() < 1 || p.max_tries() > kMaxSamplingTries)
-      return absl::InvalidArgumentError(absl::StrCat(field, ".max_tries: must be in [1, ",
-                                                     kMaxSamplingTries, "], got ",
-                                                     p.max_tries()));
+      return FieldError(
+          absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".max_tries"),
+          absl::StrCat("must be in [1, ", kMaxSamplingTries, "], got ", p.max_tries()));
     c.max_tries = p.max_tries();
   }
   return c;
