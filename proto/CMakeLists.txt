@@ -21,8 +21,8 @@ target_include_directories(alicebench_proto PUBLIC ${_gen_dir})
 target_link_libraries(alicebench_proto PUBLIC protobuf::libprotobuf)
 set_target_properties(alicebench_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-# alicebench_api_job_state: alicebench/v1/job_state.h, what the API's job states mean (IsTerminal),
-# one definition for the server and the client.
+# alicebench_api_job_state: alicebench/v1/job_state.h, what the API's job states mean (IsTerminal)
+# to a client.
 add_library(alicebench_api_job_state INTERFACE)
 target_include_directories(alicebench_api_job_state INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(alicebench_api_job_state INTERFACE alicebench_proto)

@@ -75,15 +75,6 @@ bool IsFieldPath(absl::string_view path) {
   return true;
 }
 
-// The field path at the start of a message ("system.A: expected 3x3" -> "system.A"), or "".
-std::string FieldFromMessage(absl::string_view message) {
-  const size_t colon = message.find(": ");
-  if (colon == absl::string_view::npos || colon == 0) return "";
-  // "JSON: ..." or "Line 3: ..." are not paths.
-  const absl::string_view path = message.substr(0, colon);
-  return IsFieldPath(path) ? std::string(path) : "";
-}
-
 }  // namespace
 
 absl::Status WithReason(absl::Status s, absl::string_view reason,
@@ -111,13 +102,9 @@ absl::Status WithField(absl::Status s, absl::string_view field) {
 }
 
 std::optional<FieldErrorInfo> FieldOfError(const absl::Status& s) {
-  if (std::optional<FieldErrorInfo> f = GetFieldError(s)) {
-    if (!IsFieldPath(f->path)) return std::nullopt;
-    return f;
-  }
-  const std::string field = FieldFromMessage(s.message());
-  if (field.empty()) return std::nullopt;
-  return FieldErrorInfo{field, std::string(s.message().substr(field.size() + 2))};
+  std::optional<FieldErrorInfo> f = GetFieldError(s);
+  if (!f || !IsFieldPath(f->path)) return std::nullopt;
+  return f;
 }
 
 absl::Status InRequestField(absl::Status s, absl::string_view prefix, absl::string_view reason) {

@@ -45,14 +45,15 @@ absl::Status WithReason(absl::Status s, absl::string_view reason,
                         const std::map<std::string, std::string>& metadata = {});
 // Attaches a BadRequest violation naming `field` (a path into the request).
 absl::Status WithField(absl::Status s, absl::string_view field);
-// Prefixes the field path of an engine error ("system.A: ...") with `prefix` ("spec."), both in
-// the message and in the BadRequest payload; adds the reason when none is attached.
+// Prefixes the field path of an engine error (its FieldError payload, "system.A") with `prefix`
+// ("spec."), in the payload, the message and the BadRequest; adds the reason when none is
+// attached. An error without a field names the root (`prefix` without its dot).
 absl::Status InRequestField(absl::Status s, absl::string_view prefix, absl::string_view reason);
 
 // The request field an error names and what is wrong with it: its FieldError payload
-// (worker/common/field_error.h), or, for the engine checks that still write "<path>: ..." into
-// the message themselves, that prefix ("system.A: expected 3x3" -> "system.A"). nullopt when
-// neither names a path a client can address (names and indices: not "(root)" or a quoted key).
+// (worker/common/field_error.h); the message is never parsed. nullopt without the payload, or
+// when its path is not one a client can address (names and indices: not "(root)" or a quoted
+// key).
 std::optional<FieldErrorInfo> FieldOfError(const absl::Status& s);
 
 // The google.rpc.Status equivalent of `s` (details as described above).

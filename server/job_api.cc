@@ -6,10 +6,14 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "google/protobuf/util/time_util.h"
 #include "server/errors.h"
+#include "server/job_filter.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/model/quote.h"
+#include "worker/model/spec_io.h"
 
 namespace alicebench {
 namespace {
@@ -25,6 +29,11 @@ constexpr size_t kMaxLabelKeyLength = 63;
 constexpr size_t kMaxSpecNameBytes = 256;
 // spec.description comes back with the spec (view FULL): a paragraph or two.
 constexpr size_t kMaxSpecDescriptionBytes = 4096;
+
+// A ListJobs reply holds at most this many bytes of serialised jobs (and always one job), well
+// under the 4 MiB every gRPC client accepts by default, whatever the jobs hold; the page is
+// then short and carries a next_page_token (AIP-158 allows short pages).
+constexpr int64_t kMaxListJobsReplyBytes = int64_t{1} << 20;
 
 absl::Status TooLong(const std::string& field, size_t size, size_t limit, const char* reason) {
   return WithField(WithReason(absl::InvalidArgumentError(
@@ -57,15 +66,16 @@ v1::Job::State ApiState(JobState s) {
 
 absl::Status ValidateRequestId(const std::string& id) {
   if (id.size() > kMaxRequestIdLength) {
-    return WithReason(absl::InvalidArgumentError(absl::StrCat(
-                          "request_id: ", id.size(), " characters; at most ", kMaxRequestIdLength)),
-                      kReasonInvalidRequest);
+    return WithReason(
+        FieldError(absl::StatusCode::kInvalidArgument, "request_id",
+                   absl::StrCat(id.size(), " characters; at most ", kMaxRequestIdLength)),
+        kReasonInvalidRequest);
   }
   for (char c : id) {
     if (!std::isalnum(static_cast<unsigned char>(c)) && c != '.' && c != '_' && c != '-') {
-      return WithReason(
-          absl::InvalidArgumentError("request_id: only letters, digits and . _ - are allowed"),
-          kReasonInvalidRequest);
+      return WithReason(FieldError(absl::StatusCode::kInvalidArgument, "request_id",
+                                   "only letters, digits and . _ - are allowed"),
+                        kReasonInvalidRequest);
     }
   }
   return absl::OkStatus();
@@ -75,8 +85,8 @@ absl::Status ValidateRequestId(const std::string& id) {
 absl::StatusOr<std::vector<std::string>> EncodeLabels(
     const google::protobuf::Map<std::string, std::string>& labels) {
   if (labels.size() > static_cast<size_t>(kMaxLabels)) {
-    return WithReason(absl::InvalidArgumentError(
-                          absl::StrCat("labels: ", labels.size(), " labels; at most ", kMaxLabels)),
+    return WithReason(FieldError(absl::StatusCode::kInvalidArgument, "labels",
+                                 absl::StrCat(labels.size(), " labels; at most ", kMaxLabels)),
                       kReasonInvalidRequest);
   }
   std::vector<std::string> out;
@@ -172,8 +182,6 @@ absl::Status CheckRequestSizes(const v1::CreateJobRequest& req, const ServerConf
   return absl::OkStatus();
 }
 
-std::string JobName(const std::string& id) { return absl::StrCat("jobs/", id); }
-
 absl::StatusOr<std::string> JobIdFromName(const std::string& name, const std::string& field) {
   std::string id = name;
   if (absl::StartsWith(id, "jobs/")) id = id.substr(5);
@@ -190,5 +198,188 @@ absl::StatusOr<std::string> JobIdFromName(const std::string& name, const std::st
   }
   return id;
 }
+
+v1::JobProgress ApiProgress(const JobProgressInfo& p) {
+  v1::JobProgress out;
+  out.set_job(JobName(p.job_id));
+  out.set_state(ApiState(p.state));
+  out.set_cancel_requested(p.cancel_requested);
+  for (const AlgorithmProgressInfo& a : p.algorithms) {
+    auto* ap = out.add_algorithms();
+    ap->set_label(a.label);
+    ap->set_trials_done(a.trials_done);
+    ap->set_trials_total(a.trials_total);
+  }
+  out.set_trials_done(p.trials_done);
+  out.set_trials_total(p.trials_total);
+  out.set_trials_per_second(p.trials_per_second);
+  out.set_eta_seconds(p.eta_seconds);
+  *out.mutable_update_time() = TimestampMs(p.update_time_ms);
+  return out;
+}
+
+v1::Job ApiJob(JobInfo info) {
+  const JobRecord& rec = info.record;
+  v1::Job job;
+  for (const std::string& l : rec.labels) {
+    const size_t eq = l.find('=');
+    if (eq == std::string::npos) {
+      (*job.mutable_labels())[l] = "";
+    } else {
+      (*job.mutable_labels())[l.substr(0, eq)] = l.substr(eq + 1);
+    }
+  }
+  job.set_spec_hash(absl::StrFormat("%016x", rec.spec_hash));
+  job.set_code_version(rec.code_version);
+  job.set_request_id(rec.request_id);
+  job.set_display_name(rec.name);
+  if (info.validated_only) {  // nothing stored: no name, state, times or live progress
+    job.set_state(v1::Job::STATE_UNSPECIFIED);
+    auto* p = job.mutable_progress();
+    p->set_trials_total(info.progress.trials_total);
+    for (const AlgorithmProgressInfo& a : info.progress.algorithms) {
+      auto* ap = p->add_algorithms();
+      ap->set_label(a.label);
+      ap->set_trials_total(a.trials_total);
+    }
+    return job;
+  }
+  job.set_name(JobName(rec.id));
+  *job.mutable_create_time() = TimestampMs(rec.create_time_ms);
+  *job.mutable_update_time() = TimestampMs(rec.update_time_ms);
+  job.set_nondeterministic(rec.nondeterministic);
+  job.set_state(ApiState(info.progress.state));
+  job.set_cancel_requested(info.progress.cancel_requested);
+  // Only a job that has ended is FAILED (an active one is QUEUED or RUNNING): the stored error.
+  if (info.progress.state == JobState::kFailed) {
+    job.mutable_error()->set_code(static_cast<int>(absl::StatusCode::kInternal));
+    job.mutable_error()->set_message(rec.error);
+  }
+  *job.mutable_progress() = ApiProgress(info.progress);
+  if (info.spec) *job.mutable_spec() = std::move(*info.spec);
+  return job;
+}
+
+namespace job_api {
+
+absl::StatusOr<v1::Job> CreateJob(JobManager& jobs, const v1::CreateJobRequest& req,
+                                  const std::function<bool()>& abandoned) {
+  AB_RETURN_IF_ERROR(CheckRequestSizes(req, jobs.config()));
+  AB_RETURN_IF_ERROR(jobs.CheckAccepting());
+  AB_RETURN_IF_ERROR(ValidateRequestId(req.request_id()));
+  JobSubmission sub;
+  sub.request_id = req.request_id();
+  AB_ASSIGN_OR_RETURN(sub.labels, EncodeLabels(req.labels()));
+  sub.validate_only = req.validate_only();
+
+  // The spec, parsed (spec_text) or as sent.
+  if (req.has_spec_text()) {
+    sub.field_prefix = "spec_text.";
+    const std::string& text = req.spec_text().text();
+    const SpecFormat format =
+        req.spec_text().format() == v1::SpecText::JSON ? SpecFormat::kJson : SpecFormat::kToml;
+    // File resolution off: the server opens no file a request names, whatever the spelling of
+    // the key (the parser refuses every field marked (file_reference) in spec.proto).
+    ParseOptions parse;
+    parse.resolve_files = false;
+    absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpec(text, format, parse);
+    if (!parsed.ok()) {
+      return InRequestField(parsed.status(), sub.field_prefix,
+                            parsed.status().code() == absl::StatusCode::kResourceExhausted
+                                ? kReasonLimitExceeded
+                                : kReasonInvalidSpec);
+    }
+    sub.spec = std::move(*parsed);
+    AB_RETURN_IF_ERROR(CheckSpecStrings(sub.spec, sub.field_prefix));
+  } else if (req.has_spec()) {
+    sub.field_prefix = "spec.";
+    sub.spec = req.spec();
+  } else {
+    return WithField(WithReason(absl::InvalidArgumentError("spec: required"), kReasonInvalidSpec),
+                     "spec");
+  }
+  AB_ASSIGN_OR_RETURN(JobInfo job, jobs.CreateJob(sub, abandoned));
+  return ApiJob(std::move(job));
+}
+
+absl::StatusOr<v1::Job> GetJob(JobManager& jobs, const std::string& name, v1::JobView view) {
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  AB_ASSIGN_OR_RETURN(JobInfo job, jobs.GetJob(id, /*with_spec=*/view == v1::FULL));
+  return ApiJob(std::move(job));
+}
+
+absl::StatusOr<v1::ListJobsResponse> ListJobs(JobManager& jobs, const v1::ListJobsRequest& req) {
+  AB_ASSIGN_OR_RETURN(const JobFilter filter, ParseJobFilter(req.filter()));
+  if (req.page_size() < 0) {
+    return WithField(
+        WithReason(absl::InvalidArgumentError("page_size: negative"), kReasonInvalidRequest),
+        "page_size");
+  }
+  JobQuery query;
+  query.state = filter.state;
+  query.label = filter.label;
+  query.label_key = filter.label_key;
+  query.page_size = req.page_size();
+  query.page_token = req.page_token();
+  // The store stops reading rows once their bytes pass the reply's budget (the spec only counts
+  // when it is sent), so a page of large jobs is not read into memory only to be cut below.
+  query.max_bytes = kMaxListJobsReplyBytes;
+  const bool with_spec = req.view() == v1::FULL;
+  query.count_spec_bytes = with_spec;
+  AB_ASSIGN_OR_RETURN(const JobPage page, jobs.ListJobs(query));
+  v1::ListJobsResponse resp;
+  int64_t bytes = 0;
+  for (size_t i = 0; i < page.jobs.size(); ++i) {
+    AB_ASSIGN_OR_RETURN(JobInfo info, jobs.Describe(page.jobs[i], with_spec));
+    v1::Job job = ApiJob(std::move(info));
+    // The job's bytes in the reply: the message and its field tag and length (at most 6 bytes).
+    const int64_t b = static_cast<int64_t>(job.ByteSizeLong()) + 6;
+    if (i > 0 && bytes + b > kMaxListJobsReplyBytes) {
+      resp.set_next_page_token(page.tokens_after[i - 1]);  // a short page
+      return resp;
+    }
+    bytes += b;
+    *resp.add_jobs() = std::move(job);
+  }
+  resp.set_next_page_token(page.next_page_token);
+  return resp;
+}
+
+absl::StatusOr<v1::Job> CancelJob(JobManager& jobs, const std::string& name) {
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  AB_ASSIGN_OR_RETURN(JobInfo job, jobs.CancelJob(id));
+  return ApiJob(std::move(job));
+}
+
+absl::Status DeleteJob(JobManager& jobs, const std::string& name) {
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  return jobs.DeleteJob(id);
+}
+
+absl::StatusOr<v1::Job> ResumeJob(JobManager& jobs, const std::string& name) {
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  AB_ASSIGN_OR_RETURN(JobInfo job, jobs.ResumeJob(id));
+  return ApiJob(std::move(job));
+}
+
+absl::StatusOr<v1::Job> WaitJob(JobManager& jobs, const std::string& name, absl::Duration timeout,
+                                const std::function<bool()>& abandoned) {
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  if (timeout < absl::ZeroDuration()) {
+    return WithField(
+        WithReason(absl::InvalidArgumentError("timeout: negative"), kReasonInvalidRequest),
+        "timeout");
+  }
+  AB_ASSIGN_OR_RETURN(JobInfo job, jobs.WaitJob(id, timeout, abandoned));
+  return ApiJob(std::move(job));
+}
+
+absl::Status WatchJob(JobManager& jobs, const std::string& name, const std::string& peer,
+                      WatchHub::Stream* stream) {
+  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+  return jobs.WatchJob(id, peer, stream);
+}
+
+}  // namespace job_api
 
 }  // namespace alicebench

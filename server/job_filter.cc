@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "server/errors.h"
 #include "server/store.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench {
 namespace {
@@ -84,9 +85,8 @@ absl::StatusOr<JobFilter> ParseJobFilter(const std::string& filter) {
   if (filter.size() > kMaxFilterLength) {
     return FilterError(kMaxFilterLength, absl::StrCat("longer than ", kMaxFilterLength));
   }
-  absl::StatusOr<std::vector<Token>> tokens = Tokenize(filter);
-  if (!tokens.ok()) return tokens.status();
-  const std::vector<Token>& t = *tokens;
+  AB_ASSIGN_OR_RETURN(std::vector<Token> tokens, Tokenize(filter));
+  const std::vector<Token>& t = tokens;
   size_t i = 0;
   while (i < t.size()) {
     if (i > 0) {

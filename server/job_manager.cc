@@ -9,10 +9,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_format.h"
-#include "alicebench/v1/job_state.h"
 #include "server/errors.h"
-#include "server/job_filter.h"
 #include "worker/common/clock.h"
 #include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
@@ -28,10 +25,6 @@ namespace {
 
 // How often a blocked WaitJob looks whether its caller went away.
 constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
-// A ListJobs reply holds at most this many bytes of serialised jobs (and always one job), well
-// under the 4 MiB every gRPC client accepts by default, whatever the jobs hold; the page is
-// then short and carries a next_page_token (AIP-158 allows short pages).
-constexpr int64_t kMaxListJobsReplyBytes = int64_t{1} << 20;
 
 std::atomic<JobManager::RunningWriteHook> g_running_write_hook{nullptr};
 
@@ -154,13 +147,9 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
   watch.max_streams_per_peer = config.max_watch_streams_per_peer;
   m->watch_hub_ = std::make_unique<WatchHub>(
       watch,
-      [raw](const std::string& id) -> absl::StatusOr<v1::JobProgress> {
-        absl::StatusOr<v1::Job> job = raw->GetJob(id, v1::BASIC);
-        if (!job.ok()) return job.status();
-        v1::JobProgress p = job->progress();
-        p.set_state(job->state());
-        p.set_cancel_requested(job->cancel_requested());
-        return p;
+      [raw](const std::string& id) -> absl::StatusOr<JobProgressInfo> {
+        AB_ASSIGN_OR_RETURN(JobInfo job, raw->GetJob(id));
+        return std::move(job.progress);
       },
       [raw](const std::string& id) {
         std::lock_guard<std::mutex> lock(raw->mu_);
@@ -238,26 +227,19 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   return absl::OkStatus();
 }
 
-absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
+absl::StatusOr<JobInfo> JobManager::RepairTrials(const std::string& job_id,
                                                  std::vector<std::pair<int, int64_t>> trials) {
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (shutting_down_) {
-      return WithReason(absl::UnavailableError("the server is shutting down"),
-                        kReasonShuttingDown);
-    }
-  }
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = ExperimentOf(job_id);
-  if (!exp.ok()) return exp.status();
-  const int algorithms = static_cast<int>((*exp)->algorithms().size());
+  AB_RETURN_IF_ERROR(CheckAccepting());
+  AB_ASSIGN_OR_RETURN(const std::shared_ptr<const Experiment> exp, ExperimentOf(job_id));
+  const int algorithms = static_cast<int>(exp->algorithms().size());
   for (size_t i = 0; i < trials.size(); ++i) {
     const auto [alg, trial] = trials[i];
-    if (alg < 0 || alg >= algorithms || trial < 0 || trial >= (*exp)->trials()) {
-      return WithReason(absl::InvalidArgumentError(absl::StrCat(
-                            "trials[", i, "]: algorithm ", alg, " trial ", trial,
-                            " is outside the job (", algorithms, " algorithms x ",
-                            (*exp)->trials(), " trials)")),
-                        kReasonInvalidRequest);
+    if (alg < 0 || alg >= algorithms || trial < 0 || trial >= exp->trials()) {
+      return WithReason(
+          FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat("trials[", i, "]"),
+                     absl::StrCat("algorithm ", alg, " trial ", trial, " is outside the job (",
+                                  algorithms, " algorithms x ", exp->trials(), " trials)")),
+          kReasonInvalidRequest);
     }
   }
   std::sort(trials.begin(), trials.end());
@@ -271,33 +253,30 @@ absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
     std::lock_guard<std::mutex> lock(mu_);
     active = active_.count(job_id) > 0;
   }
-  absl::StatusOr<JobRecord> rec = store_->GetJob(job_id);
-  if (!rec.ok()) return rec.status();
-  if (active || !IsTerminal(rec->state)) {
+  AB_ASSIGN_OR_RETURN(const JobRecord rec, store_->GetJob(job_id));
+  if (active || !IsTerminal(rec.state)) {
     return WithReason(absl::FailedPreconditionError(absl::StrCat(
                           "job ", job_id, " is ",
-                          active ? "queued, running or being repaired" : JobStateName(rec->state),
+                          active ? "queued, running or being repaired" : JobStateName(rec.state),
                           "; repair it once it has ended (jobs wait, or jobs cancel)")),
                       kReasonFailedPrecondition, {{"job", JobName(job_id)}});
   }
-  if (trials.empty()) return JobFromRecord(*rec, v1::BASIC);
+  if (trials.empty()) return Describe(rec, /*with_spec=*/false);
 
-  absl::StatusOr<int64_t> deleted = store_->ReopenForRepair(job_id, trials);
-  if (!deleted.ok()) return deleted.status();
+  AB_ASSIGN_OR_RETURN(const int64_t deleted, store_->ReopenForRepair(job_id, trials));
   auto a = std::make_shared<Active>();
   a->id = job_id;
-  a->exp = *exp;
-  a->shared = std::make_unique<SharedBlocks>(**exp);
+  a->exp = exp;
+  a->shared = std::make_unique<SharedBlocks>(*exp);
   a->state = JobState::kRunning;  // stored by ReopenForRepair
-  a->trials = (*exp)->trials();
+  a->trials = exp->trials();
   a->repairing = true;
-  a->restore_state = rec->state;
-  a->restore_error = rec->error;
+  a->restore_state = rec.state;
+  a->restore_error = rec.error;
   a->done.assign(algorithms, 0);
-  absl::StatusOr<std::map<int, int64_t>> counts = store_->CountResults(job_id);
-  if (!counts.ok()) return counts.status();
+  AB_ASSIGN_OR_RETURN(const auto counts, store_->CountResults(job_id));
   int64_t stored = 0;
-  for (const auto& [alg, count] : *counts) {
+  for (const auto& [alg, count] : counts) {
     if (alg >= 0 && alg < algorithms) a->done[alg] = count;
     stored += count;
   }
@@ -323,53 +302,23 @@ absl::StatusOr<v1::Job> JobManager::RepairTrials(const std::string& job_id,
   std::fprintf(stderr,
                "alicebench-server: job %s: repairing %zu trials (%" PRId64
                " rows deleted), then back to %s\n",
-               job_id.c_str(), trials.size(), *deleted, JobStateName(rec->state));
-  absl::StatusOr<JobRecord> now = store_->GetJob(job_id);
-  if (!now.ok()) return now.status();
-  return JobFromRecord(*now, v1::BASIC);
+               job_id.c_str(), trials.size(), deleted, JobStateName(rec.state));
+  AB_ASSIGN_OR_RETURN(const JobRecord now, store_->GetJob(job_id));
+  return Describe(now, /*with_spec=*/false);
 }
 
-absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
+absl::Status JobManager::CheckAccepting() {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (shutting_down_) {
+    return WithReason(absl::UnavailableError("the server is shutting down"), kReasonShuttingDown);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<JobInfo> JobManager::CreateJob(const JobSubmission& submission,
                                               const std::function<bool()>& abandoned) {
-  AB_RETURN_IF_ERROR(CheckRequestSizes(req, config_));
-  {
-    std::lock_guard<std::mutex> lock(mu_);
-    if (shutting_down_) {
-      return WithReason(absl::UnavailableError("the server is shutting down"),
-                        kReasonShuttingDown);
-    }
-  }
-  AB_RETURN_IF_ERROR(ValidateRequestId(req.request_id()));
-  AB_ASSIGN_OR_RETURN(std::vector<std::string> labels, EncodeLabels(req.labels()));
-
-  // The spec, parsed (spec_text) or as sent.
-  v1::ExperimentSpec spec;
-  std::string prefix = "spec.";
-  if (req.has_spec_text()) {
-    prefix = "spec_text.";
-    const std::string& text = req.spec_text().text();
-    const SpecFormat format =
-        req.spec_text().format() == v1::SpecText::JSON ? SpecFormat::kJson : SpecFormat::kToml;
-    // File resolution off: the server opens no file a request names, whatever the spelling of
-    // the key (the parser refuses every field marked (file_reference) in spec.proto).
-    ParseOptions parse;
-    parse.resolve_files = false;
-    absl::StatusOr<v1::ExperimentSpec> parsed = ParseSpec(text, format, parse);
-    if (!parsed.ok()) {
-      return InRequestField(parsed.status(), prefix,
-                            parsed.status().code() == absl::StatusCode::kResourceExhausted
-                                ? kReasonLimitExceeded
-                                : kReasonInvalidSpec);
-    }
-    spec = std::move(*parsed);
-    AB_RETURN_IF_ERROR(CheckSpecStrings(spec, prefix));
-  } else if (req.has_spec()) {
-    spec = req.spec();
-  } else {
-    return WithField(WithReason(absl::InvalidArgumentError("spec: required"), kReasonInvalidSpec),
-                     "spec");
-  }
-
+  const v1::ExperimentSpec& spec = submission.spec;
+  const std::string& prefix = submission.field_prefix;
   // The one validation, at the edge.
   // Without Prepare(): the per-step work of a drifting schedule is the job's, not the handler's
   // (Experiment::Create bounds it and checks what the spec itself holds).
@@ -404,32 +353,25 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
 
   JobRecord rec;
   rec.id = NewJobId();
-  rec.request_id = req.request_id();
+  rec.request_id = submission.request_id;
   rec.name = spec.name();
-  rec.labels = std::move(labels);
+  rec.labels = submission.labels;
   rec.spec_bytes = CanonicalBytes(spec);
   rec.spec_hash = SpecHash(spec);
   rec.code_version = CodeVersion();
   rec.state = JobState::kQueued;
   rec.trials_total = trials * algorithms;
 
-  if (req.validate_only()) {
+  if (submission.validate_only) {
     rec.id.clear();
     rec.create_time_ms = rec.update_time_ms = NowMs();
-    v1::Job job;
-    job.set_state(v1::Job::STATE_UNSPECIFIED);
-    job.set_spec_hash(absl::StrFormat("%016x", rec.spec_hash));
-    job.set_code_version(rec.code_version);
-    job.set_display_name(rec.name);
-    job.set_request_id(rec.request_id);
-    *job.mutable_labels() = req.labels();
-    auto* p = job.mutable_progress();
-    p->set_trials_total(rec.trials_total);
+    JobInfo job;
+    job.validated_only = true;
+    job.progress.trials_total = rec.trials_total;
     for (const AlgorithmSlot& slot : (*exp)->algorithms()) {
-      auto* ap = p->add_algorithms();
-      ap->set_label(slot.label);
-      ap->set_trials_total(trials);
+      job.progress.algorithms.push_back(AlgorithmProgressInfo{slot.label, 0, trials});
     }
+    job.record = std::move(rec);
     return job;
   }
 
@@ -476,27 +418,12 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
     // A new job: nothing stored yet.
     AB_RETURN_IF_ERROR(Activate(*stored, *exp, {}, /*resumed=*/false));
   }
-  return JobFromRecord(*stored, v1::BASIC);
+  return Describe(*stored, /*with_spec=*/false);
 }
 
-absl::StatusOr<v1::Job> JobManager::JobFromRecord(const JobRecord& rec, v1::JobView view) {
-  v1::Job job;
-  job.set_name(JobName(rec.id));
-  for (const std::string& l : rec.labels) {
-    const size_t eq = l.find('=');
-    if (eq == std::string::npos) {
-      (*job.mutable_labels())[l] = "";
-    } else {
-      (*job.mutable_labels())[l.substr(0, eq)] = l.substr(eq + 1);
-    }
-  }
-  job.set_spec_hash(absl::StrFormat("%016x", rec.spec_hash));
-  job.set_code_version(rec.code_version);
-  job.set_request_id(rec.request_id);
-  job.set_display_name(rec.name);
-  *job.mutable_create_time() = TimestampMs(rec.create_time_ms);
-  *job.mutable_update_time() = TimestampMs(rec.update_time_ms);
-  job.set_nondeterministic(rec.nondeterministic);
+absl::StatusOr<JobInfo> JobManager::Describe(const JobRecord& rec, bool with_spec) {
+  JobInfo job;
+  job.record = rec;
   v1::ExperimentSpec spec;
   if (!spec.ParseFromString(rec.spec_bytes)) {
     return absl::DataLossError(absl::StrCat("job ", rec.id, ": the stored spec does not parse"));
@@ -505,71 +432,58 @@ absl::StatusOr<v1::Job> JobManager::JobFromRecord(const JobRecord& rec, v1::JobV
     std::lock_guard<std::mutex> lock(mu_);
     auto it = active_.find(rec.id);
     if (it != active_.end()) {
-      const Active& a = *it->second;
-      job.set_state(ApiState(a.state));
-      job.set_cancel_requested(a.cancel_requested);
-      *job.mutable_progress() = ProgressLocked(a);
-      if (view == v1::FULL) *job.mutable_spec() = std::move(spec);
+      job.progress = ProgressLocked(*it->second);
+      if (with_spec) job.spec = std::move(spec);
       return job;
     }
   }
-  job.set_state(ApiState(rec.state));
-  if (rec.state == JobState::kFailed) {
-    job.mutable_error()->set_code(static_cast<int>(absl::StatusCode::kInternal));
-    job.mutable_error()->set_message(rec.error);
-  }
-  v1::JobProgress* p = job.mutable_progress();
-  p->set_job(job.name());
-  p->set_state(job.state());
-  p->set_trials_total(rec.trials_total);
-  p->set_eta_seconds(IsTerminal(job.state()) ? 0.0 : -1.0);
-  *p->mutable_update_time() = TimestampMs(rec.update_time_ms);
-  absl::StatusOr<std::map<int, int64_t>> counts = store_->CountResults(rec.id);
-  if (!counts.ok()) return counts.status();
+  JobProgressInfo& p = job.progress;
+  p.job_id = rec.id;
+  p.state = rec.state;
+  p.trials_total = rec.trials_total;
+  p.eta_seconds = IsTerminal(rec.state) ? 0.0 : -1.0;
+  p.update_time_ms = rec.update_time_ms;
+  AB_ASSIGN_OR_RETURN(const auto counts, store_->CountResults(rec.id));
   int64_t done = 0;
   for (int alg = 0; alg < spec.algorithms_size(); ++alg) {
-    auto* ap = p->add_algorithms();
-    ap->set_label(spec.algorithms(alg).label());
-    ap->set_trials_total(spec.trials());
-    auto c = counts->find(alg);
-    ap->set_trials_done(c == counts->end() ? 0 : c->second);
-    done += ap->trials_done();
+    auto c = counts.find(alg);
+    const int64_t alg_done = c == counts.end() ? 0 : c->second;
+    p.algorithms.push_back(AlgorithmProgressInfo{spec.algorithms(alg).label(), alg_done,
+                                                 static_cast<int64_t>(spec.trials())});
+    done += alg_done;
   }
-  p->set_trials_done(done);
-  if (view == v1::FULL) *job.mutable_spec() = std::move(spec);
+  p.trials_done = done;
+  if (with_spec) job.spec = std::move(spec);
   return job;
 }
 
-v1::JobProgress JobManager::ProgressLocked(const Active& a) const {
-  v1::JobProgress p;
-  p.set_job(JobName(a.id));
-  p.set_state(ApiState(a.state));
-  p.set_cancel_requested(a.cancel_requested);
+JobProgressInfo JobManager::ProgressLocked(const Active& a) const {
+  JobProgressInfo p;
+  p.job_id = a.id;
+  p.state = a.state;
+  p.cancel_requested = a.cancel_requested;
   int64_t done = 0;
   for (size_t alg = 0; alg < a.done.size(); ++alg) {
-    auto* ap = p.add_algorithms();
-    ap->set_label(a.exp->algorithms()[alg].label);
-    ap->set_trials_done(a.done[alg]);
-    ap->set_trials_total(a.trials);
+    p.algorithms.push_back(
+        AlgorithmProgressInfo{a.exp->algorithms()[alg].label, a.done[alg], a.trials});
     done += a.done[alg];
   }
   const int64_t total = a.trials * static_cast<int64_t>(a.done.size());
-  p.set_trials_done(done);
-  p.set_trials_total(total);
+  p.trials_done = done;
+  p.trials_total = total;
   double rate = 0.0;
   if (a.started) {
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - a.start_time).count();
     if (elapsed > 0.0) rate = static_cast<double>(done - a.done_at_start) / elapsed;
   }
-  p.set_trials_per_second(rate);
-  p.set_eta_seconds(rate > 0.0 ? static_cast<double>(total - done) / rate : -1.0);
-  *p.mutable_update_time() = TimestampMs(NowMs());
+  p.trials_per_second = rate;
+  p.eta_seconds = rate > 0.0 ? static_cast<double>(total - done) / rate : -1.0;
+  p.update_time_ms = NowMs();
   return p;
 }
 
-absl::StatusOr<v1::Job> JobManager::GetJob(const std::string& name, v1::JobView view) {
-  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+absl::StatusOr<JobInfo> JobManager::GetJob(const std::string& id, bool with_spec) {
   absl::StatusOr<JobRecord> rec = store_->GetJob(id);
   if (!rec.ok()) {
     if (rec.status().code() == absl::StatusCode::kNotFound) {
@@ -577,26 +491,10 @@ absl::StatusOr<v1::Job> JobManager::GetJob(const std::string& name, v1::JobView 
     }
     return rec.status();
   }
-  return JobFromRecord(*rec, view);
+  return Describe(*rec, with_spec);
 }
 
-absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequest& req) {
-  AB_ASSIGN_OR_RETURN(const JobFilter filter, ParseJobFilter(req.filter()));
-  if (req.page_size() < 0) {
-    return WithField(WithReason(absl::InvalidArgumentError("page_size: negative"),
-                                kReasonInvalidRequest),
-                     "page_size");
-  }
-  JobQuery query;
-  query.state = filter.state;
-  query.label = filter.label;
-  query.label_key = filter.label_key;
-  query.page_size = req.page_size();
-  query.page_token = req.page_token();
-  // The store stops reading rows once their bytes pass the reply's budget (the spec only counts
-  // when it is sent), so a page of large jobs is not read into memory only to be cut below.
-  query.max_bytes = kMaxListJobsReplyBytes;
-  query.count_spec_bytes = req.view() == v1::FULL;
+absl::StatusOr<JobPage> JobManager::ListJobs(const JobQuery& query) {
   absl::StatusOr<JobPage> page = store_->ListJobs(query);
   if (!page.ok()) {
     absl::Status s = page.status();
@@ -605,26 +503,10 @@ absl::StatusOr<v1::ListJobsResponse> JobManager::ListJobs(const v1::ListJobsRequ
     }
     return s;
   }
-  v1::ListJobsResponse resp;
-  int64_t bytes = 0;
-  for (size_t i = 0; i < page->jobs.size(); ++i) {
-    absl::StatusOr<v1::Job> job = JobFromRecord(page->jobs[i], req.view());
-    if (!job.ok()) return job.status();
-    // The job's bytes in the reply: the message and its field tag and length (at most 6 bytes).
-    const int64_t b = static_cast<int64_t>(job->ByteSizeLong()) + 6;
-    if (i > 0 && bytes + b > kMaxListJobsReplyBytes) {
-      resp.set_next_page_token(page->tokens_after[i - 1]);  // a short page
-      return resp;
-    }
-    bytes += b;
-    *resp.add_jobs() = std::move(*job);
-  }
-  resp.set_next_page_token(page->next_page_token);
-  return resp;
+  return page;
 }
 
-absl::Status JobManager::DeleteJob(const std::string& name) {
-  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+absl::Status JobManager::DeleteJob(const std::string& id) {
   // create_mu_: no finisher, cancel or resume changes the job between the check and the delete.
   std::lock_guard<std::mutex> create_lock(create_mu_);
   {
@@ -652,8 +534,7 @@ absl::Status JobManager::DeleteJob(const std::string& name) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
-  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+absl::StatusOr<JobInfo> JobManager::ResumeJob(const std::string& id) {
   std::lock_guard<std::mutex> create_lock(create_mu_);
   int64_t unfinished = 0;
   {
@@ -711,15 +592,14 @@ absl::StatusOr<v1::Job> JobManager::ResumeJob(const std::string& name) {
   rec->state = JobState::kQueued;
   rec->error.clear();
   AB_RETURN_IF_ERROR(Activate(*rec, *exp, done, /*resumed=*/true));
-  return JobFromRecord(*rec, v1::BASIC);
+  return Describe(*rec, /*with_spec=*/false);
 }
 
 void JobManager::SetRunningWriteHookForTesting(RunningWriteHook hook) {
   g_running_write_hook.store(hook);
 }
 
-absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
-  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
+absl::StatusOr<JobInfo> JobManager::CancelJob(const std::string& id) {
   absl::StatusOr<JobRecord> rec = store_->GetJob(id);
   if (!rec.ok()) {
     if (rec.status().code() == absl::StatusCode::kNotFound) {
@@ -756,9 +636,8 @@ absl::StatusOr<v1::Job> JobManager::CancelJob(const std::string& name) {
       AB_RETURN_IF_ERROR(store_->SetJobState(id, JobState::kCancelled));
     }
   }
-  absl::StatusOr<JobRecord> now = store_->GetJob(id);
-  if (!now.ok()) return now.status();
-  return JobFromRecord(*now, v1::BASIC);
+  AB_ASSIGN_OR_RETURN(const JobRecord now, store_->GetJob(id));
+  return Describe(now, /*with_spec=*/false);
 }
 
 void JobManager::RunTask(const Task& task) {
@@ -938,7 +817,7 @@ void JobManager::Finish(const std::string& id) {
   }
   absl::Status s = absl::OkStatus();
   // kProcessCrash: an fsync here waited for every results frame the job wrote since the last
-  // checkpoint (up to 0.2 s at the end of alice_exp1). A power loss that rolls this state back
+  // checkpoint (docs/storage.md, Durability, has the cost). A power loss that rolls this state back
   // rolls back no less than what came after it, so the job is RUNNING with a prefix of its
   // trials and resumes; a kill -9 loses nothing (docs/storage.md, Durability).
   // A repair that restores CANCELLED must store it; a cancel stored it already.
@@ -1001,25 +880,18 @@ absl::StatusOr<std::shared_ptr<const Experiment>> JobManager::ExperimentOf(
   return *exp;
 }
 
-absl::StatusOr<v1::Job::State> JobManager::StateOf(const std::string& job_id) {
+absl::StatusOr<JobState> JobManager::StateOf(const std::string& job_id) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = active_.find(job_id);
-    if (it != active_.end()) return ApiState(it->second->state);
+    if (it != active_.end()) return it->second->state;
   }
-  absl::StatusOr<JobRecord> rec = store_->GetJob(job_id);
-  if (!rec.ok()) return rec.status();
-  return ApiState(rec->state);
+  AB_ASSIGN_OR_RETURN(const JobRecord rec, store_->GetJob(job_id));
+  return rec.state;
 }
 
-absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Duration timeout,
+absl::StatusOr<JobInfo> JobManager::WaitJob(const std::string& id, absl::Duration timeout,
                                             const std::function<bool()>& abandoned) {
-  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
-  if (timeout < absl::ZeroDuration()) {
-    return WithField(WithReason(absl::InvalidArgumentError("timeout: negative"),
-                                kReasonInvalidRequest),
-                     "timeout");
-  }
   const absl::Duration max_wait = absl::Milliseconds(config_.max_wait_ms);
   if (timeout == absl::ZeroDuration() || timeout > max_wait) timeout = max_wait;
   const auto deadline =
@@ -1032,8 +904,8 @@ absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Durat
       std::lock_guard<std::mutex> lock(mu_);
       seen = version_;
     }
-    absl::StatusOr<v1::Job> job = GetJob(name, v1::BASIC);
-    if (!job.ok() || IsTerminal(job->state())) return job;
+    absl::StatusOr<JobInfo> job = GetJob(id);
+    if (!job.ok() || IsTerminal(job->progress.state)) return job;
     std::unique_lock<std::mutex> lock(mu_);
     while (version_ == seen && !shutting_down_) {
       const auto now = std::chrono::steady_clock::now();
@@ -1047,14 +919,13 @@ absl::StatusOr<v1::Job> JobManager::WaitJob(const std::string& name, absl::Durat
     }
     if (std::chrono::steady_clock::now() >= deadline || (abandoned && abandoned())) {
       lock.unlock();
-      return GetJob(name, v1::BASIC);
+      return GetJob(id);
     }
   }
 }
 
-absl::Status JobManager::WatchJob(const std::string& name, const std::string& peer,
+absl::Status JobManager::WatchJob(const std::string& id, const std::string& peer,
                                   WatchHub::Stream* stream) {
-  AB_ASSIGN_OR_RETURN(const std::string id, JobIdFromName(name, "name"));
   return watch_hub_->Open(id, peer, stream);
 }
 

@@ -12,7 +12,9 @@
 //   trial indices are run, so the job ends with exactly the trials (and digests) of a run
 //   that was never interrupted.
 //
-// Thread-safe. The gRPC service is a thin layer over this class.
+// Thread-safe. It knows jobs by id and speaks internal types (server/job_info.h); the v1 API's
+// names, requests and messages are mapped at the edge (server/job_api.h), under the gRPC
+// service's thin handlers.
 #ifndef ALICEBENCH_SERVER_JOB_MANAGER_H_
 #define ALICEBENCH_SERVER_JOB_MANAGER_H_
 
@@ -34,9 +36,9 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
-#include "alicebench/v1/service.pb.h"
+#include "alicebench/v1/spec.pb.h"
 #include "server/config.h"
-#include "server/job_api.h"
+#include "server/job_info.h"
 #include "server/results_cache.h"
 #include "server/store.h"
 #include "server/task_queue.h"
@@ -48,6 +50,17 @@ namespace alicebench {
 // The build that creates and runs jobs (stored with every job).
 const char* CodeVersion();
 
+// A CreateJob request as the API edge checked and parsed it (server/job_api.h).
+struct JobSubmission {
+  v1::ExperimentSpec spec;
+  // The request field that holds the spec ("spec." or "spec_text."): the spec's errors name
+  // their fields under it.
+  std::string field_prefix = "spec.";
+  std::string request_id;           // checked: ValidateRequestId
+  std::vector<std::string> labels;  // sorted "key=value" strings: EncodeLabels
+  bool validate_only = false;       // validate and describe the job without storing it
+};
+
 class JobManager {
  public:
   // Resumes every unfinished job of `store` (see above). `store` must outlive the manager.
@@ -55,35 +68,45 @@ class JobManager {
                                                             const ServerConfig& config);
   ~JobManager();  // Shutdown()
 
+  const ServerConfig& config() const { return config_; }
+  // Unavailable (SHUTTING_DOWN) once BeginShutdown has been called (CreateJob checks it again
+  // before it stores anything).
+  absl::Status CheckAccepting();
+
+  // The one validation (Experiment::Create), the limits, then the job row and its tasks.
   // `abandoned` (the call's deadline passed or the client went away) is asked once the request
   // is validated, before anything is stored: a job is stored only for a caller still waiting.
-  absl::StatusOr<v1::Job> CreateJob(const v1::CreateJobRequest& req,
+  // A retry (the request id of a stored job) returns that job.
+  absl::StatusOr<JobInfo> CreateJob(const JobSubmission& submission,
                                     const std::function<bool()>& abandoned = nullptr);
-  absl::StatusOr<v1::Job> GetJob(const std::string& name, v1::JobView view);
-  absl::StatusOr<v1::ListJobsResponse> ListJobs(const v1::ListJobsRequest& req);
-  absl::StatusOr<v1::Job> CancelJob(const std::string& name);
+  // JOB_NOT_FOUND when absent. `with_spec`: JobInfo::spec is set.
+  absl::StatusOr<JobInfo> GetJob(const std::string& id, bool with_spec = false);
+  // A page of stored rows (a bad page token names its field); Describe gives each its progress.
+  absl::StatusOr<JobPage> ListJobs(const JobQuery& query);
+  absl::StatusOr<JobInfo> Describe(const JobRecord& rec, bool with_spec);
+  absl::StatusOr<JobInfo> CancelJob(const std::string& id);
   // AIP-135: deletes a finished job and its results (service.proto's DeleteJob).
   // FailedPrecondition while it is queued or running (a cancelled one until its tasks have
   // returned), NotFound when absent.
-  absl::Status DeleteJob(const std::string& name);
+  absl::Status DeleteJob(const std::string& id);
   // Runs a FAILED job (or one unfinished in the store that this process does not run) again
   // from its stored trials: QUEUED on return, then only the missing trials run.
   // FailedPrecondition for a running, succeeded or cancelled job or a spec that no longer
   // validates; ResourceExhausted beyond config.max_queued_jobs.
-  absl::StatusOr<v1::Job> ResumeJob(const std::string& name);
-  // Blocks until the job is terminal, `timeout` passes (capped at config.max_wait_ms), or
-  // `*abandoned` becomes true (the caller went away); then the job as it is.
-  absl::StatusOr<v1::Job> WaitJob(const std::string& name, absl::Duration timeout,
+  absl::StatusOr<JobInfo> ResumeJob(const std::string& id);
+  // Blocks until the job is terminal, `timeout` (>= 0; 0 or more than config.max_wait_ms:
+  // config.max_wait_ms) passes, or `*abandoned` becomes true (the caller went away); then the
+  // job as it is.
+  absl::StatusOr<JobInfo> WaitJob(const std::string& id, absl::Duration timeout,
                                   const std::function<bool()>& abandoned);
-  // Validates the name and registers `stream` with the watch hub (server/watch_hub.h), which
-  // writes the current progress to it at once, then a message on each change (at most once per
+  // Registers `stream` with the watch hub (server/watch_hub.h), which writes the current
+  // progress to it at once, then a message on each change (at most once per
   // config.watch_interval_ms), the terminal message at once and then ends it OK; it ends it
   // UNAVAILABLE when the server shuts down. ResourceExhausted (LIMIT_EXCEEDED) beyond
   // config.max_watch_streams open streams or config.max_watch_streams_per_peer from `peer`'s
-  // host, Unavailable after BeginShutdown, InvalidArgument for a bad name: then `stream` is
-  // not registered and the caller ends it. No thread waits for the stream.
-  absl::Status WatchJob(const std::string& name, const std::string& peer,
-                        WatchHub::Stream* stream);
+  // host, Unavailable after BeginShutdown: then `stream` is not registered and the caller ends
+  // it. No thread waits for the stream.
+  absl::Status WatchJob(const std::string& id, const std::string& peer, WatchHub::Stream* stream);
   // Where the streams of WatchJob report their completed writes and cancellations.
   WatchHub* watch_hub() { return watch_hub_.get(); }
 
@@ -97,12 +120,12 @@ class JobManager {
   // (which completes every missing trial of it). FailedPrecondition when the job is queued or
   // running (a repair included); InvalidArgument for a pair outside the job; JOB_NOT_FOUND.
   // Returns the job as it is once the tasks are queued.
-  absl::StatusOr<v1::Job> RepairTrials(const std::string& job_id,
+  absl::StatusOr<JobInfo> RepairTrials(const std::string& job_id,
                                        std::vector<std::pair<int, int64_t>> trials);
 
   // The experiment of a job (validated and derived once, cached), for the result queries.
   absl::StatusOr<std::shared_ptr<const Experiment>> ExperimentOf(const std::string& job_id);
-  absl::StatusOr<v1::Job::State> StateOf(const std::string& job_id);
+  absl::StatusOr<JobState> StateOf(const std::string& job_id);
   // Every trial of a job that SUCCEEDED in this process, ordered by (algorithm, trial) as
   // Store::LoadResults orders them and bit-identical to what is stored (the very results the
   // tasks stored), or null when they are not kept: ServerConfig::results_cache_mb is 0 or
@@ -137,15 +160,13 @@ class JobManager {
                         const std::vector<std::vector<int64_t>>& done, bool resumed)
       ABSL_LOCKS_EXCLUDED(mu_);
   void RunTask(const Task& task);
-  void OnStored(const std::string& job_id, int algorithm, int64_t count, absl::Status status);
   void TaskFinished(const std::shared_ptr<Active>& job, int64_t n)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void KeepResults(Active& job, std::vector<TrialResult>* stored)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void FinisherLoop();
   void Finish(const std::string& job_id);
-  v1::JobProgress ProgressLocked(const Active& a) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::StatusOr<v1::Job> JobFromRecord(const JobRecord& rec, v1::JobView view);
+  JobProgressInfo ProgressLocked(const Active& a) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void Touch() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);  // a change every waiter should see
 
   Store* const store_;

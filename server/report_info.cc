@@ -3,6 +3,9 @@
 #include <string>
 #include <utility>
 
+#include "server/job_api.h"
+#include "worker/common/status_macros.h"
+
 namespace alicebench {
 
 v1::Cost::Convention ConventionToProto(Convention c) {
@@ -34,11 +37,9 @@ void FillReportInfo(const Experiment& e, v1::ReportInfo* info) {
 absl::StatusOr<v1::Job> WithReportInfo(JobManager& jobs, v1::JobView view,
                                        absl::StatusOr<v1::Job> job) {
   if (!job.ok() || view != v1::REPORT) return job;
-  absl::StatusOr<std::string> id = JobIdFromName(job->name(), "name");
-  if (!id.ok()) return id.status();
-  absl::StatusOr<std::shared_ptr<const Experiment>> e = jobs.ExperimentOf(*id);
-  if (!e.ok()) return e.status();
-  FillReportInfo(**e, job->mutable_report());
+  AB_ASSIGN_OR_RETURN(std::string id, JobIdFromName(job->name(), "name"));
+  AB_ASSIGN_OR_RETURN(std::shared_ptr<const Experiment> e, jobs.ExperimentOf(id));
+  FillReportInfo(*e, job->mutable_report());
   return job;
 }
 

@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "server/errors.h"
+#include "server/job_api.h"
 #include "server/report_info.h"
 #include "server/trial_codec.h"
 #include "worker/common/status_macros.h"
@@ -185,7 +186,7 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
     if (std::find(wanted.begin(), wanted.end(), a) == wanted.end()) wanted.push_back(a);
   }
 
-  AB_ASSIGN_OR_RETURN(const v1::Job::State state, jobs_->StateOf(id));
+  AB_ASSIGN_OR_RETURN(const JobState state, jobs_->StateOf(id));
   // Read the state before the results: a job that is SUCCEEDED here has all of them stored.
   std::vector<const TrialResult*> view;
   std::vector<TrialResult> results;
@@ -193,7 +194,7 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
   // Trials whose stored blobs do not decode: left out of the curves, counted and named. (The
   // kept results are the very ones the tasks computed, so they have none.)
   std::vector<DamagedTrial> damaged;
-  if (state == v1::Job::SUCCEEDED) kept = jobs_->FinishedResults(id);
+  if (state == JobState::kSucceeded) kept = jobs_->FinishedResults(id);
   const uint32_t fields = FieldsOf(creq.metric);
   if (kept && wanted.empty()) {  // the same trials, in the same order, as the store would give
     for (const TrialResult& r : *kept) view.push_back(&r);
@@ -222,7 +223,7 @@ absl::StatusOr<v1::GetCurvesResponse> ResultQueries::GetCurves(const v1::GetCurv
 
   v1::GetCurvesResponse resp;
   resp.set_job(JobName(id));
-  resp.set_job_state(state);
+  resp.set_job_state(ApiState(state));
   resp.set_metric(MetricToProto(creq.metric));
   resp.set_convention(ConventionToProto(e.convention()));
   resp.set_ci_level(creq.ci_level);

@@ -19,6 +19,7 @@
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "server/errors.h"
+#include "server/job_api.h"
 #include "server/report_info.h"
 #include "server/results.h"
 #include "worker/common/status_macros.h"
@@ -70,14 +71,14 @@ class WatchStream final : public grpc::ServerWriteReactor<v1::JobProgress>,
  public:
   explicit WatchStream(WatchHub* hub) : hub_(hub) { std::lock_guard<std::mutex> lock(mu_); }
 
-  void Send(const v1::JobProgress& p) override {
+  void Send(const JobProgressInfo& p) override {
     std::lock_guard<std::mutex> lock(mu_);
-    message_ = p;  // read by gRPC until OnWriteDone
+    message_ = ApiProgress(p);  // read by gRPC until OnWriteDone
     StartWrite(&message_);
   }
-  void SendLast(const v1::JobProgress& p) override {
+  void SendLast(const JobProgressInfo& p) override {
     std::lock_guard<std::mutex> lock(mu_);
-    message_ = p;
+    message_ = ApiProgress(p);
     StartWriteAndFinish(&message_, grpc::WriteOptions(), grpc::Status::OK);
   }
   void End(const absl::Status& s) override {
@@ -116,27 +117,28 @@ class JobsImpl final : public v1::Jobs::WithCallbackMethod_WatchJob<v1::Jobs::Se
 
   grpc::Status CreateJob(grpc::ServerContext* ctx, const v1::CreateJobRequest* req,
                          v1::Job* resp) override {
-    return Reply(jobs_->CreateJob(*req, [ctx] { return ctx->IsCancelled(); }), resp);
+    return Reply(job_api::CreateJob(*jobs_, *req, [ctx] { return ctx->IsCancelled(); }), resp);
   }
   grpc::Status GetJob(grpc::ServerContext*, const v1::GetJobRequest* req, v1::Job* resp) override {
-    return Reply(WithReportInfo(*jobs_, req->view(), jobs_->GetJob(req->name(), req->view())),
-                 resp);
+    return Reply(
+        WithReportInfo(*jobs_, req->view(), job_api::GetJob(*jobs_, req->name(), req->view())),
+        resp);
   }
   grpc::Status ListJobs(grpc::ServerContext*, const v1::ListJobsRequest* req,
                         v1::ListJobsResponse* resp) override {
-    return Reply(jobs_->ListJobs(*req), resp);
+    return Reply(job_api::ListJobs(*jobs_, *req), resp);
   }
   grpc::Status CancelJob(grpc::ServerContext*, const v1::CancelJobRequest* req,
                          v1::Job* resp) override {
-    return Reply(jobs_->CancelJob(req->name()), resp);
+    return Reply(job_api::CancelJob(*jobs_, req->name()), resp);
   }
   grpc::Status DeleteJob(grpc::ServerContext*, const v1::DeleteJobRequest* req,
                          google::protobuf::Empty*) override {
-    return ToGrpcStatus(jobs_->DeleteJob(req->name()));
+    return ToGrpcStatus(job_api::DeleteJob(*jobs_, req->name()));
   }
   grpc::Status ResumeJob(grpc::ServerContext*, const v1::ResumeJobRequest* req,
                          v1::Job* resp) override {
-    return Reply(jobs_->ResumeJob(req->name()), resp);
+    return Reply(job_api::ResumeJob(*jobs_, req->name()), resp);
   }
   grpc::Status WaitJob(grpc::ServerContext* ctx, const v1::WaitJobRequest* req,
                        v1::Job* resp) override {
@@ -152,14 +154,14 @@ class JobsImpl final : public v1::Jobs::WithCallbackMethod_WatchJob<v1::Jobs::Se
         timeout = left;
       }
     }
-    return Reply(jobs_->WaitJob(req->name(), timeout, [ctx] { return ctx->IsCancelled(); }),
-                 resp);
+    return Reply(
+        job_api::WaitJob(*jobs_, req->name(), timeout, [ctx] { return ctx->IsCancelled(); }), resp);
   }
   grpc::ServerWriteReactor<v1::JobProgress>* WatchJob(grpc::CallbackServerContext* ctx,
                                                       const v1::WatchJobRequest* req) override {
     auto* stream = new WatchStream(jobs_->watch_hub());
     // Refused (a bad name, a limit, the shutdown): not registered, so it is ended here.
-    if (absl::Status s = jobs_->WatchJob(req->name(), ctx->peer(), stream); !s.ok()) {
+    if (absl::Status s = job_api::WatchJob(*jobs_, req->name(), ctx->peer(), stream); !s.ok()) {
       stream->End(s);
     }
     return stream;
@@ -294,14 +296,14 @@ class AdminImpl final : public v1::Admin::Service {
     absl::StatusOr<std::string> id = JobIdFromName(req->job(), "job");
     if (!id.ok()) return ToGrpcStatus(id.status());
     // Refused before the scan when it is plainly running; RepairTrials decides under its lock.
-    absl::StatusOr<v1::Job::State> state = jobs_->StateOf(*id);
+    absl::StatusOr<JobState> state = jobs_->StateOf(*id);
     if (!state.ok()) return ToGrpcStatus(JobNotFound(state.status(), *id));
-    if (*state == v1::Job::QUEUED || *state == v1::Job::RUNNING) {
-      return ToGrpcStatus(WithReason(
-          absl::FailedPreconditionError(absl::StrCat(
-              "job ", *id, " is ", v1::Job::State_Name(*state),
-              "; repair it once it has ended (jobs wait, or jobs cancel)")),
-          kReasonFailedPrecondition, {{"job", JobName(*id)}}));
+    if (!IsTerminal(*state)) {
+      return ToGrpcStatus(
+          WithReason(absl::FailedPreconditionError(
+                         absl::StrCat("job ", *id, " is ", JobStateName(*state),
+                                      "; repair it once it has ended (jobs wait, or jobs cancel)")),
+                     kReasonFailedPrecondition, {{"job", JobName(*id)}}));
     }
     absl::StatusOr<ResultsCheck> results = Verify(*id, "repair");
     if (!results.ok()) return ToGrpcStatus(JobNotFound(results.status(), *id));
@@ -311,11 +313,10 @@ class AdminImpl final : public v1::Admin::Service {
       Describe(d, resp->add_repaired());
     }
     resp->set_damaged_total(results->damaged_total);
-    absl::StatusOr<v1::Job> job = req->validate_only()
-                                      ? jobs_->GetJob(*id, v1::BASIC)
-                                      : jobs_->RepairTrials(*id, std::move(trials));
+    absl::StatusOr<JobInfo> job =
+        req->validate_only() ? jobs_->GetJob(*id) : jobs_->RepairTrials(*id, std::move(trials));
     if (!job.ok()) return ToGrpcStatus(job.status());
-    *resp->mutable_job() = std::move(*job);
+    *resp->mutable_job() = ApiJob(std::move(*job));
     return grpc::Status::OK;
   }
 
@@ -379,12 +380,11 @@ absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const Server
   StoreOptions opts;
   opts.read_connections = config.read_connections;
   opts.sync_results = config.sync_results;
-  absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(config.db, opts);
-  if (!store.ok()) return store.status();
-  srv->store_ = std::move(*store);
-  absl::StatusOr<std::unique_ptr<JobManager>> jobs = JobManager::Create(srv->store_.get(), config);
-  if (!jobs.ok()) return jobs.status();
-  srv->jobs_ = std::move(*jobs);
+  AB_ASSIGN_OR_RETURN(std::unique_ptr<Store> store, Store::Open(config.db, opts));
+  srv->store_ = std::move(store);
+  AB_ASSIGN_OR_RETURN(std::unique_ptr<JobManager> jobs,
+                      JobManager::Create(srv->store_.get(), config));
+  srv->jobs_ = std::move(jobs);
   srv->services_ =
       std::make_unique<ServiceImpls>(srv->store_.get(), srv->jobs_.get(), config.db);
   srv->services_->admin.set_backup_dir(config.BackupDir());

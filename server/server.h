@@ -9,6 +9,7 @@
 #include <mutex>
 #include <string>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
 #include "server/config.h"
@@ -56,7 +57,7 @@ class ServiceServer {
   int port_ = 0;
   std::string address_;
   std::mutex shutdown_mu_;
-  bool shut_down_ = false;
+  bool shut_down_ ABSL_GUARDED_BY(shutdown_mu_) = false;
 };
 
 // "host:port" as bound: the host of `listen` ("0.0.0.0", "[::]", a name) with the port gRPC

@@ -3,6 +3,7 @@
 #include <cstdlib>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench::sqlite {
 
@@ -82,10 +83,9 @@ absl::StatusOr<std::vector<std::string>> Conn::QueryColumn(const std::string& sq
 }
 
 absl::StatusOr<int64_t> Conn::QueryInt(const std::string& sql) {
-  absl::StatusOr<std::vector<std::string>> rows = QueryColumn(sql);
-  if (!rows.ok()) return rows.status();
-  if (rows->empty()) return absl::InternalError(absl::StrCat("store: ", sql, ": no row"));
-  return std::strtoll((*rows)[0].c_str(), nullptr, 10);
+  AB_ASSIGN_OR_RETURN(std::vector<std::string> rows, QueryColumn(sql));
+  if (rows.empty()) return absl::InternalError(absl::StrCat("store: ", sql, ": no row"));
+  return std::strtoll(rows[0].c_str(), nullptr, 10);
 }
 
 }  // namespace alicebench::sqlite

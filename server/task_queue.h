@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/base/thread_annotations.h"
 #include "tbb/global_control.h"
 #include "tbb/task_arena.h"
 
@@ -51,7 +52,7 @@ class InMemoryTaskQueue : public TaskQueue {
 
  private:
   mutable std::mutex mu_;
-  std::deque<Task> tasks_;
+  std::deque<Task> tasks_ ABSL_GUARDED_BY(mu_);
 };
 
 // Runs tasks from a queue on a TBB arena capped at `threads`, so at most that many trials run
@@ -87,7 +88,7 @@ class LocalExecutor {
   std::atomic<int64_t> running_{0};
   std::mutex mu_;
   std::condition_variable idle_;
-  int64_t outstanding_ = 0;  // enqueued arena jobs not yet returned (guarded by mu_)
+  int64_t outstanding_ ABSL_GUARDED_BY(mu_) = 0;  // enqueued arena jobs not yet returned
 };
 
 }  // namespace alicebench

@@ -5,7 +5,6 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
-#include "alicebench/v1/job_state.h"
 #include "server/errors.h"
 
 namespace alicebench {
@@ -18,17 +17,20 @@ absl::Status ShuttingDown() {
 }
 
 // Change detection ignores the rate, ETA and timestamp (they move on every look).
-std::string ChangeKey(const v1::JobProgress& p) {
-  v1::JobProgress key = p;
-  key.clear_trials_per_second();
-  key.clear_eta_seconds();
-  key.clear_update_time();
-  return key.SerializeAsString();
+std::string ChangeKey(const JobProgressInfo& p) {
+  std::string key =
+      absl::StrCat(p.job_id.size(), ":", p.job_id, " ", static_cast<int>(p.state), " ",
+                   p.cancel_requested ? 1 : 0, " ", p.trials_done, " ", p.trials_total);
+  for (const AlgorithmProgressInfo& a : p.algorithms) {
+    absl::StrAppend(&key, " ", a.label.size(), ":", a.label, " ", a.trials_done, " ",
+                    a.trials_total);
+  }
+  return key;
 }
 
 // One job's lookup in a pass, shared by its due streams.
 struct Look {
-  absl::StatusOr<v1::JobProgress> progress;
+  absl::StatusOr<JobProgressInfo> progress;
   std::string key;
   bool terminal = false;
   // The job has left the active set (or was never in it): its streams that are not due yet
@@ -207,12 +209,12 @@ void WatchHub::Loop() {
       look.progress = lookup_(job);
       if (look.progress.ok()) {
         look.key = ChangeKey(*look.progress);
-        look.terminal = IsTerminal(look.progress->state());
+        look.terminal = IsTerminal(look.progress->state);
       }
     }
 
     // 3. Under the mutex: what each looked-at stream gets.
-    std::vector<std::pair<Stream*, const v1::JobProgress*>> sends, lasts;
+    std::vector<std::pair<Stream*, const JobProgressInfo*>> sends, lasts;
     ends.clear();
     lock.lock();
     const Clock::time_point next = AlignUp(Clock::now() + options_.interval);

@@ -43,9 +43,10 @@
 #include <string>
 #include <thread>
 
+#include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "alicebench/v1/service.pb.h"
+#include "server/job_info.h"
 
 namespace alicebench {
 
@@ -56,9 +57,9 @@ class WatchHub {
    public:
     virtual ~Stream() = default;
     // Starts writing `p`; the stream calls WatchHub::WriteDone(this, ok) when it completes.
-    virtual void Send(const v1::JobProgress& p) = 0;
+    virtual void Send(const JobProgressInfo& p) = 0;
     // Writes `p` and ends the stream OK (the terminal message). The hub forgets the stream.
-    virtual void SendLast(const v1::JobProgress& p) = 0;
+    virtual void SendLast(const JobProgressInfo& p) = 0;
     // Ends the stream with `s` (no write in flight). The hub forgets the stream.
     virtual void End(const absl::Status& s) = 0;
   };
@@ -71,7 +72,7 @@ class WatchHub {
     int64_t max_streams_per_peer = 1;
   };
   // The job's progress as a watcher sees it (state and cancel_requested set), by job id.
-  using Lookup = std::function<absl::StatusOr<v1::JobProgress>(const std::string& job_id)>;
+  using Lookup = std::function<absl::StatusOr<JobProgressInfo>(const std::string& job_id)>;
   // Whether the job is in the job manager's active set (an unfinished job of this process).
   using IsActive = std::function<bool(const std::string& job_id)>;
 
@@ -126,8 +127,9 @@ class WatchHub {
   void Loop();
   // The first tick of the look grid at or after `t`.
   std::chrono::steady_clock::time_point AlignUp(std::chrono::steady_clock::time_point t) const;
-  // Drops a stream the hub lets go of (mu_ held); the iterator after it.
-  std::map<Stream*, Watch>::iterator Forget(std::map<Stream*, Watch>::iterator it);
+  // Drops a stream the hub lets go of; the iterator after it.
+  std::map<Stream*, Watch>::iterator Forget(std::map<Stream*, Watch>::iterator it)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const Options options_;
   const Lookup lookup_;
@@ -136,12 +138,13 @@ class WatchHub {
 
   std::mutex mu_;
   std::condition_variable wake_;
-  std::map<Stream*, Watch> watches_;
-  std::map<std::string, int64_t> per_peer_;  // open streams by peer host
-  uint64_t version_ = 0;  // bumped by Notify
-  uint64_t events_ = 0;   // bumped by every call that gives the dispatcher something to do
-  bool shutting_down_ = false;
-  bool stopping_ = false;
+  std::map<Stream*, Watch> watches_ ABSL_GUARDED_BY(mu_);
+  std::map<std::string, int64_t> per_peer_ ABSL_GUARDED_BY(mu_);  // open streams by peer host
+  uint64_t version_ ABSL_GUARDED_BY(mu_) = 0;                     // bumped by Notify
+  // Bumped by every call that gives the dispatcher something to do.
+  uint64_t events_ ABSL_GUARDED_BY(mu_) = 0;
+  bool shutting_down_ ABSL_GUARDED_BY(mu_) = false;
+  bool stopping_ ABSL_GUARDED_BY(mu_) = false;
   std::mutex join_mu_;  // serialises Stop's join
   std::thread dispatcher_;
 };

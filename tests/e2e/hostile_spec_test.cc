@@ -31,6 +31,7 @@
 #include "gmock/gmock.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "server/job_api.h"
 #include "server/server.h"
 #include "tests/e2e/e2e_util.h"
 
@@ -336,10 +337,10 @@ TEST_F(HostileSpecTest, ScheduleErrorsNameTheScheduleField) {
 TEST_F(HostileSpecTest, AnAbandonedCreateJobStoresNothing) {
   v1::CreateJobRequest req;
   *req.mutable_spec() = SmallSpec(2, 10);
-  absl::StatusOr<v1::Job> r = server_->jobs()->CreateJob(req, [] { return true; });
+  absl::StatusOr<v1::Job> r = job_api::CreateJob(*server_->jobs(), req, [] { return true; });
   EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled) << r.status();
   EXPECT_EQ(StoredJobs(), 0);
-  EXPECT_TRUE(server_->jobs()->CreateJob(req, [] { return false; }).ok());
+  EXPECT_TRUE(job_api::CreateJob(*server_->jobs(), req, [] { return false; }).ok());
   EXPECT_EQ(StoredJobs(), 1);
 }
 

@@ -12,6 +12,7 @@
 #include <fstream>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -398,21 +399,21 @@ TEST(WatchLimitsConfig, KeysParseAndAreRangeChecked) {
 class FakeStream : public WatchHub::Stream {
  public:
   FakeStream(WatchHub* hub, bool complete_writes) : hub_(hub), complete_(complete_writes) {}
-  void Send(const v1::JobProgress& p) override {
+  void Send(const JobProgressInfo& p) override {
     std::lock_guard<std::mutex> lock(mu_);
     if (ended_ || writing_) violation_ = true;
-    sends_.push_back(p.trials_done());
+    sends_.push_back(p.trials_done);
     if (complete_) {
       hub_->WriteDone(this, true);  // as an OnWriteDone on another thread would
     } else {
       writing_ = true;
     }
   }
-  void SendLast(const v1::JobProgress& p) override {
+  void SendLast(const JobProgressInfo& p) override {
     std::lock_guard<std::mutex> lock(mu_);
     if (ended_ || writing_) violation_ = true;
     ended_ = true;
-    last_state_ = p.state();
+    last_state_ = p.state;
   }
   void End(const absl::Status& s) override {
     std::lock_guard<std::mutex> lock(mu_);
@@ -440,7 +441,7 @@ class FakeStream : public WatchHub::Stream {
     std::lock_guard<std::mutex> lock(mu_);
     return end_status_;
   }
-  v1::Job::State last_state() {
+  std::optional<JobState> last_state() {
     std::lock_guard<std::mutex> lock(mu_);
     return last_state_;
   }
@@ -458,30 +459,30 @@ class FakeStream : public WatchHub::Stream {
   bool ended_ = false;
   bool violation_ = false;
   absl::Status end_status_;
-  v1::Job::State last_state_ = v1::Job::STATE_UNSPECIFIED;
+  std::optional<JobState> last_state_;
 };
 
 // A job whose progress the test moves; counts the hub's lookups.
 struct FakeJob {
   std::atomic<int64_t> done{0};
-  std::atomic<int> state{v1::Job::RUNNING};
+  std::atomic<JobState> state{JobState::kRunning};
   std::atomic<bool> active{true};
   std::atomic<int> lookups{0};
   std::mutex mu;
   std::vector<Clock::time_point> lookup_times;  // guarded by mu
   WatchHub::Lookup lookup() {
-    return [this](const std::string& id) -> absl::StatusOr<v1::JobProgress> {
+    return [this](const std::string& id) -> absl::StatusOr<JobProgressInfo> {
       lookups.fetch_add(1);
       {
         std::lock_guard<std::mutex> lock(mu);
         lookup_times.push_back(Clock::now());
       }
       if (id != "j") return absl::NotFoundError("no such job");
-      v1::JobProgress p;
-      p.set_job("jobs/j");
-      p.set_state(static_cast<v1::Job::State>(state.load()));
-      p.set_trials_done(done.load());
-      p.set_trials_per_second(static_cast<double>(lookups.load()));  // not a change
+      JobProgressInfo p;
+      p.job_id = "j";
+      p.state = state.load();
+      p.trials_done = done.load();
+      p.trials_per_second = static_cast<double>(lookups.load());  // not a change
       return p;
     };
   }
@@ -570,13 +571,13 @@ TEST(WatchHub, TheEndAtOnceChangesAtMostOncePerInterval) {
     }
   }
   // The end, right after a message, comes at once whatever the interval.
-  job.state = v1::Job::SUCCEEDED;
+  job.state = JobState::kSucceeded;
   job.active = false;
   const auto ended_at = Clock::now();
   hub.Notify();
   ASSERT_TRUE(Watches::WaitFor([&] { return s.ended(); }, kHubPrompt));
   EXPECT_LT(Clock::now() - ended_at, kInterval) << "the end waited for the interval";
-  EXPECT_EQ(s.last_state(), v1::Job::SUCCEEDED);
+  EXPECT_EQ(s.last_state(), JobState::kSucceeded);
   EXPECT_EQ(hub.OpenStreams(), 0);
   EXPECT_FALSE(s.violation());
 }

@@ -112,7 +112,8 @@ Decoded Decode(const grpc::Status& g) {
 }
 
 TEST(ErrorsTest, EngineErrorsGetTheRequestFieldAndAReason) {
-  const absl::Status engine = absl::InvalidArgumentError("system.A: expected 3x3, got 3x2");
+  const absl::Status engine =
+      FieldError(absl::StatusCode::kInvalidArgument, "system.A", "expected 3x3, got 3x2");
   const grpc::Status g = ToGrpcStatus(InRequestField(engine, "spec.", kReasonInvalidSpec));
   EXPECT_EQ(g.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_EQ(g.error_message(), "spec.system.A: expected 3x3, got 3x2");
@@ -125,21 +126,30 @@ TEST(ErrorsTest, EngineErrorsGetTheRequestFieldAndAReason) {
 }
 
 TEST(ErrorsTest, MessagesWithoutAPathNameTheWholeField) {
+  // The parser's "spec" names the whole document, which is the request field itself.
   const grpc::Status g = ToGrpcStatus(InRequestField(
-      absl::InvalidArgumentError("spec: line 3: unexpected '='"), "spec_text.", kReasonInvalidSpec));
+      FieldError(absl::StatusCode::kInvalidArgument, "spec", "line 3: unexpected '='"),
+      "spec_text.", kReasonInvalidSpec));
   const Decoded d = Decode(g);
   EXPECT_EQ(d.field, "spec_text");
   EXPECT_EQ(g.error_message(), "spec_text: line 3: unexpected '='");
   const grpc::Status h = ToGrpcStatus(InRequestField(
       absl::InvalidArgumentError("not a path here: x"), "spec.", kReasonInvalidSpec));
   EXPECT_EQ(Decode(h).field, "spec");
+  // Without a FieldError payload the message is not parsed for a path, however it starts.
+  const grpc::Status i = ToGrpcStatus(
+      InRequestField(absl::InvalidArgumentError("system.A: x"), "spec.", kReasonInvalidSpec));
+  EXPECT_EQ(Decode(i).field, "spec");
+  EXPECT_EQ(i.error_message(), "spec: system.A: x");
 }
 
 TEST(ErrorsTest, DefaultsAndExplicitReasons) {
-  // No reason attached: derived from the code; INVALID_ARGUMENT's field from the message.
-  Decoded d = Decode(ToGrpcStatus(absl::InvalidArgumentError("quantiles[2]: 1.5 is outside")));
+  // No reason attached: derived from the code; INVALID_ARGUMENT's field from its payload.
+  Decoded d = Decode(ToGrpcStatus(
+      FieldError(absl::StatusCode::kInvalidArgument, "quantiles[2]", "1.5 is outside")));
   EXPECT_EQ(d.reason, "INVALID_REQUEST");
   EXPECT_EQ(d.field, "quantiles[2]");
+  EXPECT_EQ(d.description, "1.5 is outside");
   d = Decode(ToGrpcStatus(absl::DeadlineExceededError("slow")));
   EXPECT_EQ(d.reason, "DEADLINE_EXCEEDED");
   EXPECT_EQ(d.field, "");
@@ -154,20 +164,15 @@ TEST(ErrorsTest, DefaultsAndExplicitReasons) {
   }
 }
 
-// An error without a FieldError payload: the path at the start of its message, if any.
-TEST(ErrorsTest, FieldOfAPlainMessage) {
-  auto path = [](const std::string& message) {
-    std::optional<FieldErrorInfo> f = FieldOfError(absl::InvalidArgumentError(message));
-    return f ? f->path : std::string();
-  };
-  EXPECT_EQ(path("algorithms[1].alice.alpha: must be < 1"), "algorithms[1].alice.alpha");
-  EXPECT_EQ(path("job job-1: not found"), "");
-  EXPECT_EQ(path(": x"), "");
-  EXPECT_EQ(path("nothing"), "");
-  EXPECT_EQ(path("JSON: number overflow"), "");
-  EXPECT_EQ(path("system.A: expected 3x3"), "system.A");
-  EXPECT_EQ(FieldOfError(absl::InvalidArgumentError("system.A: expected 3x3"))->description,
-            "expected 3x3");
+// An error without a FieldError payload names no field: the message is never parsed, however
+// much its start looks like a path.
+TEST(ErrorsTest, APlainMessageNamesNoField) {
+  for (const char* message :
+       {"algorithms[1].alice.alpha: must be < 1", "job job-1: not found", ": x", "nothing",
+        "JSON: number overflow", "system.A: expected 3x3"}) {
+    EXPECT_FALSE(FieldOfError(absl::InvalidArgumentError(message)).has_value()) << message;
+    EXPECT_EQ(Decode(ToGrpcStatus(absl::InvalidArgumentError(message))).field, "") << message;
+  }
 }
 
 // A FieldError carries its path and description as a payload; the message is built from them.

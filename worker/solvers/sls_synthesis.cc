@@ -511,11 +511,11 @@ absl::StatusOr<SlsFirDesign> SynthesizeSlsFir(const RobustSynthesisProblem& prob
                         (options.formulation == SlsFirFormulation::kAuto && q_definite);
   int num_vars = 0;
   Mat stacked;
-  absl::StatusOr<SdpSolution> sol =
+  AB_ASSIGN_OR_RETURN(
+      SdpSolution sol,
       equality ? SolveFirEqualityForm(problem, fp, mult_x, mult_u, options, &num_vars, &stacked)
-               : SolveFirLmiForm(fp, mult_x, mult_u, options, &num_vars, &stacked);
-  if (!sol.ok()) return sol.status();
-  design.outcome = OutcomeOf(*sol, num_vars);
+               : SolveFirLmiForm(fp, mult_x, mult_u, options, &num_vars, &stacked));
+  design.outcome = OutcomeOf(sol, num_vars);
   design.outcome.path = equality ? "sdp_equality" : "sdp_lmi";
   if (!design.outcome.usable) return design;
   PhiFromStacked(fp, stacked, &design);
@@ -558,13 +558,11 @@ absl::StatusOr<double> ClosedLoopCost(const Mat& A, const Mat& B, const DynamicC
   A_cl << A + B * K.D_k, B * K.C_k, K.B_k, K.A_k;
   Mat W = Mat::Zero(n + s, n + s);
   W.topLeftCorner(n, n).setIdentity();
-  absl::StatusOr<Mat> X = SolveDlyap(A_cl, W);
-  if (!X.ok()) return X.status();
+  AB_ASSIGN_OR_RETURN(Mat X, SolveDlyap(A_cl, W));
   // E[x'Qx + u'Ru] with u = D_k x + C_k psi and stationary covariance sigma_w^2 X.
   Mat C_u(K.D_k.rows(), n + s);
   C_u << K.D_k, K.C_k;
-  const double cost =
-      (Q * X->topLeftCorner(n, n)).trace() + (R * C_u * *X * C_u.transpose()).trace();
+  const double cost = (Q * X.topLeftCorner(n, n)).trace() + (R * C_u * X * C_u.transpose()).trace();
   return sigma_w * sigma_w * cost;
 }
 
@@ -639,12 +637,11 @@ absl::StatusOr<SlsClDesign> SynthesizeSlsCommonLyapunov(const RobustSynthesisPro
   lmi.AddConstant(b3, 1, 1, 1.0);
   lmi.AddCoefficient(a_var, b3, 1, 1, -1.0);
 
-  absl::StatusOr<SdpSolution> sol = SolveLmi(lmi, options.sdp);
-  if (!sol.ok()) return sol.status();
+  AB_ASSIGN_OR_RETURN(SdpSolution sol, SolveLmi(lmi, options.sdp));
   SlsClDesign design;
-  design.outcome = OutcomeOf(*sol, num_vars);
+  design.outcome = OutcomeOf(sol, num_vars);
   if (!design.outcome.usable) return design;
-  const Vec& x = sol->x;
+  const Vec& x = sol.x;
   design.X = Mat(n, n);
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < n; ++j) design.X(i, j) = x(X(i, j));
@@ -660,7 +657,7 @@ absl::StatusOr<SlsClDesign> SynthesizeSlsCommonLyapunov(const RobustSynthesisPro
     return design;
   }
   design.K = llt.solve(Zv.transpose()).transpose();
-  design.objective = sol->primal_objective;
+  design.objective = sol.primal_objective;
   return design;
 }
 

@@ -1,5 +1,5 @@
-// The v1 API's job states as both ends of the API read them (server/ and client/ include this;
-// neither needs the other's headers for it). Target alicebench_api_job_state, which
+// The v1 API's job states as a client reads them (client/ includes this; the server's lifecycle
+// works on its own JobState, server/store.h). Target alicebench_api_job_state, which
 // alicebench_proto_grpc brings along.
 #ifndef ALICEBENCH_PROTO_ALICEBENCH_V1_JOB_STATE_H_
 #define ALICEBENCH_PROTO_ALICEBENCH_V1_JOB_STATE_H_

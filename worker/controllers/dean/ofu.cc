@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
@@ -125,9 +126,8 @@ absl::StatusOr<Mat> TracePGradient(const Mat& A, const Mat& B, const DareSolutio
   const int n = static_cast<int>(A.rows());
   const Mat A_c = A + B * s.K;
   // L = A_c L A_c' + I; A_c is Schur stable because s is the stabilising DARE solution.
-  absl::StatusOr<Mat> L = StableStein(A_c, Mat::Identity(n, n));
-  if (!L.ok()) return L.status();
-  return Mat(2.0 * s.P * A_c * *L * IK(s.K).transpose());
+  AB_ASSIGN_OR_RETURN(Mat L, StableStein(A_c, Mat::Identity(n, n)));
+  return Mat(2.0 * s.P * A_c * L * IK(s.K).transpose());
 }
 
 absl::StatusOr<Mat> TracePGradientPerEntry(const Mat& A, const Mat& B, const DareSolution& s) {
@@ -142,9 +142,8 @@ absl::StatusOr<Mat> TracePGradientPerEntry(const Mat& A, const Mat& B, const Dar
       Mat target = A_c.transpose() * s.P * U * ik;
       target += Mat(target.transpose());
       // Their utils.solve_discrete_lyapunov(A_c, target): A_c' D A_c - D + target = 0.
-      absl::StatusOr<Mat> D = SolveDlyap(A_c.transpose(), target);
-      if (!D.ok()) return D.status();
-      grad(i, j) = D->trace();
+      AB_ASSIGN_OR_RETURN(Mat D, SolveDlyap(A_c.transpose(), target));
+      grad(i, j) = D.trace();
     }
   }
   return grad;
@@ -216,10 +215,8 @@ absl::StatusOr<OfuSolution> OfuProjectedGradient(const Mat& theta_hat,
   const int n = static_cast<int>(theta_hat.rows());
   OfuSolution sol;
   sol.theta = theta_hat;
-  absl::StatusOr<DareSolution> cur =
-      SolveDare(theta_hat.leftCols(n), theta_hat.rightCols(theta_hat.cols() - n), Q, R);
-  if (!cur.ok()) return cur.status();
-  sol.dare = *std::move(cur);
+  AB_ASSIGN_OR_RETURN(
+      sol.dare, SolveDare(theta_hat.leftCols(n), theta_hat.rightCols(theta_hat.cols() - n), Q, R));
   // Their function_value: tr P (no noise factor).
   double f_cur = sol.dare.P.trace();
   sol.f_start = f_cur;
@@ -264,8 +261,8 @@ absl::StatusOr<OfuConfig> MakeOfuConfig(const v1::OfuParams& p, const std::strin
   auto positive = [&](bool has, double v, const char* name, double* out) -> absl::Status {
     if (!has) return absl::OkStatus();
     if (!std::isfinite(v) || v <= 0.0)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".", name, ": must be finite and > 0, got ", v));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".", name),
+                        absl::StrCat("must be finite and > 0, got ", v));
     *out = v;
     return absl::OkStatus();
   };
@@ -273,28 +270,29 @@ absl::StatusOr<OfuConfig> MakeOfuConfig(const v1::OfuParams& p, const std::strin
   AB_RETURN_IF_ERROR(positive(p.has_step_size(), p.step_size(), "step_size", &c.step_size));
   if (p.has_det_factor()) {
     if (!std::isfinite(p.det_factor()) || p.det_factor() < 1.0)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".det_factor: must be finite and >= 1, got ", p.det_factor()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".det_factor"),
+                        absl::StrCat("must be finite and >= 1, got ", p.det_factor()));
     c.det_factor = p.det_factor();
   }
   if (p.has_rel_tol()) {
     if (!std::isfinite(p.rel_tol()) || p.rel_tol() < 0.0)
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".rel_tol: must be finite and >= 0, got ", p.rel_tol()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".rel_tol"),
+                        absl::StrCat("must be finite and >= 0, got ", p.rel_tol()));
     c.rel_tol = p.rel_tol();
   }
   // 10^4 descent steps per design is already far beyond their 100; more would only burn time.
   constexpr int64_t kMaxOfuIters = 10'000;
   if (p.has_max_iters()) {
     if (p.max_iters() < 1 || p.max_iters() > kMaxOfuIters)
-      return absl::InvalidArgumentError(absl::StrCat(field, ".max_iters: must be in [1, ",
-                                                     kMaxOfuIters, "], got ", p.max_iters()));
+      return FieldError(absl::StatusCode::kInvalidArgument, absl::StrCat(field, ".max_iters"),
+                        absl::StrCat("must be in [1, ", kMaxOfuIters, "], got ", p.max_iters()));
     c.max_iters = p.max_iters();
   }
   if (p.has_min_epoch_length()) {
     if (p.min_epoch_length() < 1)
-      return absl::InvalidArgumentError(absl::StrCat(
-          field, ".min_epoch_length: must be >= 1, got ", p.min_epoch_length()));
+      return FieldError(absl::StatusCode::kInvalidArgument,
+                        absl::StrCat(field, ".min_epoch_length"),
+                        absl::StrCat("must be >= 1, got ", p.min_epoch_length()));
     c.min_epoch_length = p.min_epoch_length();
   }
   return c;
