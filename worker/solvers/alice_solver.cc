@@ -107,6 +107,10 @@ constexpr int kMaxFeasibilityHalvings = 60;
 // give ~1e-16..1e-13 on the test corpora and whole trials (docs/alice-solver.md), a
 // non-minimiser O(1) or more. 1e-9 leaves four decades above the worst measured.
 constexpr double kCertificateTol = 1e-9;
+// The reported objective may differ from the certificate's long-double recomputation by this
+// many times its rounding scale eps (eta ||Z|| ||Y|| + (eta + beta)/2 ||S|| ||Y||^2): a sum of
+// O(n^2) products with eigenvalues accurate to ~eps ||S||.
+constexpr double kObjectiveRoundingFactor = 100.0;
 
 // Cyclic Jacobi eigendecomposition of the symmetric A (overwritten). On return diag(A) holds
 // the eigenvalues and A = V diag V'. Accurate to ~eps ||A|| in every eigenvalue.
@@ -1047,7 +1051,7 @@ void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, double s_null_tol
   // H's null directions: S's (its rounding, scaled) where nu x x' adds nothing beyond rounding.
   const LD h_tol = (eta + beta) * LD(s_null_tol) +
                    LD(kJacobiEigenErrorFactor) * LD(n) * LD(kEps) * Hl_.norm();
-  LD gap_quad = 0, null_residual = 0;
+  LD gap_quad = 0, null_residual = 0, h_min = std::numeric_limits<LD>::infinity();
   if (r > 0) {
     Mrl_.noalias() = Ul_.transpose().lazyProduct(Ml_);
     Tl_.noalias() = Mrl_.lazyProduct(Vl_);
@@ -1055,6 +1059,7 @@ void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, double s_null_tol
       const LD h = Hl_(j, j), t2 = Tl_.col(j).squaredNorm();
       if (h > h_tol) {
         gap_quad += t2 / (2 * h);
+        h_min = std::min(h_min, h);
       } else {
         null_residual = std::max(null_residual, std::sqrt(t2) / st_scale);
       }
@@ -1070,7 +1075,16 @@ void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, double s_null_tol
       gap += nu * (radius * radius - xhat_norm * xhat_norm) / 2;
     }
   }
-  LD kkt = std::max(gap / f_scale, null_residual);
+  // The bound's resolution for a double-precision K: a stationarity residual at the rounding
+  // of its terms, eps st_scale, cannot be told from 0, and along H's least kept eigenvalue it
+  // bounds a gap of (eps st_scale)^2 / (2 h_min). It matters only for ill-conditioned S with a
+  // large gain along a weak direction (issue 10 (b): at s_min = 1e-14 s_max, Jacobi's
+  // eigenvalue error eps ||S|| leaves a real gap ~1e-8 of |f| that a double-precision
+  // eigendecomposition cannot avoid); a wrong answer's gap is far above it (the exp3 test:
+  // 1e14 against ~1e8 by this formula).
+  const LD gap_floor =
+      std::isfinite(h_min) ? LD(kEps) * st_scale * LD(kEps) * st_scale / (2 * h_min) : LD(0);
+  LD kkt = std::max(std::max(LD(0), gap - gap_floor) / f_scale, null_residual);
   if (dual_norm > 1) kkt = std::max(kkt, dual_norm - 1);
   if (have_zx && p.constrained && !infeasible && xhat_norm > radius)
     kkt = std::max(kkt, (xhat_norm - radius) / (radius + LD(p.z_t.norm()) +
@@ -1079,12 +1093,17 @@ void AliceStepSolver::Impl::Certify(const AliceStepProblem& p, double s_null_tol
   out->certified_constraint = static_cast<double>(xhat_norm);
   out->optimality_gap = static_cast<double>(gap);
   out->kkt_residual = static_cast<double>(kkt);
-  out->certified =
-      out->status != StepStatus::kInvalidInput && std::isfinite(out->kkt_residual) &&
-      out->kkt_residual <= kCertificateTol &&
-      std::abs(f - LD(out->objective)) <= LD(kCertificateTol) * f_scale &&
-      std::abs(xhat_norm - LD(out->constraint_value)) <=
-          LD(kCertificateTol) * (xhat_norm + radius + std::numeric_limits<LD>::min());
+  // The reported objective is a double-precision evaluation in S's eigen-coordinates: its
+  // eigenvalues carry Jacobi's error eps ||S|| each, so it errs by up to ~eps ||S|| ||Y||^2
+  // (besides eps times its other terms), however small |f| is against that.
+  const LD f_rounding = LD(kEps) * (eta * Zl_.norm() * Yl_.norm() +
+                                    (eta + beta) * Sl_.norm() * Yl_.squaredNorm() / 2);
+  out->certified = out->status != StepStatus::kInvalidInput && std::isfinite(out->kkt_residual) &&
+                   out->kkt_residual <= kCertificateTol &&
+                   std::abs(f - LD(out->objective)) <=
+                       LD(kCertificateTol) * f_scale + LD(kObjectiveRoundingFactor) * f_rounding &&
+                   std::abs(xhat_norm - LD(out->constraint_value)) <=
+                       LD(kCertificateTol) * (xhat_norm + radius + std::numeric_limits<LD>::min());
 }
 
 AliceStepSolver::AliceStepSolver(const Mat& B) : impl_(std::make_shared<Impl>(B)) {}

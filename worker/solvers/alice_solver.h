@@ -94,8 +94,11 @@ struct AliceStepSolution {
   //         + 1/2 sum_rows m H^+ m',
   // +inf when m has a part beyond rounding on a null direction of H.
   double optimality_gap = 0.0;
-  // max(optimality_gap / the objective's scale, infeasibility ||x_hat|| / radius - 1 on a
-  // feasible step, dual norm of Lambda - 1): a relative measure, 0 at an exact minimiser.
+  // max((optimality_gap - its rounding floor)_+ / the objective's scale, infeasibility
+  // ||x_hat|| / radius - 1 on a feasible step, dual norm of Lambda - 1): a relative measure, 0
+  // at an exact minimiser. The floor, (eps st)^2 / (2 h_min) with st the size of the
+  // stationarity terms and h_min H's least kept eigenvalue, is the gap a rounding-sized
+  // stationarity residual implies (docs/alice-solver.md, "The certificate of every step").
   double kkt_residual = 0.0;
   bool certified = false;
 };

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <random>
 #include <sstream>
 #include <string>
@@ -463,10 +464,10 @@ json InstanceJson(int id, const Instance& in) {
               {"radius", p.radius}};
 }
 
-std::vector<json> RunCvxopt(const std::vector<Instance>& instances) {
-  json in = {{"instances", json::array()}};
-  for (size_t i = 0; i < instances.size(); ++i)
-    in["instances"].push_back(InstanceJson(static_cast<int>(i), instances[i]));
+// Runs tests/reference/<script> on `in` ({"instances": [...]}) through temporary JSON files and
+// returns its "results" (empty, with a failed expectation, if the script fails: a missing
+// cvxopt or numpy is a failure, not a skip).
+std::vector<json> RunReference(const std::string& script, const json& in) {
   const std::filesystem::path dir = std::filesystem::temp_directory_path();
   const std::string stem = "alice_solver_test_" + std::to_string(::getpid());
   const std::filesystem::path in_path = dir / (stem + "_in.json");
@@ -476,7 +477,7 @@ std::vector<json> RunCvxopt(const std::vector<Instance>& instances) {
     f << in.dump();  // nlohmann writes doubles in round-trip precision
   }
   const std::string cmd = std::string(ALICEBENCH_PYTHON) + " " + ALICEBENCH_SOURCE_DIR +
-                          "/tests/reference/alice_socp_cvxopt.py " + in_path.string() + " " +
+                          "/tests/reference/" + script + " " + in_path.string() + " " +
                           out_path.string();
   const int rc = std::system(cmd.c_str());
   EXPECT_EQ(rc, 0) << cmd;
@@ -489,6 +490,13 @@ std::vector<json> RunCvxopt(const std::vector<Instance>& instances) {
   std::filesystem::remove(in_path);
   std::filesystem::remove(out_path);
   return results;
+}
+
+std::vector<json> RunCvxopt(const std::vector<Instance>& instances) {
+  json in = {{"instances", json::array()}};
+  for (size_t i = 0; i < instances.size(); ++i)
+    in["instances"].push_back(InstanceJson(static_cast<int>(i), instances[i]));
+  return RunReference("alice_socp_cvxopt.py", in);
 }
 
 // The K of the problem is unique (so cvxopt's K can be compared, not only the objective)
@@ -565,6 +573,197 @@ TEST(AliceSolverCvxoptTest, FrobeniusMatchesConeSolver) {
 
 TEST(AliceSolverCvxoptTest, SpectralMatchesConeSolver) {
   CompareWithCvxopt(Corpus(778, 80, LambdaNorm::kSpectral));
+}
+
+// ---------------------------------------------------------------------------------------
+// Issue 10 (b): ill-conditioned S and large ||x||, FROBENIUS, against cvxopt polished by
+// Newton's method on the KKT system in long double (tests/reference/alice_kkt_polish.py).
+// cvxopt alone stops 1e-8 .. 1e-5 away from these optima, so it could not judge them.
+
+// Q of the QR factorisation of a Gaussian n x k matrix: k orthonormal columns.
+Mat RandOrthonormal(Gen& g, int n, int k) {
+  Eigen::HouseholderQR<Mat> qr(g.RandN(n, k));
+  return qr.householderQ() * Mat::Identity(n, k);
+}
+
+struct IllCase {
+  Instance in;
+  double ratio = 1.0;   // s_min / s_max of the generated S (0: exactly singular)
+  double x_norm = 1.0;  // ||x_{t-1}||
+  bool want_active = false;
+};
+
+// S = 10 ||x||^2 U diag(1, sqrt(ratio), ratio) U' (ratio 0: (1, 1e-8, 0)), the size S has
+// after ten steps at ||x||, given as exact data (s_terms = 0: only Jacobi's error sets the
+// rank rule, 4 n eps ||S||_F ~ 3e-15 s_max, so 1e-14 is kept and 1e-16 is null). Z = A S + W X'
+// as in the controller: X X' = S, so X' = Q diag(sqrt(s)) U'; with W of size 0.1 the gain along
+// a weak direction grows like 0.1 / sqrt(s_min), as in a diverging trial. B = Q1 diag(sigma)
+// Q2' with sigma in [0.5, 2] (cond(B) <= 4): the conditioning under test is S's.
+IllCase MakeIllConditioned(Gen& g, int n, int m, double ratio, double x_norm, double lambda_factor,
+                           bool active) {
+  IllCase c;
+  c.ratio = ratio;
+  c.x_norm = x_norm;
+  c.want_active = active;
+  Instance& in = c.in;
+  Vec sig(m);
+  for (int i = 0; i < m; ++i) sig(i) = g.U(0.5, 2.0);
+  in.B = RandOrthonormal(g, n, m) * sig.asDiagonal() * RandOrthonormal(g, m, m).transpose();
+  const Mat A = Mat::Identity(n, n) + 0.5 * g.RandN(n, n);
+  const Mat Us = RandOrthonormal(g, n, n);
+  Vec s(n);
+  s << 1.0, ratio > 0.0 ? std::sqrt(ratio) : 1e-8, ratio;
+  s *= 10.0 * x_norm * x_norm;
+  AliceStepProblem& p = in.p;
+  p.S = Us * s.asDiagonal() * Us.transpose();
+  p.Z = A * p.S + 0.1 * RandOrthonormal(g, n, n) * s.cwiseSqrt().asDiagonal() * Us.transpose();
+  p.c = 0.0;
+  p.s_terms = 0;
+  p.x_prev_in_S = false;
+  in.x_in_range_S = false;
+  p.eta = 10.0;  // the presets' eta and beta
+  p.beta = 1.0;
+  p.norm = LambdaNorm::kFrobenius;
+  p.x_prev = x_norm * g.RandV(n).normalized();
+  p.z_t = A * p.x_prev + 0.1 * x_norm * g.RandV(n);
+  p.K_prev = 0.3 * g.RandN(m, n);
+  const Mat grad =
+      p.eta * in.B.transpose() * p.Z + (p.eta + p.beta) * in.B.transpose() * in.B * p.K_prev * p.S;
+  p.lambda = lambda_factor * grad.norm() / in.B.norm();
+  // The radius between the least achievable ||x_hat|| and the unconstrained one (active), or
+  // above the unconstrained one (inactive).
+  AliceStepSolver solver(in.B);
+  AliceStepSolution u;
+  p.constrained = false;
+  solver.Solve(p, &u);
+  const double v_u = (p.z_t + in.B * u.K * p.x_prev).norm();
+  const double v_min = (p.z_t - in.B * (Pinv(in.B) * p.z_t)).norm();
+  p.constrained = true;
+  p.radius = active ? v_min + 0.5 * (v_u - v_min) : 2.0 * v_u;
+  in.cons = active ? Cons::kActive : Cons::kInactive;
+  return c;
+}
+
+std::vector<IllCase> IllConditionedCorpus() {
+  Gen g(20261217);
+  std::vector<IllCase> out;
+  const double ratios[] = {1.0, 1e-2, 1e-4, 1e-6, 1e-8, 1e-10, 1e-12, 1e-14, 1e-16, 0.0};
+  const int shapes[][2] = {{3, 3}, {3, 2}};  // n = m = 3 as the presets; m < n
+  for (const double ratio : ratios)
+    for (const double x_norm : {1.0, 1e3, 1e6, 1e9})
+      for (const auto& nm : shapes)
+        for (const double lambda_factor : {0.0, 0.1})
+          for (const bool active : {false, true})
+            out.push_back(
+                MakeIllConditioned(g, nm[0], nm[1], ratio, x_norm, lambda_factor, active));
+  return out;
+}
+
+TEST(AliceSolverPolishedReferenceTest, IllConditionedSAndLargeXMatchPolishedReference) {
+  const std::vector<IllCase> cases = IllConditionedCorpus();
+  std::vector<AliceStepSolution> sols(cases.size());
+  json in = {{"instances", json::array()}};
+  for (size_t i = 0; i < cases.size(); ++i) {
+    AliceStepSolver solver(cases[i].in.B);
+    solver.Solve(cases[i].in.p, &sols[i]);
+    json j = InstanceJson(static_cast<int>(i), cases[i].in);
+    j["s_terms"] = cases[i].in.p.s_terms;
+    j["K_ours"] = MatJson(sols[i].K);
+    in["instances"].push_back(j);
+  }
+  const std::vector<json> ref = RunReference("alice_kkt_polish.py", in);
+  ASSERT_EQ(ref.size(), cases.size());
+  constexpr double kEps = std::numeric_limits<double>::epsilon();
+  // The reference must be polished to the rounding of its own (long double, eps 1.1e-19)
+  // arithmetic: its KKT residual, relative to the size of each equation's terms, far below
+  // what double precision can resolve (measured: <= 5e-15 at cond 1e14, ~1e-19 elsewhere).
+  constexpr double kRefKktTol = 1e-13;
+  // Objective. A double-precision evaluation of f at a given K errs by up to ~eps times the
+  // size of its terms, f_round = eta ||Z|| ||Y|| + (eta + beta)/2 ||S|| ||Y||^2 + lambda
+  // (||Delta|| + ||B K_t||), and S's stored entries carry eps ||S|| of each eigenvalue: no
+  // double-precision solver resolves f below that, however small |f| is against it (a gain of
+  // 1e5 along an eigenvalue 1e-14 ||S|| makes f_round >> |f|). On the ball, x_hat = z + B K x
+  // is formed from terms of size lever = ||z|| + ||B|| ||K|| ||x||, so ||x_hat|| errs by
+  // ~eps lever and f by nu radius eps lever. 100 covers the O(n^2)-term sums.
+  constexpr double kObjRoundFactor = 100.0;
+  // K, where the minimiser is unique (no null direction of S): a backward-stable answer is the
+  // exact one for a gradient perturbed by ~eps times its terms, (eta + beta) ||S|| ||B||^2
+  // ||K||; the least curvature is (eta + beta) s_min sigma_min(B)^2 (the constraint and the
+  // lambda term only add curvature), so ||K - K*|| <= c eps cond(S) cond(B)^2 ||K||.
+  constexpr double kKCondFactor = 10.0;
+  // The constraint value: on the ball it is the radius up to x_hat's rounding (eps lever); off
+  // it, x_hat moves with K: ||B|| ||K - K*|| ||x|| against the reference's (unique cases only;
+  // where the minimiser is not unique, an inactive constraint's value is not determined).
+  constexpr double kConsRoundFactor = 100.0;
+  struct Worst {
+    double obj = 0.0, K = 0.0, cons = 0.0, ref_kkt = 0.0;
+    int n = 0, compared_K = 0, active = 0;
+  };
+  std::map<double, Worst> worst;
+  for (size_t i = 0; i < cases.size(); ++i) {
+    const IllCase& c = cases[i];
+    const AliceStepProblem& p = c.in.p;
+    const AliceStepSolution& s = sols[i];
+    const json& r = ref[i];
+    SCOPED_TRACE(::testing::Message()
+                 << "case " << i << " ratio " << c.ratio << " ||x|| " << c.x_norm << " m "
+                 << c.in.B.cols() << " lambda " << p.lambda << " active " << c.want_active);
+    ASSERT_EQ(r.at("status").get<std::string>(), "ok");
+    EXPECT_TRUE(s.certified) << "kkt_residual " << s.kkt_residual << " objective " << s.objective
+                             << " certified " << s.certified_objective;
+    EXPECT_EQ(s.status, StepStatus::kOptimal);
+    const double ref_kkt = r.at("kkt_residual").get<double>();
+    EXPECT_LE(ref_kkt, kRefKktTol);
+    const bool ref_active = r.at("active").get<bool>();
+    const bool unique = r.at("null_dims").get<int>() == 0;
+    if (unique) {
+      EXPECT_EQ(ref_active, c.want_active);
+    }
+    Worst& w = worst[c.ratio];
+    ++w.n;
+    w.ref_kkt = std::max(w.ref_kkt, ref_kkt);
+    if (ref_active) ++w.active;
+    Eigen::JacobiSVD<Mat> svd_B(c.in.B);
+    const Vec& sv = svd_B.singularValues();
+    const double norm_B = sv(0), cond_B2 = std::pow(sv(0) / sv(sv.size() - 1), 2);
+    const Mat Y = c.in.B * s.K;
+    const double lever = p.z_t.norm() + norm_B * s.K.norm() * p.x_prev.norm();
+    const double nu = r.at("nu").get<double>();
+    const double f_round =
+        p.eta * p.Z.norm() * Y.norm() + 0.5 * (p.eta + p.beta) * p.S.norm() * Y.squaredNorm() +
+        p.lambda * ((Y - c.in.B * p.K_prev).norm() + (c.in.B * p.K_prev).norm()) +
+        nu * p.radius * lever;
+    const double obj_err = std::abs(r.at("objective_diff").get<double>()) / (kEps * f_round);
+    EXPECT_LE(obj_err, kObjRoundFactor);
+    w.obj = std::max(w.obj, obj_err);
+    EXPECT_LE(s.constraint_value, p.radius + kConsRoundFactor * kEps * lever);
+    double K_tol_rel = 0.0;
+    if (unique) {
+      ++w.compared_K;
+      const Mat K_ref = JsonMat(r.at("K"), c.in.B.cols(), c.in.B.rows());
+      const double cond = r.at("s_max").get<double>() / r.at("s_min").get<double>();
+      const double K_err = (s.K - K_ref).norm() / (kEps * cond * cond_B2 * K_ref.norm());
+      EXPECT_LE(K_err, kKCondFactor);
+      w.K = std::max(w.K, K_err);
+      K_tol_rel = kKCondFactor * kEps * cond * cond_B2;
+    }
+    if (ref_active) {
+      // On the ball (the reference decided it is active): ||x_hat|| = radius.
+      const double cons_diff = std::abs(s.constraint_value - p.radius);
+      EXPECT_LE(cons_diff, kConsRoundFactor * kEps * lever);
+      w.cons = std::max(w.cons, cons_diff / (kEps * lever));
+    } else if (unique) {
+      EXPECT_LE(
+          std::abs(s.constraint_value - r.at("constraint_ref").get<double>()),
+          kConsRoundFactor * kEps * lever + norm_B * K_tol_rel * s.K.norm() * p.x_prev.norm());
+    }
+  }
+  // Worst errors per eigenvalue ratio, in the units of their tolerances.
+  std::printf(
+      "ratio    cases active K_cmp obj/(eps f_round) K/(eps cond) cons/(eps lever) ref_kkt\n");
+  for (const auto& [ratio, w] : worst)
+    std::printf("%-8.0e %5d %6d %5d %17.3g %12.3g %16.3g %7.2g\n", ratio, w.n, w.active,
+                w.compared_K, w.obj, w.K, w.cons, w.ref_kkt);
 }
 
 // ---------------------------------------------------------------------------------------
