@@ -500,16 +500,21 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
     return;
   }
   const bool ball = mode_ == BallMode::kBall;
+  // The constraint is steered through xs_, not x_ (as in R3): a null(S) column whose lever is
+  // rounding-sized costs nothing but the lambda term, so with x_ the barrier would meet the
+  // ball there with a gain of ~1/lever. With xs_ the problem is symmetric under d_j -> -d_j on
+  // such a column, so its (unique) central path and the polish keep d_j = 0, and
+  // e + D x = e + D xs_. Elsewhere xs_ = x_.
   Mat P;   // n x nq
   Mat D0 = Mat::Zero(r, n);
   if (mode_ == BallMode::kEquality) {
-    // Householder reflector mapping x to a multiple of e_1: its columns 2..n span x-perp.
-    Vec v = x_;
-    const double nx = x_.norm();
-    v(0) += (x_(0) >= 0.0 ? nx : -nx);
+    // Householder reflector mapping xs to a multiple of e_1: its columns 2..n span xs-perp.
+    Vec v = xs_;
+    const double nx = xs_.norm();
+    v(0) += (xs_(0) >= 0.0 ? nx : -nx);
     Mat Hh = Mat::Identity(n, n) - (2.0 / v.squaredNorm()) * v * v.transpose();
     P = Hh.rightCols(n - 1);
-    D0 = (-1.0 / x_.squaredNorm()) * e_ * x_.transpose();
+    D0 = (-1.0 / xs_.squaredNorm()) * e_ * xs_.transpose();
   } else {
     P = Mat::Identity(n, n);
   }
@@ -519,18 +524,18 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
   // Start: Y from the FROBENIUS solution pulled 10% toward the ball's centre (strictly inside).
   Mat Dstart = D_frob;
   if (ball) {
-    const Mat Dc = (-1.0 / x_.squaredNorm()) * e_ * x_.transpose();  // e + Dc x = 0
+    const Mat Dc = (-1.0 / xs_.squaredNorm()) * e_ * xs_.transpose();  // e + Dc xs = 0
     Dstart = 0.9 * D_frob + 0.1 * Dc;
   }
   Mat Y = (Dstart - D0) * P;
   const double dscale = std::max({D_frob.norm(), G_.norm() / (a_.maxCoeff() + lambda_),
-                                  ball || mode_ == BallMode::kEquality ? ne / x_.norm() : 0.0,
+                                  ball || mode_ == BallMode::kEquality ? ne / xs_.norm() : 0.0,
                                   std::numeric_limits<double>::min()});
   double s = 1.5 * SpectralNorm(D0 + Y * P.transpose()) + 0.5 * dscale;
   const double theta = static_cast<double>(r + n) + (ball ? 1.0 : 0.0);
 
   Mat D(r, n), F(r + n, r + n), X(r + n, r + n), Hs(N, N);
-  Vec grad(N), step(N), xq = P.transpose() * x_, w(r);
+  Vec grad(N), step(N), xq = P.transpose() * xs_, w(r);
   // Sets D, X = F^-1, w and g at (Yc, sc); false outside the domain.
   auto feasible = [&](const Mat& Yc, double sc, double* g) {
     D = D0 + Yc * P.transpose();
@@ -546,7 +551,7 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
       if (!(llt.matrixL()(i, i) > 0.0)) return false;
     *g = 1.0;
     if (ball) {
-      w = e_ + D * x_;
+      w = e_ + D * xs_;
       *g = R_ * R_ - w.squaredNorm();
       if (!(*g > 0.0)) return false;
     }
@@ -697,7 +702,7 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
     E->resize(nU);
     Mat E1 = (G_ + Du * a_.asDiagonal()) * P - 2.0 * Zu.topRightCorner(r, n) * P;
     Vec wu;
-    if (ball) wu = e_ + Du * x_;
+    if (ball) wu = e_ + Du * xs_;
     if (active) E1 += nuu * wu * xq.transpose();
     for (Eigen::Index b = 0; b < nq; ++b)
       for (Eigen::Index a = 0; a < r; ++a) (*E)(a + r * b) = E1(a, b);
@@ -760,9 +765,9 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
     const double f_pol = (G_.cwiseProduct(Dp)).sum() +
                          0.5 * (Dp * a_.asDiagonal() * Dp.transpose()).trace() +
                          lambda_ * sigma1;
-    const Vec wp = ball ? Vec(e_ + Dp * x_) : Vec();
+    const Vec wp = ball ? Vec(e_ + Dp * xs_) : Vec();
     const double e_scale = G_.norm() + (Dp * a_.asDiagonal()).norm() + lambda_ * (1.0 + sp) +
-                           (ball ? R_ * R_ + nup * R_ * x_.norm() : 0.0);
+                           (ball ? R_ * R_ + nup * R_ * xs_.norm() : 0.0);
     polished = E.allFinite() && Dp.allFinite() && E.norm() <= kPolishResidualTol * e_scale &&
                ez.eigenvalues().minCoeff() >= -kPolishPsdTol * lambda_ &&
                sp >= sigma1 * (1.0 - kPolishPsdTol) && nup >= 0.0 &&
@@ -776,14 +781,14 @@ void AliceStepSolver::Impl::SolveSpectral(int* iterations, bool* converged) {
   // tr Z = lambda and Z >= 0 give 2 ||Z12||_* <= tr Z, i.e. ||Lambda||_* <= 1, up to rounding.
   const double nuc = NuclearNorm(Lt_);
   if (nuc > 1.0) Lt_ /= nuc;
-  if (ball) w = e_ + D_ * x_;
+  if (ball) w = e_ + D_ * xs_;
   binding_ = mode_ == BallMode::kEquality ||
              (polished ? active : (ball && g <= kSpectralBindingRel * R_ * R_));
   if (ball) {
     mu_ = (polished ? nup : nu_c) * w;
   } else if (mode_ == BallMode::kEquality) {
     const Mat R0 = G_ + D_ * a_.asDiagonal() + lambda_ * Lt_;
-    mu_ = (R0 * x_) / -x_.squaredNorm();
+    mu_ = (R0 * xs_) / -xs_.squaredNorm();
   } else {
     mu_.setZero();
   }

@@ -962,6 +962,47 @@ TEST(AliceSolverTest, ExtremeScalesStayFinite) {
   }
 }
 
+TEST(AliceSolverTest, RoundingSizedLeverDoesNotSteerEitherNorm) {
+  // S singular (null direction e_3) with x_{t-1}'s component there at 1e-11 ||x||, below
+  // kXNullRelTol: rounding, not a lever. That column is free (no cost but the lambda term), so
+  // a solver steering the constraint through it would meet the ball with a gain of ~1e11 ||K||
+  // there. Both norms must keep it pinned to K_t's (here 0) and put the constraint's
+  // correction on the columns S knows (docs/alice-solver.md R2, R3, R5).
+  const int n = 3;
+  const Mat B = Mat::Identity(n, n);
+  Mat A(n, n);
+  A << 1.01, 0.01, 0.0, 0.01, 1.01, 0.01, 0.0, 0.01, 1.01;
+  AliceStepProblem p;
+  const double x_norm = 1e8;
+  p.S = Vec(Eigen::Vector3d(10.0, 4.0, 0.0)).asDiagonal();
+  p.S *= x_norm * x_norm;
+  p.Z = A * p.S;  // Z e_3 = 0, as exact data has on null(S)
+  p.c = 0.0;
+  p.eta = 10.0;
+  p.beta = 1.0;
+  p.K_prev = Mat::Zero(n, n);
+  p.x_prev = Vec(Eigen::Vector3d(0.6, 0.8, 1e-11)) * x_norm;
+  p.z_t = A * p.x_prev;
+  p.lambda = 1.0;
+  AliceStepSolver solver(B);
+  AliceStepSolution u;
+  solver.Solve(p, &u);
+  p.constrained = true;
+  p.radius = 0.5 * (p.z_t + B * u.K * p.x_prev).norm();
+  for (const LambdaNorm norm : {LambdaNorm::kFrobenius, LambdaNorm::kSpectral}) {
+    p.norm = norm;
+    AliceStepSolution s;
+    solver.Solve(p, &s);
+    SCOPED_TRACE(norm == LambdaNorm::kSpectral ? "spectral" : "frobenius");
+    EXPECT_EQ(s.status, StepStatus::kOptimal);
+    EXPECT_TRUE(s.constraint_active);
+    EXPECT_TRUE(s.certified) << "kkt_residual " << s.kkt_residual;
+    EXPECT_LE(s.constraint_value, p.radius * (1.0 + 1e-12));
+    // The pinned column: B K e_3 = B K_t e_3 = 0 up to rounding of the other columns' size.
+    EXPECT_LE(s.K.col(2).norm(), 1e-12 * s.K.norm()) << "K =\n" << s.K;
+  }
+}
+
 TEST(AliceSolverTest, RankOneSpectralEqualsFrobenius) {
   // One row of W (rank(B) = 1) or n = 1: ||.||_2 = ||.||_F, so both norms give the same K.
   Gen g(10);
