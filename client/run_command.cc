@@ -19,6 +19,7 @@
 #include "server/report_info.h"
 #include "worker/experiment/experiment.h"
 #include "worker/model/spec_io.h"
+#include "worker/model/sweep.h"
 #include "worker/runner/runner.h"
 
 namespace alicebench {
@@ -51,7 +52,12 @@ int Run(const RunFlags& f) {
   if (!spec.ok()) return Fail(std::string(spec.status().message()));  // names the file
   if (f.trials > 0) spec->set_trials(f.trials);
   if (f.horizon > 0) spec->set_horizon(f.horizon);
-  absl::StatusOr<std::shared_ptr<const Experiment>> exp = Experiment::Create(*spec);
+  // Sweeps become labelled entries here, as on the server: both paths run the expanded spec.
+  absl::StatusOr<SweepExpansion> swept = ExpandSweeps(*spec);
+  if (!swept.ok()) return Fail(f.spec + ": " + std::string(swept.status().message()));
+  *spec = std::move(swept->spec);
+  absl::StatusOr<std::shared_ptr<const Experiment>> exp =
+      swept->Attribute(Experiment::Create(*spec));
   if (!exp.ok()) return Fail(f.spec + ": " + std::string(exp.status().message()));
   const Experiment& e = **exp;
   // Checked before the run, not after minutes of it.

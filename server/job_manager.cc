@@ -17,6 +17,7 @@
 #include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/model/spec_io.h"
+#include "worker/model/sweep.h"
 #include "worker/runner/runner.h"
 
 #ifndef ALICEBENCH_CODE_VERSION
@@ -373,8 +374,12 @@ absl::StatusOr<v1::Job> JobManager::CreateJob(const v1::CreateJobRequest& req,
   // The one validation, at the edge.
   // Without Prepare(): the per-step work of a drifting schedule is the job's, not the handler's
   // (Experiment::Create bounds it and checks what the spec itself holds).
+  // Sweeps first become labelled entries: the expanded spec is validated, stored and run.
+  absl::StatusOr<SweepExpansion> swept = ExpandSweeps(spec);
+  if (swept.ok()) spec = std::move(swept->spec);
   absl::StatusOr<std::shared_ptr<const Experiment>> exp =
-      Experiment::Create(spec, /*prepare=*/false);
+      swept.ok() ? swept->Attribute(Experiment::Create(spec, /*prepare=*/false))
+                 : absl::StatusOr<std::shared_ptr<const Experiment>>(swept.status());
   if (!exp.ok()) {
     return InRequestField(exp.status(), prefix,
                           exp.status().code() == absl::StatusCode::kResourceExhausted

@@ -55,6 +55,7 @@ constexpr std::uintmax_t kMaxSpecFileBytes = 64u << 20;
 constexpr std::uintmax_t kMaxCsvFileBytes = 2ull << 30;
 
 constexpr char kMatrixType[] = "alicebench.v1.Matrix";
+constexpr char kSweepValueType[] = "alicebench.v1.SweepValue";
 
 constexpr char kFileReferenceRefused[] =
     "names a file; this parser opens no file (a server never does): send the data itself "
@@ -200,6 +201,7 @@ class Walker {
                       Json* out) {
     if (f->type() == pb::FieldDescriptor::TYPE_MESSAGE) {
       if (f->message_type()->full_name() == kMatrixType) return MatrixValue(f, v, path, out);
+      if (f->message_type()->full_name() == kSweepValueType) return SweepValueOf(f, v, path, out);
       return Message(f->message_type(), v, path, out);
     }
     return Scalar(f, v, path, out);
@@ -249,6 +251,42 @@ class Walker {
     (*out)["rows"] = v.size();
     (*out)["cols"] = cols;
     (*out)["data"] = std::move(data);
+    return absl::OkStatus();
+  }
+
+  // A sweep's value is written bare: a number, an integer, a string (an enum value's name) or a
+  // boolean; ExpandSweeps checks it against the field it sets. The message form
+  // {number = 1.2} is accepted too.
+  absl::Status SweepValueOf(const pb::FieldDescriptor* f, const Json& v, const std::string& path,
+                            Json* out) {
+    if (v.is_object()) return Message(f->message_type(), v, path, out);
+    *out = Json::object();
+    if (v.is_number_float()) {
+      const double x = v.get<double>();
+      if (!std::isfinite(x)) {
+        return Error(path,
+                     absl::StrCat("not finite (", FormatDouble(x), "); numbers must be finite"));
+      }
+      (*out)["number"] = x;
+    } else if (v.is_number_unsigned()) {
+      if (v.get<uint64_t>() > static_cast<uint64_t>(std::numeric_limits<int64_t>::max())) {
+        return Error(path, absl::StrCat(v.get<uint64_t>(), " is out of range for int64"));
+      }
+      (*out)["integer"] = std::to_string(v.get<uint64_t>());
+    } else if (v.is_number_integer()) {
+      (*out)["integer"] = std::to_string(v.get<int64_t>());
+    } else if (v.is_string()) {
+      if (IsNonFiniteSpelling(v.get_ref<const std::string&>())) {
+        return Error(path, absl::StrCat("not finite (", Kind(v), "); numbers must be finite"));
+      }
+      (*out)["name"] = v;
+    } else if (v.is_boolean()) {
+      (*out)["boolean"] = v;
+    } else {
+      return Error(path, absl::StrCat("expected a number, an integer, an enum value's name or a "
+                                      "boolean, got ",
+                                      Kind(v)));
+    }
     return absl::OkStatus();
   }
 

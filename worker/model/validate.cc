@@ -17,6 +17,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
 #include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/model/proto_eigen.h"
@@ -496,6 +497,29 @@ bool ValidLabelChar(char c) {
          c == '.' || c == '-';
 }
 
+// A label: LABEL of ValidLabelChar, then optionally the point of a sweep that made it
+// ("alice[gamma=1.2,t_w=5]", worker/model/sweep.h): [name=value,...] with names of
+// A-Z a-z 0-9 _ and values of ValidLabelChar or '+' (std::to_chars writes 1e+20).
+bool ValidLabel(const std::string& label) {
+  const size_t open = label.find('[');
+  const std::string base = label.substr(0, open);
+  if (base.empty() || !std::all_of(base.begin(), base.end(), ValidLabelChar)) return false;
+  if (open == std::string::npos) return true;
+  if (label.size() < open + 2 || label.back() != ']') return false;
+  const std::string inner = label.substr(open + 1, label.size() - open - 2);
+  for (absl::string_view item : absl::StrSplit(inner, ',')) {
+    const size_t eq = item.find('=');
+    if (eq == absl::string_view::npos || eq == 0 || eq + 1 == item.size()) return false;
+    for (size_t k = 0; k < item.size(); ++k) {
+      const char c = item[k];
+      const bool ok = k < eq ? ValidLabelChar(c) && c != '.' && c != '-'
+                             : k == eq || ValidLabelChar(c) || c == '+';
+      if (!ok) return false;
+    }
+  }
+  return true;
+}
+
 absl::Status CheckAlgorithms(const v1::ExperimentSpec& spec, int n, int m) {
   std::unordered_map<std::string, int> labels;
   for (int i = 0; i < spec.algorithms_size(); ++i) {
@@ -506,11 +530,9 @@ absl::Status CheckAlgorithms(const v1::ExperimentSpec& spec, int n, int m) {
       return Invalid(path + ".label", "at most ", kMaxAlgorithmLabelLength, " characters, got ",
                      a.label().size());
     }
-    for (const char c : a.label()) {
-      if (!ValidLabelChar(c)) {
-        return Invalid(path + ".label", QuoteInput(a.label()),
-                       " may contain only A-Z a-z 0-9 _ . -");
-      }
+    if (!ValidLabel(a.label())) {
+      return Invalid(path + ".label", QuoteInput(a.label()),
+                     " may contain only A-Z a-z 0-9 _ . -, then a sweep point's [name=value,...]");
     }
     if (const auto [it, inserted] = labels.emplace(a.label(), i); !inserted) {
       return Invalid(path + ".label", QuoteInput(a.label()), " is already used by algorithms[",
@@ -547,6 +569,12 @@ absl::Status ValidateSpec(const v1::ExperimentSpec& spec) {
   // A spec that reaches the engine is self-contained: any field marked (file_reference) in
   // spec.proto, set, is refused (the client resolves files; the server never does).
   AB_RETURN_IF_ERROR(RefuseFileReferences(spec));
+  // Sweeps are expanded into ordinary entries before validation (worker/model/sweep.h).
+  if (spec.sweeps_size() > 0) {
+    return Invalid("sweeps",
+                   "not expanded; ExpandSweeps (worker/model/sweep.h) runs before "
+                   "ValidateSpec");
+  }
   // Sizes and caps first: they are cheap and refuse an oversized job before any matrix work.
   const int64_t T = spec.horizon();
   if (T < 1) return Invalid("horizon", "must be >= 1, got ", T);
