@@ -2,6 +2,7 @@
 # only: what it prints comes from the API (GetJob view REPORT, GetCurves), never the engine.
 find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
 add_library(alicebench_cli STATIC
+  algorithm_select.cc
   figure.cc
   progress.cc
   report.cc

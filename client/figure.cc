@@ -34,6 +34,31 @@ constexpr size_t kMaxStderrInMessage = 2000;
 constexpr const char* kPalette[] = {"#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00",
                                     "#56B4E9", "#000000", "#F0E442", "#8C564B", "#7F7F7F"};
 
+// Up to this many algorithms the key sits inside each panel (top left) and every median has its
+// quantile band. Beyond it (a sweep: 12-64 curves) one key in columns fills a strip across the
+// whole figure below the panels (a plot of its own, so its columns may use the full width), the
+// figure grows by its height, and the bands are left out: a dozen overlapping translucent bands
+// hide every line.
+constexpr int kMaxInPanelKey = 8;
+// gnuplot's predefined dash types 1 (solid) to 5: with the palette, 50 distinct colour and dash
+// combinations, colour fastest (so neighbouring sweep points differ in colour).
+constexpr int kDashTypes = 5;
+// The key strip, in pixels at its font (',9', measured on pngcairo): a character's width (a bit
+// more than measured, 7.4), one row's height (measured 13.7), a line sample with its gaps; and
+// the room the multiplot title takes at the top and the note on +inf at the bottom.
+constexpr double kKeyCharPixels = 7.5;
+constexpr double kKeyRowPixels = 15.0;
+constexpr double kKeySamplePixels = 90.0;
+constexpr double kTitlePixels = 30.0;
+constexpr double kNotePixels = 20.0;
+
+// Algorithm a's line colour, and its dash type and colour as gnuplot options.
+std::string Colour(int a) { return kPalette[static_cast<size_t>(a) % std::size(kPalette)]; }
+std::string LineStyle(int a) {
+  const size_t dash = static_cast<size_t>(a) / std::size(kPalette) % kDashTypes + 1;
+  return absl::StrCat("dt ", dash, " lc rgb '", Colour(a), "'");
+}
+
 // A gnuplot single-quoted string: a quote inside is doubled.
 std::string GpQuote(const std::string& s) {
   std::string out = "'";
@@ -196,25 +221,50 @@ absl::Status RenderFigure(const v1::ReportInfo& info,
   const std::string trials = min_trials == max_trials
                                  ? absl::StrCat(max_trials, " trials")
                                  : absl::StrCat(min_trials, "-", max_trials, " trials");
+  // Many algorithms: one key in columns below both panels (see kMaxInPanelKey).
+  int algorithms = 0;
+  size_t longest = 0;
+  for (const v1::GetCurvesResponse* r : panels) {
+    algorithms = std::max(algorithms, r->curves_size());
+    for (const v1::AlgorithmCurve& c : r->curves()) longest = std::max(longest, KeyTitle(c).size());
+  }
+  const bool key_below = algorithms > kMaxInPanelKey;
+  int height = options.height;
+  // When key_below, as fractions of the height: the note's strip at the bottom (if any), the
+  // key's strip above it, the panels above both, under the title.
+  double note_size = 0.0, key_size = 0.0, title_size = 0.0;
+  int key_columns = 1;
+  if (key_below) {
+    const double entry = kKeySamplePixels + kKeyCharPixels * static_cast<double>(longest);
+    key_columns = std::clamp(static_cast<int>(0.95 * options.width / entry), 1, algorithms);
+    const int rows = (algorithms + key_columns - 1) / key_columns;
+    const double key_pixels = kKeyRowPixels * (rows + 1);
+    const double note_pixels = any_nonfinite ? kNotePixels : 0.0;
+    height = options.height + static_cast<int>(key_pixels + note_pixels);
+    note_size = note_pixels / height;
+    key_size = key_pixels / height;
+    title_size = kTitlePixels / height;
+  }
   std::ostringstream gp;
   gp << "# Written by alicebench (client/figure.cc); rerun with: gnuplot " << script_path << "\n";
   gp << "set encoding utf8\n";
   if (ext == ".svg") {
-    gp << "set terminal svg size " << options.width << "," << options.height
+    gp << "set terminal svg size " << options.width << "," << height
        << " dynamic noenhanced font 'sans,12' background '#ffffff'\n";
   } else {
     // pngcairo (antialiased, transparency) when this gnuplot has it, the libgd png otherwise.
     gp << "if (strstrt(GPVAL_TERMINALS, 'pngcairo') > 0) {\n"
-       << "  set terminal pngcairo size " << options.width << "," << options.height
+       << "  set terminal pngcairo size " << options.width << "," << height
        << " noenhanced font 'sans,11' background '#ffffff'\n"
        << "} else {\n"
-       << "  set terminal png size " << options.width << "," << options.height
+       << "  set terminal png size " << options.width << "," << height
        << " noenhanced background '#ffffff'\n"
        << "}\n";
   }
   gp << "set output " << GpQuote(options.output) << "\n";
   gp << "set datafile missing 'NaN'\n";
-  gp << "set key top left opaque box\n";
+  // With key_below the panels have none: the strip below draws the one key.
+  gp << (key_below ? "unset key\n" : "set key top left opaque box\n");
   gp << "set grid lc rgb '#dddddd'\n";
   gp << "set border lc rgb '#444444'\n";
   gp << "set xlabel 'step k'\n";
@@ -232,18 +282,27 @@ absl::Status RenderFigure(const v1::ReportInfo& info,
   const std::vector<double> band = CurveQuantiles(*panels[0]);
   const double band_lo = *std::min_element(band.begin(), band.end());
   const double band_hi = *std::max_element(band.begin(), band.end());
-  char band_text[64];
-  std::snprintf(band_text, sizeof band_text, "median, band %g-%g%% across trials", 100 * band_lo,
-                100 * band_hi);
+  char band_text[96];
+  if (key_below) {
+    std::snprintf(band_text, sizeof band_text, "median across trials (%d algorithms: no bands)",
+                  algorithms);
+  } else {
+    std::snprintf(band_text, sizeof band_text, "median, band %g-%g%% across trials", 100 * band_lo,
+                  100 * band_hi);
+  }
   const std::string title =
       absl::StrCat(name.empty() ? "alicebench" : name, ": ", trials, ", T = ", info.horizon(), ", ",
                    ConventionName(info.convention()), " cost; ", band_text);
   if (any_nonfinite) {
     gp << "set label 1 'Where a line or band stops, that quantile is +inf: failed trials rank "
-          "worst from their failure step on.' at screen 0.01, screen 0.015 font ',9'\n";
-    gp << "set bmargin 4\n";
+          "worst from their failure step on.' at screen 0.01, screen "
+       << (key_below ? 0.3 * note_size : 0.015) << " font ',9'\n";
+    if (!key_below) gp << "set bmargin 4\n";
   }
-  if (panels.size() > 1) {
+  if (key_below) {
+    // Placed by hand: the panels side by side above the key's strip.
+    gp << "set multiplot title " << GpQuote(title) << "\n";
+  } else if (panels.size() > 1) {
     gp << "set multiplot layout 1," << panels.size() << " title " << GpQuote(title) << "\n";
   } else {
     gp << "set title " << GpQuote(title) << "\n";
@@ -257,20 +316,43 @@ absl::Status RenderFigure(const v1::ReportInfo& info,
        << GpQuote(absl::StrCat(MetricAxisLabel(r->metric(), info.convention()),
                                options.log_y && !log_y ? "  (linear: values <= 0)" : ""))
        << "\n";
+    if (key_below) {
+      const double w = 1.0 / static_cast<double>(panels.size());
+      gp << "set origin " << w * static_cast<double>(p) << ", " << note_size + key_size << "\n"
+         << "set size " << w << ", " << 1.0 - note_size - key_size - title_size << "\n";
+    }
     gp << "plot ";
     std::vector<std::string> parts;
     for (int a = 0; a < r->curves_size(); ++a, ++index) {
-      const std::string colour = kPalette[static_cast<size_t>(a) % std::size(kPalette)];
-      parts.push_back(absl::StrCat(GpQuote(data_path), " index ", index,
-                                   " using 1:3:4 with filledcurves fs transparent solid 0.2 "
-                                   "noborder lc rgb '",
-                                   colour, "' notitle"));
-      parts.push_back(absl::StrCat("'' index ", index, " using 1:2 with lines lw 2 lc rgb '",
-                                   colour, "' title ", GpQuote(KeyTitle(r->curves(a)))));
+      if (!key_below) {
+        parts.push_back(absl::StrCat(GpQuote(data_path), " index ", index,
+                                     " using 1:3:4 with filledcurves fs transparent solid 0.2 "
+                                     "noborder lc rgb '",
+                                     Colour(a), "' notitle"));
+      }
+      parts.push_back(absl::StrCat(parts.empty() ? GpQuote(data_path) : std::string("''"),
+                                   " index ", index, " using 1:2 with lines lw ",
+                                   key_below ? "1.5 " : "2 ", LineStyle(a), " title ",
+                                   GpQuote(KeyTitle(r->curves(a)))));
     }
     gp << absl::StrJoin(parts, ", \\\n     ") << "\n";
   }
-  if (panels.size() > 1) gp << "unset multiplot\n";
+  if (key_below) {
+    // The key's strip: a plot of nothing whose entries are the panels' lines.
+    gp << "set origin 0, " << note_size << "\nset size 1, " << key_size << "\n"
+       << "unset title\nunset xlabel\nunset ylabel\nunset border\nunset tics\nunset grid\n"
+       << "unset logscale\nunset label\nset xrange [0:1]\nset yrange [0:1]\n"
+       << "set lmargin 0\nset rmargin 0\nset tmargin 0\nset bmargin 0\n"
+       << "set key center center horizontal Left reverse maxcols " << key_columns
+       << " samplen 3 spacing 1 font ',9' box\n";
+    std::vector<std::string> parts;
+    for (int a = 0; a < panels[0]->curves_size(); ++a) {
+      parts.push_back(absl::StrCat("NaN with lines lw 1.5 ", LineStyle(a), " title ",
+                                   GpQuote(KeyTitle(panels[0]->curves(a)))));
+    }
+    gp << "plot " << absl::StrJoin(parts, ", \\\n     ") << "\n";
+  }
+  if (key_below || panels.size() > 1) gp << "unset multiplot\n";
   {
     std::ofstream script(script_path);
     if (!script) return absl::InvalidArgumentError(absl::StrCat(script_path, ": cannot write"));

@@ -21,6 +21,7 @@
 #include "absl/strings/str_split.h"
 #include "absl/time/time.h"
 #include "alicebench/v1/job_state.h"
+#include "client/algorithm_select.h"
 #include "client/exit_codes.h"
 #include "client/figure.h"
 #include "client/progress.h"
@@ -327,6 +328,12 @@ int JobsWatch(const JobsFlags& f) {
 
 // ---- curves --------------------------------------------------------------------------------
 
+// --algorithms of curves and plot (client/algorithm_select.h).
+constexpr char kAlgorithmsHelp[] =
+    "Comma-separated labels or glob patterns (default: all): * matches any characters, ? one, "
+    "every other character itself ([ and ] are literal, so alice[gamma=*] selects a sweep); "
+    "commas inside [...] belong to the label; a pattern matching nothing is an error";
+
 struct CurvesFlags {
   Common common;
   std::string job;
@@ -397,9 +404,9 @@ int Curves(const CurvesFlags& f) {
   for (double q : quantiles) req.add_quantiles(q);
   for (int64_t k : at) req.add_at(k);
   req.set_ci_level(f.ci_level);
-  for (absl::string_view a : absl::StrSplit(f.algorithms, ',', absl::SkipWhitespace())) {
-    req.add_algorithms(std::string(a));
-  }
+  absl::StatusOr<std::vector<std::string>> algorithms = SelectAlgorithms(*info, f.algorithms);
+  if (!algorithms.ok()) return InputError("curves", std::string(algorithms.status().message()));
+  for (const std::string& a : *algorithms) req.add_algorithms(a);
   absl::StatusOr<v1::GetCurvesResponse> resp = (*client)->GetCurves(req);
   if (!resp.ok()) return RpcError("curves", resp.status());
   if (resp->job_state() != v1::Job::SUCCEEDED) {
@@ -461,19 +468,21 @@ int CompareCmd(const CompareFlags& f) {
     std::cout << Json(*r) << "\n";
     return kExitOk;
   }
+  // The two medians' values in one column, however long the labels (a sweep point's are).
+  const int width =
+      static_cast<int>(std::max<size_t>({20, r->algorithm_a().size(), r->algorithm_b().size()}));
   std::cout << r->job() << ": " << r->algorithm_a() << " vs " << r->algorithm_b() << ", "
             << MetricName(metric) << " at k = " << r->at() << ", paired over " << r->pairs()
             << " common trials\n"
-            << absl::StrFormat("  median %-20s %s\n", r->algorithm_a(), Num(r->median_a()))
-            << absl::StrFormat("  median %-20s %s\n", r->algorithm_b(), Num(r->median_b()))
+            << absl::StrFormat("  median %-*s %s\n", width, r->algorithm_a(), Num(r->median_a()))
+            << absl::StrFormat("  median %-*s %s\n", width, r->algorithm_b(), Num(r->median_b()))
             << absl::StrFormat(
                    "  median difference (a - b)   %s  [%s%% bootstrap CI %s, %s; %d resamples, "
                    "seed %d]\n",
                    Num(r->median_difference()), Num(100 * r->ci_level()), Num(r->ci_lo()),
                    Num(r->ci_hi()), r->resamples(), r->bootstrap_seed())
             << absl::StrFormat("  Wilcoxon signed-rank        W = %s, p = %s (%d non-zero pairs)\n",
-                               Num(r->wilcoxon_statistic()), Num(r->p_value()),
-                               r->nonzero_pairs())
+                               Num(r->wilcoxon_statistic()), Num(r->p_value()), r->nonzero_pairs())
             << absl::StrFormat("  %s lower in %d pairs, %s lower in %d\n", r->algorithm_a(),
                                r->a_lower(), r->algorithm_b(), r->b_lower());
   return kExitOk;
@@ -517,8 +526,14 @@ int Trials(const TrialsFlags& f) {
   if (csv) {
     std::cout << "algorithm,trial,job_seed,outcome,failure_step,final_cum_cost,"
                  "final_regret_path,final_regret_avg,final_x_norm2,digest\n";
-  } else {
-    std::cout << absl::StrFormat("%-16s %7s %-16s %8s %14s %14s %14s %12s %s\n", "ALGORITHM",
+  }
+  // The label column as wide as the longest label (a sweep point's can be long), at least 16.
+  size_t label_width = 16;
+  for (const v1::TrialSummary& t : all.trials())
+    label_width = std::max(label_width, t.algorithm().size());
+  const int lw = static_cast<int>(label_width);
+  if (!csv) {
+    std::cout << absl::StrFormat("%-*s %7s %-16s %8s %14s %14s %14s %12s %s\n", lw, "ALGORITHM",
                                  "TRIAL", "OUTCOME", "FAIL_AT", "CUM_COST", "REGRET_PATH",
                                  "REGRET_AVG", "X_NORM2", "DIGEST");
   }
@@ -531,7 +546,7 @@ int Trials(const TrialsFlags& f) {
                 << Full(t.final_x_norm2()) << "," << t.digest() << "\n";
     } else {
       std::cout << absl::StrFormat(
-          "%-16s %7d %-16s %8s %14s %14s %14s %12s %s\n", t.algorithm(), t.trial(), outcome,
+          "%-*s %7d %-16s %8s %14s %14s %14s %12s %s\n", lw, t.algorithm(), t.trial(), outcome,
           t.failure_step() < 0 ? std::string("-") : absl::StrCat(t.failure_step()),
           Num(t.final_cum_cost()), Num(t.final_regret_path()), Num(t.final_regret_avg()),
           Num(t.final_x_norm2()), t.digest());
@@ -551,6 +566,7 @@ struct PlotFlags {
   std::string job, output;
   std::string metric = "regret_path";
   std::string band = "0.25,0.75";
+  std::string algorithms;
   bool log_x = false, log_y = false;
   std::string gnuplot = "gnuplot";
 };
@@ -571,10 +587,12 @@ int Plot(const PlotFlags& f) {
   absl::StatusOr<v1::ReportInfo> info = FetchReportInfo(**client, f.job);
   if (!info.ok()) return RpcError("plot", info.status());
   info->set_name(absl::StrCat(info->name(), " (", job_name, ")"));  // the title names the job
+  absl::StatusOr<std::vector<std::string>> algorithms = SelectAlgorithms(*info, f.algorithms);
+  if (!algorithms.ok()) return InputError("plot", std::string(algorithms.status().message()));
   std::vector<v1::Metric> metrics = {metric};
   if (metric != v1::STATE_NORM2) metrics.push_back(v1::STATE_NORM2);
   absl::StatusOr<std::vector<v1::GetCurvesResponse>> curves =
-      FetchCurves(**client, f.job, metrics, {band[0], 0.5, band[1]}, {}, 0.95);
+      FetchCurves(**client, f.job, metrics, {band[0], 0.5, band[1]}, {}, 0.95, *algorithms);
   if (!curves.ok()) return RpcError("plot", curves.status());
   FigureOptions opts;
   opts.output = f.output;
@@ -701,7 +719,8 @@ absl::StatusOr<v1::ReportInfo> FetchReportInfo(ServiceClient& client, const std:
 
 absl::StatusOr<std::vector<v1::GetCurvesResponse>> FetchCurves(
     ServiceClient& client, const std::string& job, const std::vector<v1::Metric>& metrics,
-    const std::vector<double>& quantiles, const std::vector<int64_t>& at, double ci_level) {
+    const std::vector<double>& quantiles, const std::vector<int64_t>& at, double ci_level,
+    const std::vector<std::string>& algorithms) {
   std::vector<v1::GetCurvesResponse> out;
   for (v1::Metric metric : metrics) {
     v1::GetCurvesRequest req;
@@ -710,6 +729,7 @@ absl::StatusOr<std::vector<v1::GetCurvesResponse>> FetchCurves(
     for (double q : quantiles) req.add_quantiles(q);
     for (int64_t k : at) req.add_at(k);
     req.set_ci_level(ci_level);
+    for (const std::string& a : algorithms) req.add_algorithms(a);
     absl::StatusOr<v1::GetCurvesResponse> resp = client.GetCurves(req);
     if (!resp.ok()) return resp.status();
     if (out.empty()) {  // the same trials are left out of every metric: say it once
@@ -824,7 +844,7 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code, SpecFileReader read_
     cmd->add_option("--quantiles", f->quantiles, "Comma-separated, in [0, 1]")->capture_default_str();
     cmd->add_option("--at", f->at, "Comma-separated checkpoint steps (default: a few for a "
                                    "table, every checkpoint for csv/json)");
-    cmd->add_option("--algorithms", f->algorithms, "Comma-separated labels (default: all)");
+    cmd->add_option("--algorithms", f->algorithms, kAlgorithmsHelp);
     cmd->add_option("--ci-level", f->ci_level, "Of the median's CI")->capture_default_str();
     cmd->add_option("-o,--output", f->output, "table, csv or json")
         ->check(CLI::IsMember({"table", "csv", "json"}))
@@ -869,6 +889,7 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code, SpecFileReader read_
     cmd->add_option("--metric", f->metric, "Left panel (the right one is state_norm2)")
         ->capture_default_str();
     cmd->add_option("--band", f->band, "LO,HI quantiles of the band")->capture_default_str();
+    cmd->add_option("--algorithms", f->algorithms, kAlgorithmsHelp);
     cmd->add_flag("--logx", f->log_x, "Logarithmic step axis");
     cmd->add_flag("--logy", f->log_y, "Logarithmic value axis");
     cmd->add_option("--gnuplot", f->gnuplot, "The gnuplot program")->capture_default_str();

@@ -33,11 +33,12 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code, SpecFileReader read_
 
 // What a report needs to label the job's curves: GetJob with view REPORT.
 absl::StatusOr<v1::ReportInfo> FetchReportInfo(ServiceClient& client, const std::string& job);
-// GetCurves for each metric; the warnings of the first response go to stderr (the same
-// trials are left out of every metric).
+// GetCurves for each metric (of `algorithms`, exact labels; empty: all); the warnings of the first
+// response go to stderr (the same trials are left out of every metric).
 absl::StatusOr<std::vector<v1::GetCurvesResponse>> FetchCurves(
     ServiceClient& client, const std::string& job, const std::vector<v1::Metric>& metrics,
-    const std::vector<double>& quantiles, const std::vector<int64_t>& at, double ci_level);
+    const std::vector<double>& quantiles, const std::vector<int64_t>& at, double ci_level,
+    const std::vector<std::string>& algorithms = {});
 // Watches to the end with a progress bar (a terminal) or plain lines (otherwise) on stderr.
 absl::StatusOr<v1::JobProgress> WatchWithProgress(ServiceClient& client, const std::string& job,
                                                   bool quiet);
