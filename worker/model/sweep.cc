@@ -480,6 +480,14 @@ absl::StatusOr<CheckedSweep> CheckSweep(const v1::ExperimentSpec& spec, int i,
     out.points *= static_cast<int64_t>(axis.points.size());
     out.axes.push_back(std::move(axis));
   }
+  // At most 64^4 points of an entry of at most the request's size: no overflow.
+  const int64_t bytes =
+      out.points * static_cast<int64_t>(spec.algorithms(out.entry).ByteSizeLong());
+  if (bytes > kMaxSweepCopyBytes) {
+    return Exhausted(sp, out.points, " copies of algorithms[", out.entry, "] (",
+                     spec.algorithms(out.entry).ByteSizeLong(), " bytes each) exceed the limit ",
+                     "kMaxSweepCopyBytes = ", kMaxSweepCopyBytes);
+  }
   return out;
 }
 

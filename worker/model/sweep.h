@@ -13,6 +13,7 @@
 #ifndef ALICEBENCH_WORKER_MODEL_SWEEP_H_
 #define ALICEBENCH_WORKER_MODEL_SWEEP_H_
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -31,6 +32,10 @@ inline constexpr int kMaxSweepPoints = kMaxAlgorithms;
 inline constexpr int kMaxSweepAxes = 4;
 // Sweeps per spec: each names a different entry, of which there are at most kMaxAlgorithms.
 inline constexpr int kMaxSweeps = kMaxAlgorithms;
+// The copies a sweep makes of its entry, in bytes: an entry may carry its own system (matrices
+// of a piecewise schedule), and 64 copies of a large one would multiply what a request can make
+// the server hold. 64 MiB is far above any entry of ordinary parameters (about 100 bytes).
+inline constexpr int64_t kMaxSweepCopyBytes = int64_t{64} << 20;
 // The entries after expansion are capped by kMaxAlgorithms (ResourceExhausted naming `sweeps`).
 
 // Where an entry of the expanded spec comes from.
@@ -66,7 +71,7 @@ struct SweepExpansion {
 // Expands every sweep of `spec` (its `sweeps` cleared). A spec without sweeps comes back
 // unchanged, byte for byte (CanonicalBytes and SpecHash included). Errors are InvalidArgument
 // naming the sweep's field (`sweeps[0].axes[1].values[2]`, `sweeps[0].axes[0].parameter`), or
-// ResourceExhausted past the caps above (`sweeps`, `sweeps[i].axes`, `...values`,
+// ResourceExhausted past the caps above (`sweeps`, `sweeps[i]`, `sweeps[i].axes`, `...values`,
 // `...range.num`, or `algorithms` for a spec that already has more than kMaxAlgorithms entries).
 // The expanded entries are not validated here: ValidateSpec does that.
 absl::StatusOr<SweepExpansion> ExpandSweeps(const v1::ExperimentSpec& spec);

@@ -383,6 +383,28 @@ range = { start = 1.5, stop = 4.6, num = 63 }
   EXPECT_TRUE(ValidateSpec(e.spec).ok()) << ValidateSpec(e.spec);
 }
 
+TEST(SweepTest, CopiesOfALargeEntryAreCapped) {
+  // An entry with its own piecewise system of 64x64 matrices: 40 segments are about 1.3 MB,
+  // 64 copies of it past kMaxSweepCopyBytes.
+  v1::ExperimentSpec spec = Parse(BaseToml(R"(
+[[sweeps]]
+[[sweeps.axes]]
+parameter = "algorithms[label=alice].alice.gamma"
+range = { start = 1.5, stop = 4.0, num = 60 }
+)"));
+  v1::Schedule* schedule = spec.mutable_algorithms(0)->mutable_system()->mutable_schedule();
+  schedule->set_kind(v1::Schedule::PIECEWISE);
+  for (int i = 0; i < 40; ++i) {
+    v1::Matrix* a = schedule->add_segments()->mutable_a();
+    a->set_rows(64);
+    a->set_cols(64);
+    for (int k = 0; k < 64 * 64; ++k) a->add_data(1.0);
+  }
+  ASSERT_GT(60 * static_cast<int64_t>(spec.algorithms(0).ByteSizeLong()), kMaxSweepCopyBytes);
+  ExpectFieldError(ExpandSweeps(spec).status(), absl::StatusCode::kResourceExhausted, "sweeps[0]",
+                   "copies");
+}
+
 TEST(SweepTest, ParserRefusesValuesThatAreNoScalar) {
   for (const char* v : {"[[1]]", "[{ rows = 1 }]", "[nan]", "[\"inf\"]"}) {
     absl::StatusOr<v1::ExperimentSpec> s =
