@@ -1,5 +1,6 @@
 #include "worker/runner/runner.h"
 
+#include <tbb/blocked_range.h>
 #include <tbb/info.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
@@ -341,7 +342,6 @@ std::vector<TrialResult> RunExperiment(const Experiment& e, const RunOptions& op
   for (int64_t f = 0; f < trials; f += block)
     for (int a = 0; a < algorithms; ++a) tasks.push_back({a, f, std::min(block, trials - f)});
   SharedBlocks shared(e);
-  std::atomic<size_t> next{0};
 
   std::vector<TrialResult> results(static_cast<size_t>(algorithms * trials));
   std::vector<char> present(results.size(), 0);
@@ -350,22 +350,45 @@ std::vector<TrialResult> RunExperiment(const Experiment& e, const RunOptions& op
   progress.total = algorithms * trials;
   progress.done_per_algorithm.assign(algorithms, 0);
 
+  // The loops take their tasks and hand in their results under mu. TBB hands the loops to its
+  // threads (spawn) and back to the caller (join) inside libtbb.so, which is not instrumented,
+  // so ThreadSanitizer sees neither edge; mu carries both: the caller sets `next` under it after
+  // the state above, a loop's last access to that state is under it, and the caller collects
+  // the results under it after the join.
+  std::mutex mu;
+  size_t next;  // the next task to take (guarded by mu)
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    next = 0;
+  }
   const int threads = opts.threads > 0 ? opts.threads : tbb::info::default_concurrency();
   tbb::task_arena arena(threads);
   arena.execute([&] {
     // One loop per thread, each taking the next task in order (a FIFO like the service's queue;
-    // parallel_for's range splitting would send the threads to distant blocks).
-    tbb::parallel_for(0, threads, [&](int) {
-      for (size_t k = next.fetch_add(1); k < tasks.size(); k = next.fetch_add(1)) {
+    // parallel_for's range splitting would send the threads to distant blocks). The range form
+    // with grain 1 and simple_partitioner calls the body once per index, and each of TBB's
+    // tasks holds a copy of the body (the index form would read this closure on the caller's
+    // stack, before any edge of ours).
+    const auto loop = [&](const tbb::blocked_range<int>&) {
+      for (;;) {
+        size_t k;
+        {
+          std::lock_guard<std::mutex> lock(mu);
+          if (next == tasks.size()) break;
+          k = next++;
+        }
         const Task& task = tasks[k];
         const std::shared_ptr<const SharedBlock> sb = shared.Get(task.first, task.count);
         std::vector<TrialResult> block_results =
             RunBlock(e, task.algorithm, task.first, task.count, opts.cancel, sb.get());
         const size_t done = block_results.size();
-        for (TrialResult& r : block_results) {
-          const size_t slot = static_cast<size_t>(r.algorithm * trials + r.trial);
-          present[slot] = 1;
-          results[slot] = std::move(r);
+        {
+          std::lock_guard<std::mutex> lock(mu);
+          for (TrialResult& r : block_results) {
+            const size_t slot = static_cast<size_t>(r.algorithm * trials + r.trial);
+            present[slot] = 1;
+            results[slot] = std::move(r);
+          }
         }
         if (opts.progress) {
           std::lock_guard<std::mutex> lock(progress_mu);
@@ -374,9 +397,11 @@ std::vector<TrialResult> RunExperiment(const Experiment& e, const RunOptions& op
           opts.progress(progress);
         }
       }
-    });
+    };
+    tbb::parallel_for(tbb::blocked_range<int>(0, threads, 1), loop, tbb::simple_partitioner());
   });
   // A cancelled run returns only the trials it finished, still in (algorithm, trial) order.
+  std::lock_guard<std::mutex> lock(mu);
   std::vector<TrialResult> out;
   out.reserve(results.size());
   for (size_t i = 0; i < results.size(); ++i)
