@@ -10,7 +10,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <future>
 #include <memory>
 #include <random>
 #include <sstream>
@@ -131,10 +130,21 @@ inline int HealthStatus(const std::string& address, std::string* error = nullptr
   // message at all, so build one from an empty slice.
   grpc::Slice empty;
   grpc::ByteBuffer request(&empty, 1), response;
-  std::promise<grpc::Status> done;
-  stub.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request, &response,
-                 [&](grpc::Status s) { done.set_value(s); });
-  grpc::Status s = done.get_future().get();
+  // The call runs on this thread's completion queue: the callback API would hand the caller's
+  // state to a gRPC thread inside the uninstrumented libgrpc, which ThreadSanitizer reports as
+  // a race (tests/sanitizers/README.md).
+  grpc::CompletionQueue cq;
+  std::unique_ptr<grpc::GenericClientAsyncResponseReader> call =
+      stub.PrepareUnaryCall(&ctx, "/grpc.health.v1.Health/Check", request, &cq);
+  call->StartCall();
+  grpc::Status s;
+  call->Finish(&response, &s, call.get());
+  void* tag = nullptr;
+  bool ok = false;
+  cq.Next(&tag, &ok);  // Finish's tag: the call has ended, by its deadline at the latest
+  cq.Shutdown();
+  while (cq.Next(&tag, &ok)) {
+  }
   if (!s.ok()) {
     if (error != nullptr) *error = s.error_message();
     return -1;

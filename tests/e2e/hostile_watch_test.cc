@@ -105,6 +105,10 @@ class Watches {
 
   // Opens a stream on `job`; returns its index.
   int Open(const std::string& job) {
+    // The driver gets the Watch through the completion queue, inside the uninstrumented
+    // libgrpc: mu_, held here until the call has started and by the driver for each event,
+    // is the hand-off ThreadSanitizer sees.
+    std::lock_guard<std::mutex> lock(mu_);
     auto w = std::make_unique<Watch>();
     w->ctx.set_deadline(std::chrono::system_clock::now() + kStreamDeadline);
     w->start.watch = w->read.watch = w->finish.watch = w.get();
@@ -159,6 +163,7 @@ class Watches {
     void* tag;
     bool ok;
     while (cq_.Next(&tag, &ok)) {
+      std::lock_guard<std::mutex> lock(mu_);
       Op* op = static_cast<Op*>(tag);
       Watch* w = op->watch;
       switch (op->kind) {
@@ -188,6 +193,7 @@ class Watches {
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Jobs::Stub> stub_;
   grpc::CompletionQueue cq_;
+  std::mutex mu_;  // held by Open and by the driver for each event (see Open)
   // Appended (by the test's thread only) before the stream starts; the driver reaches a Watch
   // through its tags, never through the vector.
   std::vector<std::unique_ptr<Watch>> watches_;
