@@ -318,14 +318,13 @@ absl::Status JobManager::CheckAccepting() {
 
 absl::StatusOr<JobInfo> JobManager::CreateJob(const JobSubmission& submission,
                                               const std::function<bool()>& abandoned) {
-  const v1::ExperimentSpec& spec = submission.spec;
   const std::string& prefix = submission.field_prefix;
   // The one validation, at the edge.
   // Without Prepare(): the per-step work of a drifting schedule is the job's, not the handler's
   // (Experiment::Create bounds it and checks what the spec itself holds).
   // Sweeps first become labelled entries: the expanded spec is validated, stored and run.
-  absl::StatusOr<SweepExpansion> swept = ExpandSweeps(spec);
-  if (swept.ok()) spec = std::move(swept->spec);
+  const absl::StatusOr<SweepExpansion> swept = ExpandSweeps(submission.spec);
+  const v1::ExperimentSpec& spec = swept.ok() ? swept->spec : submission.spec;
   absl::StatusOr<std::shared_ptr<const Experiment>> exp =
       swept.ok() ? swept->Attribute(Experiment::Create(spec, /*prepare=*/false))
                  : absl::StatusOr<std::shared_ptr<const Experiment>>(swept.status());
