@@ -318,7 +318,7 @@ absl::Status JobManager::CheckAccepting() {
 
 absl::StatusOr<JobInfo> JobManager::CreateJob(const JobSubmission& submission,
                                               const std::function<bool()>& abandoned) {
-  const v1::ExperimentSpec& spec = submission.spec;
+  v1::ExperimentSpec spec = submission.spec;  // replaced by its sweeps' expansion below
   const std::string& prefix = submission.field_prefix;
   // The one validation, at the edge.
   // Without Prepare(): the per-step work of a drifting schedule is the job's, not the handler's
