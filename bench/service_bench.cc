@@ -32,7 +32,7 @@
 #include "client/report.h"
 #include "client/service_client.h"
 #include "client/service_commands.h"
-#include "server/results.h"
+#include "server/results_api.h"
 #include "server/server.h"
 #include "worker/experiment/experiment.h"
 #include "worker/runner/runner.h"
@@ -213,7 +213,7 @@ int main(int argc, char** argv) {
         return false;
       }
       steps = static_cast<size_t>(resp->curves(0).steps_size());
-      absl::StatusOr<v1::GetCurvesResponse> local = queries.GetCurves(creq);
+      absl::StatusOr<v1::GetCurvesResponse> local = results_api::GetCurves(queries, creq);
       const auto t2 = Clock::now();
       if (!local.ok()) {
         Fail(std::string(local.status().message()));

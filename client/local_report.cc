@@ -5,7 +5,7 @@
 
 #include "client/report.h"
 #include "server/report_info.h"
-#include "server/results.h"
+#include "server/results_api.h"
 #include "worker/analysis/curves.h"
 
 namespace alicebench {

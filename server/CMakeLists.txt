@@ -16,6 +16,7 @@ add_library(alicebench_service STATIC
   job_manager.cc
   report_info.cc
   results.cc
+  results_api.cc
   results_cache.cc
   server.cc
   task_queue.cc

@@ -101,6 +101,12 @@ absl::Status WithField(absl::Status s, absl::string_view field) {
   return s;
 }
 
+absl::Status InvalidRequestField(absl::string_view field, absl::string_view what) {
+  return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(field, ": ", what)),
+                              kReasonInvalidRequest),
+                   field);
+}
+
 std::optional<FieldErrorInfo> FieldOfError(const absl::Status& s) {
   std::optional<FieldErrorInfo> f = GetFieldError(s);
   if (!f || !IsFieldPath(f->path)) return std::nullopt;

@@ -45,6 +45,8 @@ absl::Status WithReason(absl::Status s, absl::string_view reason,
                         const std::map<std::string, std::string>& metadata = {});
 // Attaches a BadRequest violation naming `field` (a path into the request).
 absl::Status WithField(absl::Status s, absl::string_view field);
+// InvalidArgument "<field>: <what>" with reason INVALID_REQUEST and the BadRequest field.
+absl::Status InvalidRequestField(absl::string_view field, absl::string_view what);
 // Prefixes the field path of an engine error (its FieldError payload, "system.A") with `prefix`
 // ("spec."), in the payload, the message and the BadRequest; adds the reason when none is
 // attached. An error without a field names the root (`prefix` without its dot).

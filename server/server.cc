@@ -22,6 +22,7 @@
 #include "server/job_api.h"
 #include "server/report_info.h"
 #include "server/results.h"
+#include "server/results_api.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
@@ -183,19 +184,19 @@ class ResultsImpl final : public v1::Results::Service {
 
   grpc::Status GetCurves(grpc::ServerContext*, const v1::GetCurvesRequest* req,
                          v1::GetCurvesResponse* resp) override {
-    return Reply(q_.GetCurves(*req), resp);
+    return Reply(results_api::GetCurves(q_, *req), resp);
   }
   grpc::Status ListTrials(grpc::ServerContext*, const v1::ListTrialsRequest* req,
                           v1::ListTrialsResponse* resp) override {
-    return Reply(q_.ListTrials(*req), resp);
+    return Reply(results_api::ListTrials(q_, *req), resp);
   }
   grpc::Status GetTrial(grpc::ServerContext*, const v1::GetTrialRequest* req,
                         v1::Trial* resp) override {
-    return Reply(q_.GetTrial(*req), resp);
+    return Reply(results_api::GetTrial(q_, *req), resp);
   }
   grpc::Status Compare(grpc::ServerContext*, const v1::CompareRequest* req,
                        v1::CompareResponse* resp) override {
-    return Reply(q_.Compare(*req), resp);
+    return Reply(results_api::Compare(q_, *req), resp);
   }
 
  private:
