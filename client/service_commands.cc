@@ -540,7 +540,9 @@ int Trials(const TrialsFlags& f) {
   for (const v1::TrialSummary& t : all.trials()) {
     const std::string outcome = v1::Outcome_Name(t.outcome());
     if (csv) {
-      std::cout << t.algorithm() << "," << t.trial() << "," << t.job_seed() << "," << outcome
+      // A sweep point's label holds commas ("alice[gamma=1.2,t_w=5]"): quoted as RFC 4180 says.
+      std::cout << CsvField(t.algorithm()) << "," << t.trial() << "," << t.job_seed() << ","
+                << outcome
                 << "," << t.failure_step() << "," << Full(t.final_cum_cost()) << ","
                 << Full(t.final_regret_path()) << "," << Full(t.final_regret_avg()) << ","
                 << Full(t.final_x_norm2()) << "," << t.digest() << "\n";

@@ -69,6 +69,39 @@ class CliTest : public ::testing::Test {
   std::string spec_;
 };
 
+// A grid's labels hold a comma; the trials CSV quotes them, so every row still has ten fields.
+TEST_F(CliTest, TrialsCsvQuotesTheLabelsOfAGrid) {
+  const std::string swept = dir_.File("swept.toml");
+  std::ofstream(swept) << SmallSpecToml(3, 20) << R"(
+[[sweeps]]
+[[sweeps.axes]]
+parameter = "algorithms[label=alice].alice.gamma"
+values = [1.2, 1.5]
+[[sweeps.axes]]
+parameter = "algorithms[label=alice].alice.lambda"
+values = [0.001, 0.01]
+)";
+  Result r = Cli(absl::StrCat("submit ", swept, " --watch"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string job(absl::StripAsciiWhitespace(r.out));
+  r = Cli(absl::StrCat("trials ", job, " -o csv"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::vector<std::string> lines = absl::StrSplit(r.out, '\n', absl::SkipEmpty());
+  ASSERT_EQ(lines.size(), 1u + 5 * 3) << r.out;  // 4 points + optimal, 3 trials each
+  int quoted = 0;
+  for (size_t i = 1; i < lines.size(); ++i) {
+    std::string rest = lines[i];
+    if (absl::StartsWith(rest, "\"alice[gamma=")) {
+      ++quoted;
+      const size_t close = rest.find("\",", 1);
+      ASSERT_NE(close, std::string::npos) << rest;
+      rest = rest.substr(close + 1);
+    }
+    EXPECT_EQ(std::count(rest.begin(), rest.end(), ','), 9) << lines[i];
+  }
+  EXPECT_EQ(quoted, 4 * 3) << r.out;
+}
+
 TEST_F(CliTest, SubmitWatchAndQueryCommands) {
   Result r = Cli(absl::StrCat("submit ", spec_, " --watch --label team=cli"));
   ASSERT_EQ(r.code, 0) << r.err;
