@@ -75,7 +75,9 @@ class HostileTest : public ::testing::Test {
   void Expect(const absl::Status& s, absl::StatusCode code, const std::string& field,
               const std::string& what) {
     EXPECT_EQ(s.code(), code) << what << ": " << s;
-    if (!field.empty()) EXPECT_EQ(ErrorField(s), field) << what << ": " << s;
+    if (!field.empty()) {
+      EXPECT_EQ(ErrorField(s), field) << what << ": " << s;
+    }
     ExpectStillServing(what);
   }
 

@@ -56,7 +56,7 @@ TEST(JobFilterTest, AcceptsHasLabelTerms) {
   EXPECT_EQ(f->label_key, "team-a");
   EXPECT_EQ(f->label, "suite=x y");
   EXPECT_EQ(f->state, JobState::kFailed);
-  for (const std::string& bad :
+  for (const char* bad :
        {"labels.suite:", "labels.suite:x", "labels.suite:\"*\"", "state:*", "labels.:*", ":*",
         "labels.suite = *", "labels.a:* AND labels.b:*", "labels.suite::*", "labels.suite:**",
         "* = x"}) {

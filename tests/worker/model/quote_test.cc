@@ -32,7 +32,7 @@ TEST(QuoteTest, EscapesQuotesControlsAndInvalidBytes) {
   EXPECT_EQ(QuoteInput(std::string("x\ny\t\r\x01\x7f", 7)), "\"x\\ny\\t\\r\\x01\\x7F\"");
   // Each kind of invalid UTF-8: a lone continuation byte, a truncated sequence, an overlong
   // '/', a surrogate, a code point above U+10FFFF, bytes that never occur.
-  for (const std::string bad :
+  for (const std::string& bad :
        {std::string("\x80"), std::string("\xe2\x82"), std::string("\xc0\xaf"),
         std::string("\xed\xa0\x80"), std::string("\xf4\x90\x80\x80"), std::string("\xff\xfe")}) {
     ASSERT_FALSE(ValidUtf8(bad));
