@@ -366,26 +366,7 @@ class Walker {
     } else {
       return Error(path, absl::StrCat("expected an integer, got ", Kind(v)));
     }
-    __int128 lo = 0, hi = 0;
-    const char* type = "";
-    switch (f->cpp_type()) {
-      case pb::FieldDescriptor::CPPTYPE_INT32:
-        lo = std::numeric_limits<int32_t>::min(), hi = std::numeric_limits<int32_t>::max();
-        type = "int32";
-        break;
-      case pb::FieldDescriptor::CPPTYPE_UINT32:
-        lo = 0, hi = std::numeric_limits<uint32_t>::max();
-        type = "uint32";
-        break;
-      case pb::FieldDescriptor::CPPTYPE_UINT64:
-        lo = 0, hi = std::numeric_limits<uint64_t>::max();
-        type = "uint64";
-        break;
-      default:
-        lo = std::numeric_limits<int64_t>::min(), hi = std::numeric_limits<int64_t>::max();
-        type = "int64";
-        break;
-    }
+    const auto [lo, hi, type] = IntegerRangeOf(f);
     if (value < lo || value > hi) {
       const bool neg = value < 0;
       const unsigned __int128 mag =
@@ -882,6 +863,19 @@ absl::Status RefuseFileFields(const pb::Message& m, const std::string& path) {
 
 absl::Status RefuseFileReferences(const v1::ExperimentSpec& spec) {
   return RefuseFileFields(spec, "");
+}
+
+IntegerFieldRange IntegerRangeOf(const google::protobuf::FieldDescriptor* f) {
+  switch (f->cpp_type()) {
+    case pb::FieldDescriptor::CPPTYPE_INT32:
+      return {std::numeric_limits<int32_t>::min(), std::numeric_limits<int32_t>::max(), "int32"};
+    case pb::FieldDescriptor::CPPTYPE_UINT32:
+      return {0, std::numeric_limits<uint32_t>::max(), "uint32"};
+    case pb::FieldDescriptor::CPPTYPE_UINT64:
+      return {0, std::numeric_limits<uint64_t>::max(), "uint64"};
+    default:
+      return {std::numeric_limits<int64_t>::min(), std::numeric_limits<int64_t>::max(), "int64"};
+  }
 }
 
 std::string CanonicalBytes(const v1::ExperimentSpec& spec) {

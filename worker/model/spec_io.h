@@ -45,6 +45,15 @@ absl::Status RefuseFileReferences(const v1::ExperimentSpec& spec);
 // Reads and parses a file; the format follows the extension (.toml, .json).
 absl::StatusOr<v1::ExperimentSpec> ParseSpecFile(const std::string& path);
 
+// The values an integer field of a spec message can hold, and its type's name: one table for
+// the parser's range check and the sweeps' (worker/model/sweep.cc).
+struct IntegerFieldRange {
+  __int128 lo = 0;
+  __int128 hi = 0;
+  const char* type = "";  // "int32", "uint32", "int64" or "uint64"
+};
+IntegerFieldRange IntegerRangeOf(const google::protobuf::FieldDescriptor* f);
+
 // Deterministic serialisation (for hashing and storage) and its FNV-1a 64 hash.
 std::string CanonicalBytes(const v1::ExperimentSpec& spec);
 uint64_t SpecHash(const v1::ExperimentSpec& spec);

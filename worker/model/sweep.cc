@@ -25,6 +25,7 @@
 #include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 #include "worker/model/quote.h"
+#include "worker/model/spec_io.h"
 
 namespace alicebench {
 namespace {
@@ -195,27 +196,10 @@ std::string ValueKind(const v1::SweepValue& v) {
 // An integral value for an integer field, range-checked for its type.
 absl::StatusOr<Point> IntegerPoint(const pb::FieldDescriptor* f, long double value,
                                    const std::string& path, const std::string& shown) {
-  long double lo = 0, hi = 0;
-  const char* type = "";
-  switch (f->cpp_type()) {
-    case pb::FieldDescriptor::CPPTYPE_INT32:
-      lo = std::numeric_limits<int32_t>::min(), hi = std::numeric_limits<int32_t>::max();
-      type = "int32";
-      break;
-    case pb::FieldDescriptor::CPPTYPE_UINT32:
-      lo = 0, hi = std::numeric_limits<uint32_t>::max();
-      type = "uint32";
-      break;
-    case pb::FieldDescriptor::CPPTYPE_UINT64:
-      lo = 0, hi = static_cast<long double>(std::numeric_limits<uint64_t>::max());
-      type = "uint64";
-      break;
-    default:
-      lo = static_cast<long double>(std::numeric_limits<int64_t>::min());
-      hi = static_cast<long double>(std::numeric_limits<int64_t>::max());
-      type = "int64";
-      break;
-  }
+  const IntegerFieldRange range = IntegerRangeOf(f);
+  const auto lo = static_cast<long double>(range.lo);
+  const auto hi = static_cast<long double>(range.hi);
+  const char* type = range.type;
   if (!(value >= lo && value <= hi)) {
     return Invalid(path, shown, " is out of range for ", f->name(), " (", type, ")");
   }
