@@ -5,6 +5,7 @@ add_library(alicebench_cli STATIC
   algorithm_select.cc
   figure.cc
   progress.cc
+  regress_slot.cc
   report.cc
   service_client.cc
   service_commands.cc
