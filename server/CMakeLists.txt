@@ -47,5 +47,6 @@ set_source_files_properties(job_manager.cc PROPERTIES
 add_executable(alicebench-server main.cc)
 target_link_libraries(alicebench-server PRIVATE alicebench_service CLI11::CLI11)
 target_compile_options(alicebench-server PRIVATE ${ALICEBENCH_WARNINGS})
+install(TARGETS alicebench-server RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 target_compile_options(alicebench_service PRIVATE ${ALICEBENCH_WARNINGS})
 set_target_properties(alicebench_service PROPERTIES POSITION_INDEPENDENT_CODE ON)

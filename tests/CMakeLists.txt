@@ -97,6 +97,10 @@ ab_gtest(cli_test e2e/cli_test.cc)
 target_link_libraries(cli_test PRIVATE alicebench_service nlohmann_json::nlohmann_json)
 target_compile_definitions(cli_test PRIVATE ALICEBENCH_CLI_BIN="$<TARGET_FILE:alicebench>")
 add_dependencies(cli_test alicebench)
+# The systemd units of deploy/systemd/, rendered as an install renders them, with the build's
+# binaries (tests/deploy/systemd_units_test.sh).
+add_test(NAME systemd_units COMMAND bash ${PROJECT_SOURCE_DIR}/tests/deploy/systemd_units_test.sh
+         ${PROJECT_SOURCE_DIR} $<TARGET_FILE:alicebench-server> $<TARGET_FILE:alicebench>)
 # Fuzzing the spec parser and validator (tests/fuzz/spec_fuzz.cc). The corpus driver runs the
 # fuzz entry point over the seed corpus and the bad-input corpus in every build; the libFuzzer
 # binary needs clang and a tree configured for it (docs/cli.md, "Fuzzing"):
