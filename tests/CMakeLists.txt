@@ -98,9 +98,11 @@ target_link_libraries(cli_test PRIVATE alicebench_service nlohmann_json::nlohman
 target_compile_definitions(cli_test PRIVATE ALICEBENCH_CLI_BIN="$<TARGET_FILE:alicebench>")
 add_dependencies(cli_test alicebench)
 # The systemd units of deploy/systemd/, rendered as an install renders them, with the build's
-# binaries (tests/deploy/systemd_units_test.sh).
+# binaries (tests/deploy/systemd_units_test.sh); the Kubernetes CronJob of the same schedule.
 add_test(NAME systemd_units COMMAND bash ${PROJECT_SOURCE_DIR}/tests/deploy/systemd_units_test.sh
          ${PROJECT_SOURCE_DIR} $<TARGET_FILE:alicebench-server> $<TARGET_FILE:alicebench>)
+add_test(NAME k8s_regress_cronjob COMMAND ${ALICEBENCH_PYTHON}
+         ${PROJECT_SOURCE_DIR}/tests/deploy/k8s_cronjob_test.py ${PROJECT_SOURCE_DIR})
 # Fuzzing the spec parser and validator (tests/fuzz/spec_fuzz.cc). The corpus driver runs the
 # fuzz entry point over the seed corpus and the bad-input corpus in every build; the libFuzzer
 # binary needs clang and a tree configured for it (docs/cli.md, "Fuzzing"):
