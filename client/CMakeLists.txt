@@ -5,6 +5,7 @@ add_library(alicebench_cli STATIC
   algorithm_select.cc
   figure.cc
   progress.cc
+  regress_slot.cc
   report.cc
   service_client.cc
   service_commands.cc
@@ -30,3 +31,4 @@ target_compile_options(alicebench_run PRIVATE ${ALICEBENCH_WARNINGS})
 add_executable(alicebench main.cc)
 target_link_libraries(alicebench PRIVATE alicebench_run alicebench_cli)
 target_compile_options(alicebench PRIVATE ${ALICEBENCH_WARNINGS})
+install(TARGETS alicebench RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
