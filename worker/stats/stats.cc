@@ -96,6 +96,8 @@ std::vector<T> MannWhitneyCounts(int64_t m, int64_t N) {
   return c;
 }
 
+}  // namespace
+
 // P(U <= k) under the null for sample sizes (n1, n2), no ties.
 double MannWhitneyExactCdf(int64_t n1, int64_t n2, int64_t k) {
   const int64_t m = std::min(n1, n2), N = std::max(n1, n2);
@@ -124,8 +126,6 @@ double MannWhitneyExactCdf(int64_t n1, int64_t n2, int64_t k) {
   }
   return static_cast<double>(below / total);
 }
-
-}  // namespace
 
 double QuantileSorted(std::span<const double> sorted, double p) {
   const size_t n = sorted.size();

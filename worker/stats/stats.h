@@ -52,6 +52,8 @@ TestResult WilcoxonSignedRank(std::span<const double> differences);
 // Two-sided Mann-Whitney U test, matching scipy.stats.mannwhitneyu(a, b) with its defaults
 // (use_continuity=True, method="auto"); statistic is U of `a`.
 TestResult MannWhitneyU(std::span<const double> a, std::span<const double> b);
+// P(U <= k) under the null of no difference, sample sizes (n1, n2), no ties (exact counts).
+double MannWhitneyExactCdf(int64_t n1, int64_t n2, int64_t k);
 
 // Benjamini-Hochberg adjusted p-values (q-values), in input order.
 std::vector<double> BenjaminiHochberg(std::span<const double> p_values);
