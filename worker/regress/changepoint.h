@@ -73,9 +73,9 @@ absl::StatusOr<ChangePoints> DetectChangePoints(std::span<const double> series,
 // The series' noise as a standard deviation, robust to level changes and outliers:
 // 1.4826 MAD(d) / sqrt(2) of the successive differences d_i = x_{i+1} - x_i (each d is the
 // difference of two noises, so its spread is sqrt(2) times theirs; 1.4826 MAD estimates a
-// normal standard deviation). When more than half of the d are equal (quantised values, the MAD
-// is 0), the mean absolute difference instead: sqrt(pi) / 2 mean |d - median(d)|. 0 for fewer
-// than two values or a constant series. REQUIRES: finite values.
+// normal standard deviation). When the MAD is 0 (quantised values: most d equal their median),
+// the mean absolute deviation instead: sqrt(pi) / 2 mean |d - median(d)|. 0 for fewer than two
+// values or a constant series. REQUIRES: finite values.
 double NoiseFromSuccessiveDifferences(std::span<const double> series);
 
 }  // namespace alicebench::regress
