@@ -10,7 +10,9 @@
 #include <fstream>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "worker/common/field_error.h"
@@ -99,6 +101,51 @@ TEST(HodgesLehmannTest, ShiftMovesWithTheSecondSample) {
   EXPECT_EQ(-moved.shift, swapped.shift);
   EXPECT_EQ(-moved.hi, swapped.lo);
   EXPECT_EQ(-moved.lo, swapped.hi);
+}
+
+// Standard normal draws from the standard's mt19937_64 by Box-Muller (the engine's output is
+// fixed by the standard, std::normal_distribution is not).
+class Normals {
+ public:
+  explicit Normals(uint64_t seed) : g_(seed) {}
+  double Next() {
+    const double u1 = (static_cast<double>(g_() >> 11) + 0.5) * 0x1.0p-53;
+    const double u2 = static_cast<double>(g_() >> 11) * 0x1.0p-53;
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+  }
+
+ private:
+  std::mt19937_64 g_;
+};
+
+// The interval means what it says, independent of any reference: samples of N(0, 1) and
+// N(0.7, 1), the true shift 0.7, kCoverageReps times. The frequency of covering 0.7 must match
+// the coverage the function reports within 4 binomial standard errors (a correct interval
+// misses that with probability ~6e-5 for a fresh seed; the seed is fixed), and the reported
+// coverage must reach the level asked for (in both regimes k is chosen so that it does).
+constexpr int kCoverageReps = 4000;
+
+TEST(HodgesLehmannTest, SimulatedCoverageMatchesTheReportedOne) {
+  for (const auto& [m, n] : {std::pair<int, int>{5, 7}, {12, 12}, {3, 30}}) {
+    Normals rng(static_cast<uint64_t>(100 * m + n));
+    int covered = 0;
+    double reported = 0.0;
+    bool exact = false;
+    for (int rep = 0; rep < kCoverageReps; ++rep) {
+      std::vector<double> a(m), b(n);
+      for (double& v : a) v = rng.Next();
+      for (double& v : b) v = 0.7 + rng.Next();
+      const ShiftEstimate r = *HodgesLehmannShift(a, b, 0.95);
+      if (r.lo <= 0.7 && 0.7 <= r.hi) ++covered;
+      reported = r.level;  // a function of (m, n, level) alone without ties
+      exact = r.exact;
+    }
+    const double freq = static_cast<double>(covered) / kCoverageReps;
+    const double se = std::sqrt(reported * (1.0 - reported) / kCoverageReps);
+    EXPECT_NEAR(reported, freq, 4.0 * se) << m << " x " << n << (exact ? " exact" : " normal");
+    EXPECT_GE(reported, 0.95 - kNormalCoverageRelTol) << m << " x " << n;
+    EXPECT_EQ(m <= 8 || n <= 8, exact) << m << " x " << n;
+  }
 }
 
 TEST(NormalQuantileTest, MatchesScipyNormPpf) {
