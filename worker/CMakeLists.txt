@@ -1,5 +1,6 @@
 # The trial engine, in rooms (one target per folder). No gRPC and no SQLite in any of them
 # (protobuf messages only). Dependencies run one way, from the bottom up:
+#   regress               (the verdict of a regression cell)
 #   runner, analysis
 #   experiment            (the Experiment, the Dean prime, the registry of algorithms)
 #   controllers/dean      (the Dean baselines)
@@ -21,10 +22,12 @@ add_subdirectory(controllers)
 add_subdirectory(experiment)
 add_subdirectory(runner)
 add_subdirectory(analysis)
+add_subdirectory(regress)
 
 # alicebench_engine: the whole engine, for server/, client/, bench/ and tests/.
 add_library(alicebench_engine INTERFACE)
 target_link_libraries(alicebench_engine INTERFACE
   alicebench_common alicebench_linalg alicebench_solvers alicebench_model alicebench_controllers
   alicebench_stats alicebench_dean alicebench_experiment alicebench_runner alicebench_analysis
+  alicebench_regress
   alicebench_proto TBB::tbb absl::status absl::statusor absl::strings)

@@ -2,6 +2,7 @@
 # Dean baselines' bootstrap uses its quantile; curves and the server's results use the rest.
 add_library(alicebench_stats STATIC
   stats.cc
+  paired.cc
 )
 target_include_directories(alicebench_stats PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_stats PRIVATE alicebench_model)

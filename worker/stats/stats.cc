@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "worker/model/rng.h"
+#include "worker/stats/paired.h"
 
 namespace alicebench::stats {
 namespace {
@@ -201,6 +202,10 @@ Interval BootstrapMedianCi(std::span<const double> values, double level, int res
 }
 
 TestResult WilcoxonSignedRank(std::span<const double> differences) {
+  return WilcoxonSignedRank(differences, Alternative::kTwoSided);
+}
+
+TestResult WilcoxonSignedRank(std::span<const double> differences, Alternative alternative) {
   TestResult res;
   const size_t total = differences.size();
   if (total == 0 || AnyNaN(differences)) return {kNaN, kNaN, 0};
@@ -228,7 +233,9 @@ TestResult WilcoxonSignedRank(std::span<const double> differences) {
   const std::vector<double> rank = AverageRanks(abs_d, &tie_term);
   double r_plus = 0.0, r_minus = 0.0;
   for (size_t i = 0; i < n; ++i) (d[i] > 0 ? r_plus : r_minus) += rank[i];
-  res.statistic = std::min(r_plus, r_minus);
+  // scipy: min(r_plus, r_minus) two-sided, r_plus one-sided.
+  const bool two_sided = alternative == Alternative::kTwoSided;
+  res.statistic = two_sided ? std::min(r_plus, r_minus) : r_plus;
   const double nd = static_cast<double>(n);
 
   if (exact) {
@@ -241,7 +248,7 @@ TestResult WilcoxonSignedRank(std::span<const double> differences) {
       for (int64_t s = k * (k + 1) / 2; s >= k; --s) count[s] += count[s - k];
     }
     const int64_t r = static_cast<int64_t>(r_plus);  // scipy: int(r_plus)
-    if (r == max_sum / 2) {
+    if (two_sided && r == max_sum / 2) {
       res.p_value = 1.0;  // the centre of the distribution
       return res;
     }
@@ -249,6 +256,11 @@ TestResult WilcoxonSignedRank(std::span<const double> differences) {
     for (int64_t s = 0; s <= max_sum; ++s) {
       if (s <= r) less += count[s];
       if (s >= r) greater += count[s];
+    }
+    if (!two_sided) {  // "greater": P(R+ >= r), "less": P(R+ <= r)
+      const uint64_t tail = alternative == Alternative::kGreater ? greater : less;
+      res.p_value = std::min(static_cast<double>(tail) / std::ldexp(1.0, static_cast<int>(n)), 1.0);
+      return res;
     }
     const double p = 2.0 * static_cast<double>(std::min(less, greater)) / std::ldexp(1.0, static_cast<int>(n));
     res.p_value = std::min(p, 1.0);
@@ -259,6 +271,11 @@ TestResult WilcoxonSignedRank(std::span<const double> differences) {
   const double mean = nd * (nd + 1.0) * 0.25;
   const double var = (nd * (nd + 1.0) * (2.0 * nd + 1.0) - 0.5 * tie_term) / 24.0;
   const double z = (res.statistic - mean) / std::sqrt(var);
+  if (!two_sided) {  // "greater": P(Z > z), "less": P(Z < z), as scipy's norm.sf / norm.cdf
+    const double upper = alternative == Alternative::kGreater ? z : -z;
+    res.p_value = std::min(0.5 * std::erfc(upper / std::sqrt(2.0)), 1.0);
+    return res;
+  }
   res.p_value = std::min(TwoSidedNormalP(z), 1.0);
   return res;
 }
