@@ -149,6 +149,13 @@ for table, note in [
     ([[2, 3], [3, 2]], "mirror images, small"),
 ]:
     fisher.append(fisher_case(table, note))
+# Random tables, equal row sums among them (every table has its mirror image, equally probable).
+for rows in [(5, 5), (10, 10), (40, 40), (40, 40), (500, 500), (500, 500), (100, 300),
+             (1000, 1000)]:
+    a = int(rs.randint(0, rows[0] + 1))
+    c = int(rs.randint(0, min(rows[1], 2 * a + 5) + 1))
+    fisher.append(fisher_case([[a, rows[0] - a], [c, rows[1] - c]],
+                              "random, rows %d and %d" % rows))
 
 
 # ---------------------------------------------------------------- normal quantile

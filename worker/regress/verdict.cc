@@ -159,7 +159,8 @@ int64_t EstimateTrials(const CellComparison& c, const CellThresholds& t) {
     const double target = TargetP(c.fisher_p, c.fisher_q, t.alpha);
     best = std::min(best, stats::TrialsToReach(n, 0.5 * c.fisher_p, 0.5 * target));
   }
-  if (std::isfinite(c.tost_p) && !(c.tost_p < t.alpha)) {
+  if (std::fabs(c.median_difference) <= c.margin && std::isfinite(c.tost_p) &&
+      !(c.tost_p < t.alpha)) {
     best = std::min(best, stats::TrialsToReach(n, c.tost_p, t.alpha));
   }
   if (!(best <= kMaxTrialsEstimate)) return -1;  // +inf or NaN: no way is open
@@ -210,11 +211,16 @@ void Decide(CellComparison* c, const CellThresholds& t) {
     c->reason = std::move(why);
     return;
   }
-  if (c->tost_p < t.alpha) {
+  if (c->tost_p < t.alpha && std::fabs(c->median_difference) <= c->margin) {
     c->verdict = Verdict::kEquivalent;
     absl::StrAppend(&why, "; no practical change: median difference ",
                     absl::StrFormat("%+.4g", c->median_difference), " within the margin ",
                     G(c->margin), ", TOST p = ", G(c->tost_p), " < ", alpha);
+    if (c->baseline_failed != c->candidate_failed) {  // a reviewer sees them even so
+      absl::StrAppend(&why, "; failed trials ", c->baseline_failed, " -> ", c->candidate_failed,
+                      " of ", c->common_trials, ", not significant (Fisher q = ", G(c->fisher_q),
+                      ")");
+    }
     c->reason = std::move(why);
     return;
   }
@@ -325,8 +331,8 @@ absl::StatusOr<CellComparison> CompareCell(const Side& baseline, const Side& can
   }
   out.only_candidate = static_cast<int64_t>(cand->size()) - out.common_trials;
   if (out.common_trials == 0) {
-    return Invalid("trials", absl::StrCat("no trial index is present on both sides (the baseline "
-                                          "has ",
+    return Invalid("trials", absl::StrCat("no trial index is present on both sides (the "
+                                          "baseline has ",
                                           base->size(), ", the candidate ", cand->size(), ")"));
   }
   if (first_changed_b != nullptr) {
@@ -336,9 +342,14 @@ absl::StatusOr<CellComparison> CompareCell(const Side& baseline, const Side& can
   out.baseline_median = Median(vb);
   out.candidate_median = Median(vc);
   out.median_difference = Median(d);
-  const stats::Interval ci = stats::BootstrapMedianCi(d, 1.0 - t.alpha, resamples, bootstrap_seed);
-  out.ci_lo = ci.lo;
-  out.ci_hi = ci.hi;
+  // Every resample of differences that are all zero (a SAME cell, the common case) has median
+  // 0: the bootstrap's interval is [0, 0] without resampling.
+  if (std::any_of(d.begin(), d.end(), [](double x) { return x != 0.0; })) {
+    const stats::Interval ci =
+        stats::BootstrapMedianCi(d, 1.0 - t.alpha, resamples, bootstrap_seed);
+    out.ci_lo = ci.lo;
+    out.ci_hi = ci.hi;
+  }
   out.wilcoxon_p = stats::WilcoxonSignedRank(d).p_value;
   out.margin = t.delta * std::fabs(out.baseline_median);
   out.tost_p = stats::PairedTost(d, out.margin).p_value;

@@ -16,7 +16,8 @@
 //   - the two-sided Wilcoxon signed-rank p of d (the location test),
 //   - TOST against the margin m = delta * |baseline median| (stats::PairedTost),
 //   - the failures (DIVERGED + ALGORITHM_FAILED) of each side with Fisher's exact test of the
-//     table [[candidate failed, candidate ok], [baseline failed, baseline ok]].
+//     table [[candidate failed, candidate ok], [baseline failed, baseline ok]]. A failure is the
+//     trial's outcome over its whole horizon, also when it failed after the cell's step.
 // The verdict, with q the Benjamini-Hochberg q-value of a p-value (q = p before
 // AdjustAcrossCells), exactly:
 //   location = q(Wilcoxon) < alpha and |median difference| > m
@@ -26,8 +27,11 @@
 //            > 0; failures: the candidate failed more), or if both are significant and either
 //            is for the worse (a gate must not pass a regression that an improvement hides);
 //     BETTER otherwise;
-//   else if TOST p < alpha (raw: equivalence claims are not adjusted):  EQUIVALENT (bits
-//            changed, no practical change);
+//   else if TOST p < alpha (raw: equivalence claims are not adjusted) and |median difference|
+//            <= m:  EQUIVALENT (bits changed, no practical change). The signed-rank tests
+//            locate the pseudo-median of d, which can sit inside the margin while the median
+//            does not: the second condition keeps the verdict and the median it reports
+//            consistent;
 //   else UNKNOWN, with trials_to_resolve.
 // A margin that is 0 or not finite (baseline median 0 or +inf) gives no TOST (tost_p NaN):
 // such a cell is never EQUIVALENT, and a location change then needs |median difference| > m.
@@ -36,10 +40,10 @@
 // effects would decide the cell, by stats::TrialsToReach (z statistics growing as sqrt(n): the
 // new trials behave like the observed ones, including the share of identical pairs; the normal
 // approximation throughout). The smallest n over the ways the cell can resolve:
-//   - the location test reaching q < alpha, when |median difference| > m already (its p target
-//     is alpha p / q, which is alpha before adjustment: BH's q scales with p at a fixed rank);
+//   - the location test reaching q < alpha, when |median difference| > m (its p target is
+//     alpha p / q, which is alpha before adjustment: BH's q scales with p at a fixed rank);
 //   - the failure test reaching q < alpha, when the failure counts differ (target alpha p / q);
-//   - TOST reaching p < alpha, when the margin is positive and finite.
+//   - TOST reaching p < alpha, when |median difference| <= m and m is positive and finite.
 // Two-sided p-values and targets enter halved. It is > common_trials, or -1 when no way is
 // open (the observed effects have no direction under this approximation).
 //

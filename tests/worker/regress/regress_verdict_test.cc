@@ -134,6 +134,12 @@ TEST(VerdictTest, SameResultsTwiceAreSameWithTheCount) {
   EXPECT_EQ(c.trials_to_resolve, 0);
   EXPECT_THAT(c.reason, HasSubstr("bit-identical: all 40 trials"));
   EXPECT_STREQ(VerdictName(c.verdict), "SAME");
+  // All differences zero: the CI is [0, 0], as the bootstrap itself would give.
+  const stats::Interval zero =
+      stats::BootstrapMedianCi(std::vector<double>(40, 0.0), 0.95, kResamples, kSeed);
+  EXPECT_EQ(c.ci_lo, zero.lo);
+  EXPECT_EQ(c.ci_hi, zero.hi);
+  EXPECT_EQ(c.ci_lo, 0.0);
 }
 
 TEST(VerdictTest, OneSeriesChangedAtOneCheckpointIsLocalised) {
@@ -206,6 +212,46 @@ TEST(VerdictTest, TheTwoSidesMayHoldTheirTrialsInAnyOrder) {
   std::vector<TrialResult> b = a;
   std::reverse(b.begin(), b.end());
   EXPECT_EQ(MustCompare(a, b).verdict, Verdict::kSame);
+}
+
+// The same trial on the grid {1, 2, 5, 10, 15, 20}: a value at step 15 inserted into every
+// series (index 4), the others unchanged.
+TrialResult WithStep15(const TrialResult& r, double value) {
+  TrialResult out = r;
+  for (std::vector<double>* s :
+       {&out.cum_cost, &out.cum_comparator_cost, &out.x_norm2, &out.x_norminf, &out.u_norm2}) {
+    s->insert(s->begin() + 4, value);
+  }
+  out.counters.insert(out.counters.begin() + 4, out.counters[3]);
+  out.digest = ComputeDigest(out);
+  return out;
+}
+
+TEST(VerdictTest, TwoGridsAreComparedAtTheirCommonSteps) {
+  const std::shared_ptr<const Experiment> finer = MakeExperiment({1, 2, 5, 10, 15, 20});
+  const std::vector<TrialResult> a = Trials(0, 12);
+  std::vector<TrialResult> b;
+  for (const TrialResult& r : a) b.push_back(WithStep15(r, 1.0));
+  // Step 20 is column 4 of the baseline's grid and column 5 of the candidate's: equal values.
+  absl::StatusOr<CellComparison> c = CompareCell(
+      SideOf(a), SideOf(b, 0, finer.get()), Metric::kCumCost, kLastStep, {}, kSeed, kResamples);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->median_difference, 0.0);
+  EXPECT_EQ(c->changed_trials.size(), 12u);  // the extra step's values are in the digest
+  ASSERT_TRUE(c->first_difference.has_value());
+  EXPECT_EQ(c->first_difference->trial, 0);
+  EXPECT_EQ(c->first_difference->step, 15);
+  EXPECT_EQ(c->first_difference->series, "checkpoints");
+  EXPECT_EQ(c->verdict, Verdict::kEquivalent) << c->reason;
+
+  // A series that differs at a common step is named before the grids are.
+  b[0].u_norm2[5] += 1.0;  // step 20 of the finer grid
+  b[0].digest = ComputeDigest(b[0]);
+  c = CompareCell(SideOf(a), SideOf(b, 0, finer.get()), Metric::kCumCost, kLastStep, {}, kSeed,
+                  kResamples);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->first_difference->step, 20);
+  EXPECT_EQ(c->first_difference->series, "u_norm2");
 }
 
 // ------------------------------------------------------------------ tier 2, known answers
@@ -285,7 +331,8 @@ TEST(VerdictTest, AFewTrialsChangedByNoiseAreUnknownWithAnEstimate) {
 TEST(VerdictTest, TheEstimateOfTrialsResolvesTheSameNoiseAtTwiceItsSize) {
   // The estimate assumes TOST's z grows as sqrt(n) when the pattern of differences repeats.
   // Repeating the eight-trial pattern to twice the estimate must resolve the cell
-  // (EQUIVALENT: the shift is zero), and to half of it must not.
+  // (EQUIVALENT: the shift is zero), and to half of it (when that is more trials than now)
+  // must not.
   const std::vector<TrialResult> small = Trials(0, 8);
   const double margin = 0.05 * std::fabs(MedianAt(small, kLast));
   const int64_t estimate = MustCompare(small, Noisy(small, margin)).trials_to_resolve;
@@ -301,10 +348,67 @@ TEST(VerdictTest, TheEstimateOfTrialsResolvesTheSameNoiseAtTwiceItsSize) {
   const int64_t big = (2 * estimate + 7) / 8 * 8, half = estimate / 2 / 8 * 8;
   const CellComparison resolved = cell_of(big);
   EXPECT_EQ(resolved.verdict, Verdict::kEquivalent) << resolved.reason;
-  if (half >= 8) {
+  if (half > 8) {
     const CellComparison still = cell_of(half);
     EXPECT_EQ(still.verdict, Verdict::kUnknown) << still.reason;
   }
+}
+
+// Eight differences, in margins, with median 2.25 margins but two negative: the exact
+// two-sided p is 2 * 19/256 = 0.148 (the rank sums of {1..8} up to r- = 2 + 5 = 7 number 19).
+constexpr double kShift[] = {2.5, 4.5, -1.5, 3.5, 2.0, -3.0, 5.5, 1.0};
+// Median 1.3 margins under much noise: r- = 4 + 5 + 7 = 16 of 36, p = 2 * 108/256 = 0.84
+// (108 subsets of {1..8} sum to at most 16).
+constexpr double kWeakShift[] = {4.0, -3.5, 1.2, -2.5, 5.0, 1.8, -4.5, 1.4};
+
+// n trials whose differences repeat `pattern` (in margins) at the cell's step. Every baseline
+// trial has the same value there, so every such cell has the margin of the eight-trial one.
+CellComparison PatternCell(const double (&pattern)[8], int64_t n) {
+  const double level = MedianAt(Trials(0, 8), kLast);
+  const double margin = 0.05 * std::fabs(level);
+  std::vector<TrialResult> base = Trials(0, n);
+  for (TrialResult& r : base) r.cum_cost[kLast] = level;
+  Redigest(&base);
+  std::vector<TrialResult> cand = base;
+  for (size_t i = 0; i < cand.size(); ++i) cand[i].cum_cost[kLast] += pattern[i % 8] * margin;
+  Redigest(&cand);
+  return MustCompare(base, cand);
+}
+
+// The location test's z grows as sqrt(n) when the pattern of differences repeats: at twice
+// the estimate the shift is significant, and for the worse; at half of it (when that is more
+// trials than now), not yet.
+void ExpectTheLocationEstimateHolds(const double (&pattern)[8], double p8) {
+  const CellComparison c = PatternCell(pattern, 8);
+  EXPECT_EQ(c.verdict, Verdict::kUnknown) << c.reason;
+  EXPECT_DOUBLE_EQ(c.wilcoxon_p, p8);
+  EXPECT_GT(std::fabs(c.median_difference), c.margin);
+  ASSERT_GT(c.trials_to_resolve, 8);
+  const int64_t big = (2 * c.trials_to_resolve + 7) / 8 * 8;
+  const int64_t half = c.trials_to_resolve / 2 / 8 * 8;
+  const CellComparison resolved = PatternCell(pattern, big);
+  EXPECT_EQ(resolved.verdict, Verdict::kWorse) << resolved.reason;
+  if (half > 8) {
+    const CellComparison still = PatternCell(pattern, half);
+    EXPECT_EQ(still.verdict, Verdict::kUnknown) << still.reason;
+  }
+}
+
+TEST(VerdictTest, ALargeButNoisyShiftIsUnknownUntilTheEstimatedTrials) {
+  ExpectTheLocationEstimateHolds(kShift, 2.0 * 19.0 / 256.0);
+}
+
+TEST(VerdictTest, ASmallNoisyShiftNeedsManyMoreTrials) {
+  ExpectTheLocationEstimateHolds(kWeakShift, 2.0 * 108.0 / 256.0);
+}
+
+TEST(VerdictTest, TostInsideTheMarginWithTheMedianOutsideIsNotEquivalent) {
+  // kWeakShift's Walsh averages have median 0.5 margins, its values 1.3: on 272 trials TOST
+  // rejects both one-sided nulls, but the median the cell reports is beyond the margin.
+  const CellComparison c = PatternCell(kWeakShift, 272);
+  EXPECT_LT(c.tost_p, 0.05);
+  EXPECT_GT(std::fabs(c.median_difference), c.margin);
+  EXPECT_EQ(c.verdict, Verdict::kUnknown) << c.reason;
 }
 
 TEST(VerdictTest, FailuresAddedAreASignificantFisherChangeForTheWorse) {
@@ -331,6 +435,19 @@ TEST(VerdictTest, FailuresAddedAreASignificantFisherChangeForTheWorse) {
   const CellComparison r = MustCompare(b, a);
   EXPECT_EQ(r.baseline_failed, 13);
   EXPECT_EQ(r.verdict, Verdict::kBetter) << r.reason;
+}
+
+TEST(VerdictTest, AFewMoreFailuresThatAreNotSignificantAreNamedInTheReason) {
+  const std::vector<TrialResult> a = Trials(0, 40);
+  std::vector<TrialResult> b = a;
+  for (int64_t i = 0; i < 2; ++i) b[i] = testing::MakeDivergedTrial(0, i, kCheckpoints, 2);
+  const CellComparison c = MustCompare(a, b);
+  EXPECT_EQ(c.fisher_p, stats::FisherExact(2, 38, 0, 40).p_value);
+  EXPECT_GE(c.fisher_p, 0.05);
+  // 38 equal pairs and two +inf differences: every d + m and all but two d - m on the side
+  // TOST needs, so equivalence holds; the reason still names the failures.
+  EXPECT_EQ(c.verdict, Verdict::kEquivalent) << c.reason;
+  EXPECT_THAT(c.reason, HasSubstr("failed trials 0 -> 2 of 40, not significant"));
 }
 
 TEST(VerdictTest, PairsThatBothFailedCountAsNoDifference) {
