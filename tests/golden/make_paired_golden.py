@@ -149,6 +149,13 @@ for table, note in [
     ([[2, 3], [3, 2]], "mirror images, small"),
 ]:
     fisher.append(fisher_case(table, note))
+# Tables with another table of exactly the same probability on the other side of the mode
+# (unequal rows, so not a mirror image): whichever of the two rounds higher, scipy's 1e-14
+# tolerance counts both as "as extreme".
+for table in [[[0, 6], [15, 24]], [[2, 4], [28, 11]], [[1, 6], [8, 6]], [[2, 5], [10, 4]],
+              [[1, 8], [6, 6]], [[4, 5], [10, 2]], [[1, 10], [13, 7]], [[0, 12], [14, 5]],
+              [[7, 3], [65, 11]], [[1, 11], [16, 3]]]:
+    fisher.append(fisher_case(table, "an equally probable table across the mode"))
 # Random tables, equal row sums among them (every table has its mirror image, equally probable).
 for rows in [(5, 5), (10, 10), (40, 40), (40, 40), (500, 500), (500, 500), (100, 300),
              (1000, 1000)]:
