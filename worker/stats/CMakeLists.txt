@@ -3,6 +3,7 @@
 # shift.cc (Hodges-Lehmann) serves the regression benchmarks' speed tier.
 add_library(alicebench_stats STATIC
   stats.cc
+  paired.cc
   shift.cc
 )
 target_include_directories(alicebench_stats PUBLIC ${PROJECT_SOURCE_DIR})
