@@ -178,9 +178,6 @@ add_shift("ties_large", np.round(rs.normal(size=60)), np.round(rs.normal(0.5, 1,
 add_shift("cross_ties_only", [1.0, 2.0, 3.0, 4.0], [2.0, 3.0, 5.0, 6.0, 7.0], 0.9)
 add_shift("all_tied", [2.0] * 10, [2.0] * 12, 0.95)
 
-normal_quantile = [{"p": p, "z": float(st.norm.ppf(p))}
-                   for p in [1e-12, 1e-6, 0.001, 0.025, 0.1, 0.3, 0.5, 0.7, 0.95, 0.975, 0.995,
-                             0.999999]]
 
 
 # ---------------------------------------------------------------- change points
@@ -311,7 +308,6 @@ for name, nb, nc, factor in [("slower_12_12", 12, 12, 1.3), ("same_10_14", 10, 1
 out = {
     "generator": f"numpy {np.__version__}, scipy {scipy.__version__}",
     "shift": shift_cases,
-    "normal_quantile": normal_quantile,
     "changepoint": changepoint_cases,
     "changepoint_long": changepoint_long,
     "noise": noise_cases,

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
+#include "worker/stats/paired.h"  // NormalQuantile
 #include "worker/stats/stats.h"
 
 namespace alicebench::stats {
@@ -52,28 +53,6 @@ double TieTerm(std::span<const double> v) {
 double UpperTail(double z) { return 0.5 * std::erfc(z / std::sqrt(2.0)); }
 
 }  // namespace
-
-double NormalQuantile(double p) {
-  if (!(p > 0.0 && p < 1.0)) return std::nan("");
-  if (p == 0.5) return 0.0;
-  // Solve Q(z) = q for z > 0, q = min(p, 1 - p), then take the sign. h(z) = log Q(z) - log q is
-  // concave and decreasing, so Newton's steps from z = 0 overshoot once and then decrease
-  // monotonically to the root; h'(z) = -phi(z) / Q(z).
-  const double q = std::min(p, 1.0 - p);
-  const double log_q = std::log(q);
-  constexpr double kInvSqrt2Pi = 0.398942280401432677939946059934;
-  constexpr int kMaxIterations = 100;
-  constexpr double kStepRelTol = 1e-15;
-  double z = 0.0;
-  for (int it = 0; it < kMaxIterations; ++it) {
-    const double tail = UpperTail(z);
-    const double density = kInvSqrt2Pi * std::exp(-0.5 * z * z);
-    const double step = (std::log(tail) - log_q) * tail / density;
-    z += step;
-    if (std::fabs(step) <= kStepRelTol * (1.0 + std::fabs(z))) break;
-  }
-  return p < 0.5 ? -z : z;
-}
 
 absl::StatusOr<ShiftEstimate> HodgesLehmannShift(std::span<const double> a,
                                                  std::span<const double> b, double level) {

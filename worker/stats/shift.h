@@ -55,10 +55,6 @@ struct ShiftEstimate {
 absl::StatusOr<ShiftEstimate> HodgesLehmannShift(std::span<const double> a,
                                                  std::span<const double> b, double level);
 
-// The standard normal quantile Phi^-1(p), 0 < p < 1 (else NaN): Newton's method on the log of
-// the tail min(p, 1 - p), the tail from erfc, to a few ulps.
-double NormalQuantile(double p);
-
 }  // namespace alicebench::stats
 
 #endif  // ALICEBENCH_WORKER_STATS_SHIFT_H_

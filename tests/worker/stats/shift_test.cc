@@ -33,9 +33,6 @@ constexpr double kExactCoverageRelTol = 1e-13;
 // Normal coverage: erfc against scipy's norm.sf (both ~1 ulp) after a variance and a quotient
 // computed in a different order.
 constexpr double kNormalCoverageRelTol = 1e-12;
-// NormalQuantile stops when Newton's step is below 1e-15 relative; scipy's ndtri is accurate to
-// a few ulps. 1e-13 relative allows both, far below what moves a rank.
-constexpr double kQuantileRelTol = 1e-13;
 
 const json& Golden() {
   static const json* g = [] {
@@ -146,15 +143,6 @@ TEST(HodgesLehmannTest, SimulatedCoverageMatchesTheReportedOne) {
     EXPECT_GE(reported, 0.95 - kNormalCoverageRelTol) << m << " x " << n;
     EXPECT_EQ(m <= 8 || n <= 8, exact) << m << " x " << n;
   }
-}
-
-TEST(NormalQuantileTest, MatchesScipyNormPpf) {
-  for (const json& c : Golden()["normal_quantile"]) {
-    const double p = c["p"].get<double>();
-    ExpectRel(c["z"].get<double>(), NormalQuantile(p), kQuantileRelTol, "p = " + std::to_string(p));
-  }
-  EXPECT_TRUE(std::isnan(NormalQuantile(0.0)));
-  EXPECT_TRUE(std::isnan(NormalQuantile(1.0)));
 }
 
 std::string FieldOf(const absl::Status& s) {
