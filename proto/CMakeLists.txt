@@ -3,6 +3,7 @@ set(_proto_files
   ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/spec.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/rpc_status.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/service.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/regress.proto
 )
 set(_gen_dir ${CMAKE_CURRENT_BINARY_DIR})
 set(_srcs)
@@ -27,18 +28,22 @@ add_library(alicebench_api_job_state INTERFACE)
 target_include_directories(alicebench_api_job_state INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(alicebench_api_job_state INTERFACE alicebench_proto)
 
-# alicebench_proto_grpc: the gRPC stubs of service.proto (server and client only; the engine
-# never links gRPC). Debian's gRPC ships a CMake config (libgrpc-dev, libgrpc++-dev and
-# protobuf-compiler-grpc must all be installed for find_package to succeed).
+# alicebench_proto_grpc: the gRPC stubs of service.proto and regress.proto (server and client
+# only; the engine never links gRPC). Debian's gRPC ships a CMake config (libgrpc-dev,
+# libgrpc++-dev and protobuf-compiler-grpc must all be installed for find_package to succeed).
 find_package(gRPC CONFIG REQUIRED)
-set(_grpc_proto ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/service.proto)
-set(_grpc_srcs ${_gen_dir}/alicebench/v1/service.grpc.pb.cc ${_gen_dir}/alicebench/v1/service.grpc.pb.h)
-add_custom_command(
-  OUTPUT ${_grpc_srcs}
-  COMMAND protobuf::protoc --grpc_out=${_gen_dir} -I ${CMAKE_CURRENT_SOURCE_DIR}
-          --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin> ${_grpc_proto}
-  DEPENDS ${_proto_files} protobuf::protoc gRPC::grpc_cpp_plugin
-  COMMENT "grpc_cpp_plugin service.proto")
+set(_grpc_srcs)
+foreach(_svc service regress)
+  set(_grpc_proto ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/${_svc}.proto)
+  set(_svc_srcs ${_gen_dir}/alicebench/v1/${_svc}.grpc.pb.cc ${_gen_dir}/alicebench/v1/${_svc}.grpc.pb.h)
+  list(APPEND _grpc_srcs ${_svc_srcs})
+  add_custom_command(
+    OUTPUT ${_svc_srcs}
+    COMMAND protobuf::protoc --grpc_out=${_gen_dir} -I ${CMAKE_CURRENT_SOURCE_DIR}
+            --plugin=protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin> ${_grpc_proto}
+    DEPENDS ${_proto_files} protobuf::protoc gRPC::grpc_cpp_plugin
+    COMMENT "grpc_cpp_plugin ${_svc}.proto")
+endforeach()
 add_library(alicebench_proto_grpc STATIC ${_grpc_srcs})
 target_link_libraries(alicebench_proto_grpc PUBLIC alicebench_proto alicebench_api_job_state gRPC::grpc++)
 set_target_properties(alicebench_proto_grpc PROPERTIES POSITION_INDEPENDENT_CODE ON)

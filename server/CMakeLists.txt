@@ -5,12 +5,16 @@ find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
 
 add_library(alicebench_service STATIC
   page_token.cc
+  regress_api.cc
+  regress_runs.cc
+  regress_store.cc
   sqlite.cc
   store.cc
   store_writer.cc
   trial_codec.cc
   config.cc
   errors.cc
+  fingerprint.cc
   job_api.cc
   job_filter.cc
   job_manager.cc
@@ -43,6 +47,13 @@ else()
 endif()
 set_source_files_properties(job_manager.cc PROPERTIES
   COMPILE_DEFINITIONS ALICEBENCH_CODE_VERSION="${ALICEBENCH_CODE_VERSION}")
+
+# The platform fingerprint of a regression run (fingerprint.h): the compile flags of this build
+# and the SDPA library it linked statically.
+string(TOUPPER "${CMAKE_BUILD_TYPE}" _ab_build_type)
+string(STRIP "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_ab_build_type}}" _ab_cxx_flags)
+set_source_files_properties(fingerprint.cc PROPERTIES COMPILE_DEFINITIONS
+  "ALICEBENCH_CXX_FLAGS=\"${CMAKE_BUILD_TYPE}: ${_ab_cxx_flags}\";ALICEBENCH_SDPA_LIBRARY=\"${ALICEBENCH_SDPA_LIBRARY}\"")
 
 add_executable(alicebench-server main.cc)
 target_link_libraries(alicebench-server PRIVATE alicebench_service CLI11::CLI11)

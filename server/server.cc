@@ -20,6 +20,7 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "server/errors.h"
 #include "server/job_api.h"
+#include "server/regress_api.h"
 #include "server/report_info.h"
 #include "server/results.h"
 #include "server/results_api.h"
@@ -368,10 +369,14 @@ class AdminImpl final : public v1::Admin::Service {
 class ServiceImpls {
  public:
   ServiceImpls(Store* store, JobManager* jobs, const std::string& db)
-      : jobs(jobs), results(store, jobs), admin(store, jobs, db) {}
+      : jobs(jobs),
+        results(store, jobs),
+        admin(store, jobs, db),
+        regress(regress_api::MakeService(store, jobs)) {}
   JobsImpl jobs;
   ResultsImpl results;
   AdminImpl admin;
+  std::unique_ptr<grpc::Service> regress;
 };
 
 absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const ServerConfig& config) {
@@ -405,6 +410,7 @@ absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const Server
   builder.RegisterService(&srv->services_->jobs);
   builder.RegisterService(&srv->services_->results);
   builder.RegisterService(&srv->services_->admin);
+  builder.RegisterService(srv->services_->regress.get());
   srv->server_ = builder.BuildAndStart();
   if (srv->server_ == nullptr || port == 0) {
     srv->jobs_->Shutdown();

@@ -149,6 +149,64 @@ CREATE TABLE digest_conflicts (
 );
 CREATE INDEX digest_conflicts_by_job ON digest_conflicts (job_seq);
 )sql",
+    // 1 -> 2: regression suites (their specs and cells), runs (one job per spec, unique per
+    // (suite, slot)) and the log of blessings (server/regress_store.h).
+    R"sql(
+CREATE TABLE suites (
+  seq INTEGER PRIMARY KEY AUTOINCREMENT,  -- registration order: list order and page cursor
+  name TEXT NOT NULL UNIQUE,
+  description TEXT NOT NULL,
+  reference_arms TEXT NOT NULL,           -- comma-joined algorithm labels
+  digest INTEGER NOT NULL,                -- uint64 bit pattern, over the suite's content
+  create_time_ms INTEGER NOT NULL
+);
+CREATE TABLE suite_specs (
+  suite_seq INTEGER NOT NULL REFERENCES suites (seq) ON DELETE CASCADE,
+  idx INTEGER NOT NULL,
+  name TEXT NOT NULL,
+  spec BLOB NOT NULL,                     -- canonical ExperimentSpec bytes
+  spec_hash INTEGER NOT NULL,             -- uint64 bit pattern
+  PRIMARY KEY (suite_seq, idx),
+  UNIQUE (suite_seq, name)
+);
+CREATE TABLE suite_cells (
+  suite_seq INTEGER NOT NULL REFERENCES suites (seq) ON DELETE CASCADE,
+  idx INTEGER NOT NULL,
+  spec TEXT NOT NULL,
+  algorithm TEXT NOT NULL,
+  metric TEXT NOT NULL,                   -- MetricName (worker/analysis/curves.h)
+  checkpoint INTEGER NOT NULL,
+  delta REAL NOT NULL,
+  alpha REAL NOT NULL,
+  PRIMARY KEY (suite_seq, idx)
+);
+CREATE TABLE runs (
+  seq INTEGER PRIMARY KEY AUTOINCREMENT,  -- creation order: list order and page cursor
+  id TEXT NOT NULL UNIQUE,
+  suite_seq INTEGER NOT NULL REFERENCES suites (seq),
+  slot TEXT NOT NULL,
+  code_version TEXT NOT NULL,
+  platform TEXT NOT NULL,                 -- "key=value" lines, sorted by key
+  platform_digest INTEGER NOT NULL,       -- uint64 bit pattern
+  create_time_ms INTEGER NOT NULL,
+  UNIQUE (suite_seq, slot)
+);
+CREATE INDEX runs_by_suite ON runs (suite_seq, seq);
+CREATE TABLE run_jobs (
+  run_seq INTEGER NOT NULL REFERENCES runs (seq) ON DELETE CASCADE,
+  spec_idx INTEGER NOT NULL,
+  job_id TEXT NOT NULL,                   -- no foreign key: a job may be deleted
+  PRIMARY KEY (run_seq, spec_idx)
+);
+CREATE TABLE blessings (
+  seq INTEGER PRIMARY KEY AUTOINCREMENT,  -- the log's order
+  run_seq INTEGER NOT NULL REFERENCES runs (seq),
+  reason TEXT NOT NULL,
+  who TEXT NOT NULL,
+  time_ms INTEGER NOT NULL
+);
+CREATE INDEX blessings_by_run ON blessings (run_seq);
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -587,6 +645,15 @@ absl::Status Store::DeleteJob(const std::string& id) {
     impl_->writer_->ForgetJob(id);
     return absl::OkStatus();
   });
+}
+
+absl::Status Store::RunWrite(std::function<absl::Status(Conn&)> fn, Durability durability) {
+  return impl_->writer_->RunWrite(std::move(fn), durability == Durability::kPowerLoss);
+}
+
+absl::Status Store::RunRead(const std::function<absl::Status(Conn&)>& fn) {
+  Impl::Lease lease(impl_.get());
+  return fn(lease.conn());
 }
 
 absl::Status Store::SetMaxPageCountForTesting(int64_t extra_pages) {

@@ -27,6 +27,10 @@
 
 namespace alicebench {
 
+namespace sqlite {
+class Conn;
+}
+
 // Job lifecycle states (the API adapter maps them to v1::Job::State). The jobs.state column
 // holds each state's name, JobStateName: the file format does not depend on this enum's values.
 enum class JobState { kQueued, kRunning, kSucceeded, kFailed, kCancelled };
@@ -297,6 +301,15 @@ class Store {
     int64_t time_ms = 0;
   };
   absl::StatusOr<std::vector<DigestConflict>> ListDigestConflicts(const std::string& job_id);
+
+  // ---- Sibling tables (server/regress_store.h): their own queries over these connections.
+
+  // Runs `fn` on the writer thread, in a savepoint of the next batch's transaction (as the job
+  // writes above), and returns its status once that is committed with `durability`.
+  absl::Status RunWrite(std::function<absl::Status(sqlite::Conn&)> fn,
+                        Durability durability = Durability::kPowerLoss);
+  // Runs `fn` on a read-only connection of the pool (committed data only).
+  absl::Status RunRead(const std::function<absl::Status(sqlite::Conn&)>& fn);
 
   // ---- Maintenance.
 
