@@ -5,15 +5,17 @@ add_library(alicebench_cli STATIC
   algorithm_select.cc
   figure.cc
   progress.cc
+  regress_commands.cc
   report.cc
   service_client.cc
   service_commands.cc
+  suite_file.cc
 )
 target_include_directories(alicebench_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_cli
   PUBLIC alicebench_proto_grpc gRPC::grpc++ CLI11::CLI11 absl::status absl::statusor
          absl::strings absl::time
-  PRIVATE nlohmann_json::nlohmann_json absl::str_format)
+  PRIVATE nlohmann_json::nlohmann_json absl::str_format tomlplusplus::tomlplusplus)
 target_compile_options(alicebench_cli PRIVATE ${ALICEBENCH_WARNINGS})
 
 # alicebench_run: `alicebench run`, the one command that embeds the engine (--local) and the

@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 
 #include "client/exit_codes.h"
+#include "client/regress_commands.h"
 #include "client/run_command.h"
 #include "client/service_commands.h"
 #include "worker/model/spec_io.h"
@@ -15,6 +16,7 @@ int main(int argc, char** argv) {
   alicebench::RegisterRunCommand(app, &exit_code);
   // `submit` reads spec files with the engine's parser, the same one `run` uses.
   alicebench::RegisterServiceCommands(app, &exit_code, alicebench::ParseSpecFile);
+  alicebench::RegisterRegressCommands(app, &exit_code, alicebench::ParseSpecFile);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

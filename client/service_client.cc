@@ -98,6 +98,7 @@ ServiceClient::ServiceClient(std::shared_ptr<grpc::Channel> channel, absl::Durat
       jobs_(v1::Jobs::NewStub(channel_)),
       results_(v1::Results::NewStub(channel_)),
       admin_(v1::Admin::NewStub(channel_)),
+      regress_(v1::Regress::NewStub(channel_)),
       deadline_(deadline),
       watch_deadline_(watch_deadline) {}
 
@@ -271,6 +272,72 @@ absl::StatusOr<v1::RepairJobResponse> ServiceClient::RepairJob(const std::string
       [this](grpc::ClientContext* c, const v1::RepairJobRequest& r, v1::RepairJobResponse* o) {
         return admin_->RepairJob(c, r, o);
       },
+      req, deadline_);
+}
+
+absl::StatusOr<v1::Suite> ServiceClient::CreateSuite(const v1::CreateSuiteRequest& req) {
+  return Call<v1::CreateSuiteRequest, v1::Suite>(
+      [this](grpc::ClientContext* c, const v1::CreateSuiteRequest& r, v1::Suite* o) {
+        return regress_->CreateSuite(c, r, o);
+      },
+      req, deadline_);
+}
+
+absl::StatusOr<v1::Suite> ServiceClient::GetSuite(const std::string& name) {
+  v1::GetSuiteRequest req;
+  req.set_name(name);
+  return Call<v1::GetSuiteRequest, v1::Suite>(
+      [this](grpc::ClientContext* c, const v1::GetSuiteRequest& r, v1::Suite* o) {
+        return regress_->GetSuite(c, r, o);
+      },
+      req, deadline_);
+}
+
+absl::StatusOr<v1::ListSuitesResponse> ServiceClient::ListSuites(const v1::ListSuitesRequest& req) {
+  return Call<v1::ListSuitesRequest, v1::ListSuitesResponse>(
+      [this](grpc::ClientContext* c, const v1::ListSuitesRequest& r, v1::ListSuitesResponse* o) {
+        return regress_->ListSuites(c, r, o);
+      },
+      req, deadline_);
+}
+
+absl::StatusOr<v1::Run> ServiceClient::StartRun(const v1::StartRunRequest& req) {
+  return Call<v1::StartRunRequest, v1::Run>(
+      [this](grpc::ClientContext* c, const v1::StartRunRequest& r, v1::Run* o) {
+        return regress_->StartRun(c, r, o);
+      },
+      req, deadline_);
+}
+
+absl::StatusOr<v1::Run> ServiceClient::GetRun(const std::string& name) {
+  v1::GetRunRequest req;
+  req.set_name(name);
+  return Call<v1::GetRunRequest, v1::Run>([this](grpc::ClientContext* c, const v1::GetRunRequest& r,
+                                                 v1::Run* o) { return regress_->GetRun(c, r, o); },
+                                          req, deadline_);
+}
+
+absl::StatusOr<v1::ListRunsResponse> ServiceClient::ListRuns(const v1::ListRunsRequest& req) {
+  return Call<v1::ListRunsRequest, v1::ListRunsResponse>(
+      [this](grpc::ClientContext* c, const v1::ListRunsRequest& r, v1::ListRunsResponse* o) {
+        return regress_->ListRuns(c, r, o);
+      },
+      req, deadline_);
+}
+
+absl::StatusOr<v1::Blessing> ServiceClient::BlessRun(const v1::BlessRunRequest& req) {
+  return Call<v1::BlessRunRequest, v1::Blessing>(
+      [this](grpc::ClientContext* c, const v1::BlessRunRequest& r, v1::Blessing* o) {
+        return regress_->BlessRun(c, r, o);
+      },
+      req, deadline_);
+}
+
+absl::StatusOr<v1::GetCellHistoryResponse> ServiceClient::GetCellHistory(
+    const v1::GetCellHistoryRequest& req) {
+  return Call<v1::GetCellHistoryRequest, v1::GetCellHistoryResponse>(
+      [this](grpc::ClientContext* c, const v1::GetCellHistoryRequest& r,
+             v1::GetCellHistoryResponse* o) { return regress_->GetCellHistory(c, r, o); },
       req, deadline_);
 }
 

@@ -11,6 +11,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "alicebench/v1/regress.grpc.pb.h"
 #include "alicebench/v1/service.grpc.pb.h"
 
 namespace grpc {
@@ -60,11 +61,22 @@ class ServiceClient {
   absl::StatusOr<v1::CheckResponse> Check(const std::string& job = "");
   absl::StatusOr<v1::RepairJobResponse> RepairJob(const std::string& job, bool validate_only);
 
+  // The Regress service (regress.proto).
+  absl::StatusOr<v1::Suite> CreateSuite(const v1::CreateSuiteRequest& req);
+  absl::StatusOr<v1::Suite> GetSuite(const std::string& name);
+  absl::StatusOr<v1::ListSuitesResponse> ListSuites(const v1::ListSuitesRequest& req);
+  absl::StatusOr<v1::Run> StartRun(const v1::StartRunRequest& req);
+  absl::StatusOr<v1::Run> GetRun(const std::string& name);
+  absl::StatusOr<v1::ListRunsResponse> ListRuns(const v1::ListRunsRequest& req);
+  absl::StatusOr<v1::Blessing> BlessRun(const v1::BlessRunRequest& req);
+  absl::StatusOr<v1::GetCellHistoryResponse> GetCellHistory(const v1::GetCellHistoryRequest& req);
+
  private:
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::Jobs::Stub> jobs_;
   std::unique_ptr<v1::Results::Stub> results_;
   std::unique_ptr<v1::Admin::Stub> admin_;
+  std::unique_ptr<v1::Regress::Stub> regress_;
   absl::Duration deadline_;
   absl::Duration watch_deadline_;
 };

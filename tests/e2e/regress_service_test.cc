@@ -1,0 +1,364 @@
+// The Regress service end to end (proto/alicebench/v1/regress.proto): a small suite over a
+// server on a loopback port, runs idempotent on (suite, slot) also when raced and across a
+// restart, blessings that require a reason, request and suite-file errors that name their
+// field, ListRuns pages and a cell's history.
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/service_client.h"
+#include "client/suite_file.h"
+#include "gtest/gtest.h"
+#include "server/server.h"
+#include "tests/e2e/e2e_util.h"
+#include "worker/common/field_error.h"
+#include "worker/model/spec_io.h"
+
+namespace alicebench {
+namespace {
+
+using testing::SmallSpec;
+using testing::TempDir;
+
+// Small on purpose: each spec runs in well under a second.
+constexpr int64_t kTrials = 4;
+constexpr int64_t kHorizon = 20;
+
+class RegressServiceTest : public ::testing::Test {
+ protected:
+  void Start() {
+    ServerConfig c;
+    c.listen = "127.0.0.1:0";
+    c.db = dir_.File("regress.db");
+    c.threads = 2;
+    absl::StatusOr<std::unique_ptr<ServiceServer>> s = ServiceServer::Start(c);
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = std::move(*s);
+    client_ = ServiceClient::Connect(server_->address(), absl::Seconds(30));
+  }
+  void Stop() {
+    client_.reset();
+    if (server_) server_->Shutdown(absl::Seconds(2));
+    server_.reset();
+  }
+  void SetUp() override { Start(); }
+  void TearDown() override { Stop(); }
+
+  static v1::Suite SmallSuite(const std::string& name) {
+    v1::Suite s;
+    s.set_name(name);
+    v1::SuiteSpec* a = s.add_specs();
+    a->set_name("a");
+    *a->mutable_spec() = SmallSpec(kTrials, kHorizon, 7);
+    v1::SuiteSpec* b = s.add_specs();
+    b->set_name("b");
+    *b->mutable_spec() = SmallSpec(kTrials, kHorizon, 8);
+    v1::Cell* c = s.add_cells();
+    c->set_spec("a");
+    c->set_algorithm("alice");
+    c->set_metric(v1::REGRET_PATH);
+    c->set_delta(0.05);
+    c->set_alpha(0.05);
+    return s;
+  }
+
+  v1::Suite CreateOrDie(const v1::Suite& s) {
+    v1::CreateSuiteRequest req;
+    *req.mutable_suite() = s;
+    absl::StatusOr<v1::Suite> r = client_->CreateSuite(req);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : v1::Suite();
+  }
+
+  absl::StatusOr<v1::Run> StartRun(const std::string& suite, const std::string& slot) {
+    v1::StartRunRequest req;
+    req.set_suite(suite);
+    req.set_slot(slot);
+    return client_->StartRun(req);
+  }
+
+  // The jobs labelled with the run.
+  int JobsOfRun(const std::string& run_name) {
+    v1::ListJobsRequest req;
+    req.set_filter(absl::StrCat("labels.run = \"", run_name.substr(5), "\""));
+    absl::StatusOr<v1::ListJobsResponse> r = client_->ListJobs(req);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? r->jobs_size() : -1;
+  }
+
+  v1::Run WaitRun(const std::string& name) {
+    absl::StatusOr<v1::Run> run = client_->GetRun(name);
+    EXPECT_TRUE(run.ok()) << run.status();
+    if (!run.ok()) return v1::Run();
+    for (const v1::RunJob& j : run->jobs()) {
+      absl::StatusOr<v1::Job> job = client_->WaitJob(j.job(), absl::Seconds(30));
+      EXPECT_TRUE(job.ok()) << job.status();
+    }
+    run = client_->GetRun(name);
+    EXPECT_TRUE(run.ok()) << run.status();
+    return run.ok() ? *run : v1::Run();
+  }
+
+  TempDir dir_;
+  std::unique_ptr<ServiceServer> server_;
+  std::unique_ptr<ServiceClient> client_;
+};
+
+TEST_F(RegressServiceTest, ASuiteIsStoredWithItsSpecsAndIsImmutable) {
+  const v1::Suite s = CreateOrDie(SmallSuite("small"));
+  EXPECT_EQ(s.name(), "suites/small");
+  ASSERT_EQ(s.specs_size(), 2);
+  EXPECT_EQ(s.specs(0).spec_hash().size(), 16u);
+  EXPECT_EQ(s.specs(0).spec().trials(), kTrials);
+  ASSERT_EQ(s.cells_size(), 1);
+  EXPECT_EQ(s.cells(0).checkpoint(), kHorizon);  // 0 is the horizon
+  EXPECT_EQ(s.cells(0).delta(), 0.05);
+  EXPECT_EQ(s.cells(0).alpha(), 0.05);
+  EXPECT_EQ(s.cells(0).key(), absl::StrCat("a/alice/REGRET_PATH@", kHorizon));
+  EXPECT_EQ(s.reference_arms(0), "optimal");
+  EXPECT_EQ(CreateOrDie(SmallSuite("small")).digest(), s.digest());
+  v1::Suite changed = SmallSuite("small");
+  changed.mutable_cells(0)->set_delta(0.1);
+  v1::CreateSuiteRequest req;
+  *req.mutable_suite() = changed;
+  EXPECT_EQ(client_->CreateSuite(req).status().code(), absl::StatusCode::kAlreadyExists);
+  absl::StatusOr<v1::Suite> got = client_->GetSuite("small");
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_EQ(got->digest(), s.digest());
+  EXPECT_EQ(client_->GetSuite("suites/none").status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(RegressServiceTest, BadSuitesNameTheField) {
+  struct Case {
+    std::string what;
+    std::function<void(v1::Suite*)> edit;
+    std::string field;
+  };
+  const std::vector<Case> cases = {
+      {"name", [](v1::Suite* s) { s->set_name("Bad Name"); }, "suite.name"},
+      {"spec name", [](v1::Suite* s) { s->mutable_specs(1)->set_name("a"); },
+       "suite.specs[1].name"},
+      {"spec", [](v1::Suite* s) { s->mutable_specs(1)->mutable_spec()->set_horizon(-3); },
+       "suite.specs[1].spec.horizon"},
+      {"cell spec", [](v1::Suite* s) { s->mutable_cells(0)->set_spec("zz"); },
+       "suite.cells[0].spec"},
+      {"algorithm", [](v1::Suite* s) { s->mutable_cells(0)->set_algorithm("nope"); },
+       "suite.cells[0].algorithm"},
+      {"metric", [](v1::Suite* s) { s->mutable_cells(0)->set_metric(static_cast<v1::Metric>(99)); },
+       "suite.cells[0].metric"},
+      {"checkpoint", [](v1::Suite* s) { s->mutable_cells(0)->set_checkpoint(kHorizon + 1); },
+       "suite.cells[0].checkpoint"},
+      {"delta", [](v1::Suite* s) { s->mutable_cells(0)->set_delta(0.0); }, "suite.cells[0].delta"},
+      {"alpha", [](v1::Suite* s) { s->mutable_cells(0)->set_alpha(0.7); }, "suite.cells[0].alpha"},
+      {"arm", [](v1::Suite* s) { s->add_reference_arms("ghost"); }, "suite.reference_arms[0]"},
+  };
+  for (const Case& c : cases) {
+    v1::Suite s = SmallSuite("bad");
+    c.edit(&s);
+    v1::CreateSuiteRequest req;
+    *req.mutable_suite() = s;
+    absl::StatusOr<v1::Suite> r = client_->CreateSuite(req);
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << c.what;
+    EXPECT_EQ(ErrorField(r.status()), c.field) << c.what << ": " << r.status();
+  }
+  absl::StatusOr<v1::ListSuitesResponse> none = client_->ListSuites({});
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(none->suites_size(), 0);  // nothing was stored
+}
+
+TEST_F(RegressServiceTest, SuiteFileErrorsNameTheField) {
+  const std::string spec = dir_.File("small.toml");
+  { std::ofstream(spec) << testing::SmallSpecToml(kTrials, kHorizon); }
+  auto parse = [&](const std::string& text) {
+    return ParseSuite(text, dir_.path().string(), ParseSpecFile);
+  };
+  const std::string head = "name = \"f\"\n[[specs]]\nfile = \"small.toml\"\ntrials = 2\n";
+  absl::StatusOr<v1::Suite> ok =
+      parse(head +
+            "[[cells]]\nspec = \"small\"\nalgorithm = \"alice\"\n[[cells]]\nspec = \"small\"\n"
+            "algorithm = \"optimal\"\nmetric = \"state_norm2\"\ncheckpoint = 10\n");
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ(ok->specs(0).name(), "small");  // the file's stem
+  EXPECT_EQ(ok->specs(0).spec().trials(), 2);
+  EXPECT_EQ(ok->specs(0).spec().horizon(), kHorizon);
+  EXPECT_EQ(ok->cells(1).metric(), v1::STATE_NORM2);
+
+  struct Case {
+    std::string text;
+    std::string field;
+  };
+  const std::vector<Case> cases = {
+      {head + "[[cells]]\nspec = \"small\"\nalgorithm = \"alice\"\n[[cells]]\nspec = \"small\"\n"
+              "algorithm = \"alice\"\n[[cells]]\nspec = \"small\"\nalgorithm = \"alice\"\n"
+              "metric = \"regret\"\n",
+       "cells[2].metric"},
+      {head + "[[cells]]\nalgorithm = \"alice\"\n", "cells[0].spec"},
+      {head + "[[cells]]\nspec = \"small\"\nalgorithm = \"alice\"\ndelta = \"big\"\n",
+       "cells[0].delta"},
+      {head + "[[cells]]\nspec = \"small\"\nalgorithm = \"alice\"\nthreshold = 1\n",
+       "cells[0].threshold"},
+      {"name = \"f\"\n[[specs]]\nfile = \"missing.toml\"\n[[cells]]\nspec = \"x\"\n"
+       "algorithm = \"alice\"\n",
+       "specs[0].file"},
+      {"name = \"f\"\n[[cells]]\nspec = \"x\"\nalgorithm = \"alice\"\n", "specs"},
+      {head, "cells"},
+      {"[[specs]]\nfile = \"small.toml\"\n", "name"},
+  };
+  for (const Case& c : cases) {
+    absl::StatusOr<v1::Suite> r = parse(c.text);
+    ASSERT_FALSE(r.ok()) << c.field;
+    std::optional<FieldErrorInfo> f = GetFieldError(r.status());
+    ASSERT_TRUE(f.has_value()) << r.status();
+    EXPECT_EQ(f->path, c.field) << r.status();
+  }
+}
+
+TEST_F(RegressServiceTest, StartRunIsIdempotentOnTheSlotAlsoWhenRacedAndAfterARestart) {
+  CreateOrDie(SmallSuite("small"));
+  absl::StatusOr<v1::Run> first = StartRun("small", "daily-2026-12-17");
+  ASSERT_TRUE(first.ok()) << first.status();
+  ASSERT_EQ(first->jobs_size(), 2);
+  EXPECT_EQ(first->slot(), "daily-2026-12-17");
+  EXPECT_FALSE(first->code_version().empty());
+  EXPECT_EQ(first->platform_digest().size(), 16u);
+  for (const char* key : {"blas", "compiler", "cpu.isa_level", "cpu.model", "cxx_flags", "eigen",
+                          "sdp.csdp", "sdp.sdpa", "tbb"}) {
+    EXPECT_EQ(first->platform().count(key), 1u) << key;
+  }
+  absl::StatusOr<v1::Run> second = StartRun("suites/small", "daily-2026-12-17");
+  ASSERT_TRUE(second.ok()) << second.status();
+  EXPECT_EQ(second->name(), first->name());
+  EXPECT_EQ(second->jobs(0).job(), first->jobs(0).job());
+  EXPECT_EQ(JobsOfRun(first->name()), 2);
+
+  // Each job carries the run's labels.
+  absl::StatusOr<v1::Job> job = client_->GetJob(first->jobs(1).job());
+  ASSERT_TRUE(job.ok()) << job.status();
+  EXPECT_EQ(job->labels().at("suite"), "small");
+  EXPECT_EQ(job->labels().at("slot"), "daily-2026-12-17");
+  EXPECT_EQ(job->labels().at("spec"), "b");
+  EXPECT_EQ(job->labels().at("run"), first->name().substr(5));
+
+  // Racing triggers of a new slot: one run, one job per spec.
+  std::vector<std::string> names(4);
+  std::vector<std::thread> threads;
+  for (size_t i = 0; i < names.size(); ++i) {
+    threads.emplace_back([&, i] {
+      absl::StatusOr<v1::Run> r = StartRun("small", "raced");
+      names[i] = r.ok() ? r->name() : r.status().ToString();
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  ASSERT_EQ(std::set<std::string>(names.begin(), names.end()).size(), 1u) << names[0];
+  EXPECT_EQ(JobsOfRun(names[0]), 2);
+
+  // An empty slot is a run of its own.
+  absl::StatusOr<v1::Run> manual = StartRun("small", "");
+  ASSERT_TRUE(manual.ok()) << manual.status();
+  EXPECT_EQ(manual->slot(), absl::StrCat("manual-", manual->name().substr(5)));
+
+  const v1::Run done = WaitRun(first->name());
+  EXPECT_EQ(done.state(), v1::Job::SUCCEEDED);
+  WaitRun(names[0]);
+  WaitRun(manual->name());
+  Stop();
+  Start();
+  absl::StatusOr<v1::Run> after = StartRun("small", "daily-2026-12-17");
+  ASSERT_TRUE(after.ok()) << after.status();
+  EXPECT_EQ(after->name(), first->name());
+  EXPECT_EQ(after->state(), v1::Job::SUCCEEDED);
+  EXPECT_EQ(JobsOfRun(first->name()), 2);
+
+  for (const std::string& bad :
+       {std::string("has space"), std::string(65, 'x'), std::string("a,b")}) {
+    EXPECT_EQ(ErrorField(StartRun("small", bad).status()), "slot") << bad;
+  }
+  EXPECT_EQ(StartRun("nope", "x").status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(RegressServiceTest, BlessRequiresAReasonAndASucceededRun) {
+  CreateOrDie(SmallSuite("small"));
+  absl::StatusOr<v1::Run> run = StartRun("small", "s1");
+  ASSERT_TRUE(run.ok()) << run.status();
+  WaitRun(run->name());
+  v1::BlessRunRequest req;
+  req.set_name(run->name());
+  req.set_who("ann");
+  absl::StatusOr<v1::Blessing> no_reason = client_->BlessRun(req);
+  EXPECT_EQ(no_reason.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(ErrorField(no_reason.status()), "reason");
+  req.set_reason("first baseline");
+  req.set_who("");
+  EXPECT_EQ(ErrorField(client_->BlessRun(req).status()), "who");
+  req.set_who("ann");
+  absl::StatusOr<v1::Blessing> b = client_->BlessRun(req);
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_EQ(b->run(), run->name());
+  absl::StatusOr<v1::Suite> suite = client_->GetSuite("small");
+  ASSERT_TRUE(suite.ok());
+  EXPECT_EQ(suite->baseline(), run->name());
+  absl::StatusOr<v1::Run> got = client_->GetRun(run->name());
+  ASSERT_TRUE(got.ok());
+  ASSERT_EQ(got->blessings_size(), 1);
+  EXPECT_EQ(got->blessings(0).reason(), "first baseline");
+
+  // A run whose job was cancelled cannot be a baseline.
+  absl::StatusOr<v1::Run> other = StartRun("small", "s2");
+  ASSERT_TRUE(other.ok());
+  for (const v1::RunJob& j : other->jobs()) ASSERT_TRUE(client_->CancelJob(j.job()).ok());
+  const v1::Run cancelled = WaitRun(other->name());
+  if (cancelled.state() != v1::Job::SUCCEEDED) {  // the jobs may have finished before the cancel
+    req.set_name(other->name());
+    EXPECT_EQ(client_->BlessRun(req).status().code(), absl::StatusCode::kFailedPrecondition);
+  }
+  req.set_name("runs/run-0000000000000000");
+  EXPECT_EQ(client_->BlessRun(req).status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(RegressServiceTest, ListRunsPagesAndTheCellHistoryFollowsTheRuns) {
+  CreateOrDie(SmallSuite("small"));
+  std::vector<std::string> made;
+  for (int i = 0; i < 3; ++i) {
+    absl::StatusOr<v1::Run> r = StartRun("small", absl::StrCat("slot-", i));
+    ASSERT_TRUE(r.ok()) << r.status();
+    made.push_back(r->name());
+  }
+  std::vector<std::string> listed;
+  v1::ListRunsRequest req;
+  req.set_suite("small");
+  req.set_page_size(2);
+  int pages = 0;
+  for (;;) {
+    absl::StatusOr<v1::ListRunsResponse> page = client_->ListRuns(req);
+    ASSERT_TRUE(page.ok()) << page.status();
+    ++pages;
+    for (const v1::Run& r : page->runs()) listed.push_back(r.name());
+    if (page->next_page_token().empty() || pages > 5) break;
+    req.set_page_token(page->next_page_token());
+  }
+  EXPECT_EQ(pages, 2);
+  EXPECT_EQ(listed, std::vector<std::string>(made.rbegin(), made.rend()));
+  req.set_page_token("garbage");
+  EXPECT_EQ(ErrorField(client_->ListRuns(req).status()), "page_token");
+
+  for (const std::string& name : made) WaitRun(name);
+  v1::GetCellHistoryRequest h;
+  h.set_suite("small");
+  h.set_cell(absl::StrCat("a/alice/REGRET_PATH@", kHorizon));
+  absl::StatusOr<v1::GetCellHistoryResponse> history = client_->GetCellHistory(h);
+  ASSERT_TRUE(history.ok()) << history.status();
+  ASSERT_EQ(history->points_size(), 3);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(history->points(i).run(), made[i]);  // oldest first
+    EXPECT_EQ(history->points(i).trials(), kTrials);
+    // The same spec on the same build: the same median, exactly.
+    EXPECT_EQ(history->points(i).median(), history->points(0).median());
+  }
+  h.set_cell("a/alice/REGRET_PATH@3");
+  EXPECT_EQ(ErrorField(client_->GetCellHistory(h).status()), "cell");
+}
+
+}  // namespace
+}  // namespace alicebench
