@@ -12,6 +12,7 @@
 #include "alicebench/v1/job_state.h"
 #include "alicebench/v1/regress.pb.h"
 #include "client/exit_codes.h"
+#include "client/regress_slot.h"
 #include "client/suite_file.h"
 #include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/time_util.h"
@@ -183,7 +184,11 @@ int RunStart(const RunFlags& f) {
   if (!client.ok()) return InputError("regress run", std::string(client.status().message()));
   v1::StartRunRequest req;
   req.set_suite(f.suite);
-  req.set_slot(f.slot);
+  if (!f.slot.empty()) {
+    absl::StatusOr<std::string> slot = ResolveSlot(f.slot, absl::Now());  // @daily etc.
+    if (!slot.ok()) return InputError("regress run", std::string(slot.status().message()));
+    req.set_slot(*slot);
+  }
   absl::StatusOr<v1::Run> run = (*client)->StartRun(req);
   if (!run.ok()) return ReportRpcError("regress run", run.status());
   if (f.watch) {
@@ -353,7 +358,8 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
         "run", "Start a run of a suite (one job per spec); the same slot returns the same run");
     cmd->add_option("--suite", f->suite, "suites/NAME or NAME")->required();
     cmd->add_option("--slot", f->slot,
-                    "Schedule slot, the run's idempotency key (default: a new one)");
+                    "Schedule slot, the run's idempotency key: an ID, or @hourly, @daily, @weekly, "
+                    "@monthly for the UTC slot that contains now (default: a new one)");
     cmd->add_flag("--watch", f->watch, "Watch every job to its end; exit 3 unless all succeed");
     cmd->add_flag("-q,--quiet", f->quiet, "No progress on stderr");
     AddCommon(cmd, &f->common);

@@ -13,17 +13,14 @@
 #ifndef ALICEBENCH_CLIENT_REGRESS_SLOT_H_
 #define ALICEBENCH_CLIENT_REGRESS_SLOT_H_
 
-#include <cstddef>
 #include <string>
 #include <string_view>
 
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "alicebench/v1/regress_limits.h"  // kMaxSlotLength
 
 namespace alicebench {
-
-// A plain slot ID is at most this long: the server's limit on a slot (regress.proto).
-inline constexpr size_t kMaxSlotLength = 64;
 
 // `slot` resolved at `now`: an `@` form (above) gives the UTC slot containing `now`; any other
 // value is a plain ID, returned unchanged after a check: 1 to kMaxSlotLength characters of

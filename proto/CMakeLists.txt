@@ -23,7 +23,7 @@ target_link_libraries(alicebench_proto PUBLIC protobuf::libprotobuf)
 set_target_properties(alicebench_proto PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 # alicebench_api_job_state: alicebench/v1/job_state.h, what the API's job states mean (IsTerminal)
-# to a client.
+# to a client, and alicebench/v1/regress_limits.h, the Regress limits client and server share.
 add_library(alicebench_api_job_state INTERFACE)
 target_include_directories(alicebench_api_job_state INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(alicebench_api_job_state INTERFACE alicebench_proto)

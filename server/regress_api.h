@@ -11,6 +11,7 @@
 
 #include "absl/status/statusor.h"
 #include "alicebench/v1/regress.pb.h"
+#include "alicebench/v1/regress_limits.h"  // kMaxSlotLength
 #include "server/job_manager.h"
 #include "server/regress_runs.h"
 #include "server/regress_store.h"
@@ -28,7 +29,6 @@ inline constexpr int kMaxSuiteSpecs = 32;
 inline constexpr int kMaxSuiteCells = 256;
 inline constexpr int kMaxSuiteNameLength = 63;
 inline constexpr size_t kMaxSuiteDescriptionBytes = 1000;
-inline constexpr size_t kMaxSlotLength = 64;
 inline constexpr size_t kMaxBlessReasonBytes = 1000;
 inline constexpr size_t kMaxBlessWhoBytes = 128;
 

@@ -14,6 +14,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "gtest/gtest.h"
 #include "nlohmann/json.hpp"
 #include "server/server.h"
@@ -100,6 +102,38 @@ values = [0.001, 0.01]
     EXPECT_EQ(std::count(rest.begin(), rest.end(), ','), 9) << lines[i];
   }
   EXPECT_EQ(quoted, 4 * 3) << r.out;
+}
+
+// `regress run --slot @daily` resolves to today's UTC date on the client: two triggers of the day
+// get the same run, and an unknown @ form is refused naming --slot.
+TEST_F(CliTest, RegressRunResolvesAnAtDailySlotToTheUtcDay) {
+  const std::string suite = dir_.File("suite.toml");
+  std::ofstream(suite) << R"(name = "slots"
+[[specs]]
+file = "spec.toml"
+[[cells]]
+spec = "spec"
+algorithm = "alice"
+metric = "regret_path"
+)";
+  Result r = Cli(absl::StrCat("regress suite add ", suite));
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string day_before = absl::FormatTime("%Y-%m-%d", absl::Now(), absl::UTCTimeZone());
+  r = Cli("regress run --suite slots --slot @daily -q -o json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json first = nlohmann::json::parse(r.out);
+  r = Cli("regress run --suite slots --slot @daily -q -o json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const nlohmann::json second = nlohmann::json::parse(r.out);
+  const std::string day_after = absl::FormatTime("%Y-%m-%d", absl::Now(), absl::UTCTimeZone());
+  EXPECT_EQ(first["name"], second["name"]);
+  const std::string slot = first["slot"].get<std::string>();
+  EXPECT_TRUE(slot == day_before || slot == day_after) << slot;  // a run across midnight
+  EXPECT_EQ(second["slot"], first["slot"]);
+
+  r = Cli("regress run --suite slots --slot @yearly");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_TRUE(absl::StrContains(r.err, "--slot")) << r.err;
 }
 
 TEST_F(CliTest, SubmitWatchAndQueryCommands) {
