@@ -3,6 +3,7 @@
 find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
 add_library(alicebench_cli STATIC
   algorithm_select.cc
+  command_common.cc
   figure.cc
   progress.cc
   regress_commands.cc

@@ -11,56 +11,27 @@
 #include "absl/time/time.h"
 #include "alicebench/v1/job_state.h"
 #include "alicebench/v1/regress.pb.h"
+#include "client/command_common.h"
 #include "client/exit_codes.h"
 #include "client/regress_slot.h"
 #include "client/suite_file.h"
-#include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/time_util.h"
 
 namespace alicebench {
 namespace {
 
-// As the other service commands (docs/cli.md): every call has a deadline.
-constexpr double kDefaultDeadlineSeconds = 30.0;
 // CreateSuite validates every spec of the suite on the server, as CreateJob validates one.
 constexpr double kSuiteAddDeadlineSeconds = 120.0;
 
-struct Common {
-  std::string server;
-  double deadline = kDefaultDeadlineSeconds;
+// The service commands' --server and --deadline (client/command_common.h), and -o.
+struct RegressCommon : Common {
   std::string output = "table";
 };
 
-void AddCommon(CLI::App* cmd, Common* c, bool with_output = true) {
-  cmd->add_option("--server", c->server, "Server address HOST:PORT")->envname("ALICEBENCH_SERVER");
-  cmd->add_option("--deadline", c->deadline, "Deadline of each call, seconds")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-  if (with_output) {
-    cmd->add_option("-o,--output", c->output, "table or json")
-        ->check(CLI::IsMember({"table", "json"}));
-  }
-}
-
-int InputError(const std::string& cmd, const std::string& what) {
-  std::cerr << "alicebench " << cmd << ": " << what << "\n";
-  return kExitInput;
-}
-
-absl::StatusOr<std::unique_ptr<ServiceClient>> Connect(const Common& c) {
-  if (c.server.empty()) {
-    return absl::InvalidArgumentError("--server HOST:PORT (or ALICEBENCH_SERVER) is required");
-  }
-  return ServiceClient::Connect(c.server, absl::Seconds(c.deadline));
-}
-
-std::string Json(const google::protobuf::Message& m) {
-  std::string out;
-  google::protobuf::util::JsonPrintOptions opts;
-  opts.add_whitespace = true;
-  opts.preserve_proto_field_names = true;
-  (void)google::protobuf::util::MessageToJsonString(m, &out, opts);
-  return out;
+void AddRegressCommon(CLI::App* cmd, RegressCommon* c) {
+  AddCommon(cmd, c);
+  cmd->add_option("-o,--output", c->output, "table or json")
+      ->check(CLI::IsMember({"table", "json"}));
 }
 
 std::string Time(const google::protobuf::Timestamp& t) {
@@ -90,7 +61,7 @@ void PrintRun(const v1::Run& r) {
 // ---- regress suite ---------------------------------------------------------------------------
 
 struct SuiteFlags {
-  Common common;
+  RegressCommon common;
   std::string file;
   std::string name;
 };
@@ -168,7 +139,7 @@ int SuiteShow(const SuiteFlags& f) {
 // ---- regress run / runs / get ------------------------------------------------------------------
 
 struct RunFlags {
-  Common common;
+  RegressCommon common;
   std::string suite;
   std::string slot;
   std::string run;
@@ -258,7 +229,7 @@ int RunList(const RunFlags& f) {
 // ---- regress bless / history ---------------------------------------------------------------
 
 struct BlessFlags {
-  Common common;
+  RegressCommon common;
   std::string run;
   std::string reason;
   std::string who;
@@ -288,7 +259,7 @@ int Bless(const BlessFlags& f) {
 }
 
 struct HistoryFlags {
-  Common common;
+  RegressCommon common;
   std::string suite;
   std::string cell;
   int max_runs = 0;
@@ -335,20 +306,20 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
       f->common.deadline = kSuiteAddDeadlineSeconds;
       CLI::App* cmd = suite->add_subcommand("add", "Register a suite file (docs/regress.md)");
       cmd->add_option("file", f->file, "Suite file (.toml)")->required();
-      AddCommon(cmd, &f->common);
+      AddRegressCommon(cmd, &f->common);
       cmd->callback([f, exit_code, read_spec] { *exit_code = SuiteAdd(*f, read_spec); });
     }
     {
       auto f = std::make_shared<SuiteFlags>();
       CLI::App* cmd = suite->add_subcommand("list", "Registered suites");
-      AddCommon(cmd, &f->common);
+      AddRegressCommon(cmd, &f->common);
       cmd->callback([f, exit_code] { *exit_code = SuiteList(*f); });
     }
     {
       auto f = std::make_shared<SuiteFlags>();
       CLI::App* cmd = suite->add_subcommand("show", "A suite's specs, cells and baseline");
       cmd->add_option("name", f->name, "suites/NAME or NAME")->required();
-      AddCommon(cmd, &f->common);
+      AddRegressCommon(cmd, &f->common);
       cmd->callback([f, exit_code] { *exit_code = SuiteShow(*f); });
     }
   }
@@ -362,7 +333,7 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
                     "@monthly for the UTC slot that contains now (default: a new one)");
     cmd->add_flag("--watch", f->watch, "Watch every job to its end; exit 3 unless all succeed");
     cmd->add_flag("-q,--quiet", f->quiet, "No progress on stderr");
-    AddCommon(cmd, &f->common);
+    AddRegressCommon(cmd, &f->common);
     cmd->callback([f, exit_code] { *exit_code = RunStart(*f); });
   }
   {
@@ -372,14 +343,14 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
     cmd->add_option("--page-size", f->page_size, "Runs per page")->check(CLI::NonNegativeNumber);
     cmd->add_option("--page-token", f->page_token, "From a previous page");
     cmd->add_flag("--all", f->all, "Follow every page");
-    AddCommon(cmd, &f->common);
+    AddRegressCommon(cmd, &f->common);
     cmd->callback([f, exit_code] { *exit_code = RunList(*f); });
   }
   {
     auto f = std::make_shared<RunFlags>();
     CLI::App* cmd = regress->add_subcommand("get", "One run with its jobs and blessings");
     cmd->add_option("run", f->run, "runs/ID or ID")->required();
-    AddCommon(cmd, &f->common);
+    AddRegressCommon(cmd, &f->common);
     cmd->callback([f, exit_code] { *exit_code = RunGet(*f); });
   }
   {
@@ -389,7 +360,7 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
     cmd->add_option("run", f->run, "runs/ID or ID")->required();
     cmd->add_option("--reason", f->reason, "Why this run is the new baseline")->required();
     cmd->add_option("--who", f->who, "Who blesses it (default $USER)");
-    AddCommon(cmd, &f->common);
+    AddRegressCommon(cmd, &f->common);
     cmd->callback([f, exit_code] { *exit_code = Bless(*f); });
   }
   {
@@ -400,7 +371,7 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
         ->required();
     cmd->add_option("--max-runs", f->max_runs, "The newest this many runs (default 100)")
         ->check(CLI::NonNegativeNumber);
-    AddCommon(cmd, &f->common);
+    AddRegressCommon(cmd, &f->common);
     cmd->callback([f, exit_code] { *exit_code = History(*f); });
   }
 }

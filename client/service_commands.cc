@@ -22,58 +22,21 @@
 #include "absl/time/time.h"
 #include "alicebench/v1/job_state.h"
 #include "client/algorithm_select.h"
+#include "client/command_common.h"
 #include "client/exit_codes.h"
 #include "client/figure.h"
 #include "client/progress.h"
 #include "client/report.h"
-#include "google/protobuf/util/json_util.h"
 #include "google/protobuf/util/time_util.h"
 
 namespace alicebench {
 namespace {
 
-// Every call has a deadline (docs/cli.md): long enough for GetCurves of a large job on a busy
-// server, short enough that a dead server is reported promptly.
-constexpr double kDefaultDeadlineSeconds = 30.0;
 // CreateJob is retried on UNAVAILABLE with the same request_id (AIP-155 makes that safe).
 constexpr int kCreateAttempts = 3;
 constexpr auto kCreateBackoff = std::chrono::milliseconds(500);
 
-struct Common {
-  std::string server;
-  double deadline = kDefaultDeadlineSeconds;
-};
-
-void AddCommon(CLI::App* cmd, Common* c) {
-  cmd->add_option("--server", c->server, "Server address HOST:PORT")
-      ->envname("ALICEBENCH_SERVER");
-  cmd->add_option("--deadline", c->deadline, "Deadline of each call, seconds")
-      ->check(CLI::PositiveNumber)
-      ->capture_default_str();
-}
-
-int InputError(const std::string& cmd, const std::string& what) {
-  std::cerr << "alicebench " << cmd << ": " << what << "\n";
-  return kExitInput;
-}
-
 int RpcError(const std::string& cmd, const absl::Status& s) { return ReportRpcError(cmd, s); }
-
-absl::StatusOr<std::unique_ptr<ServiceClient>> Connect(const Common& c) {
-  if (c.server.empty()) {
-    return absl::InvalidArgumentError("--server HOST:PORT (or ALICEBENCH_SERVER) is required");
-  }
-  return ServiceClient::Connect(c.server, absl::Seconds(c.deadline));
-}
-
-std::string Json(const google::protobuf::Message& m) {
-  std::string out;
-  google::protobuf::util::JsonPrintOptions opts;
-  opts.add_whitespace = true;
-  opts.preserve_proto_field_names = true;
-  (void)google::protobuf::util::MessageToJsonString(m, &out, opts);
-  return out;
-}
 
 std::string Num(double v) {
   if (std::isnan(v)) return "nan";
