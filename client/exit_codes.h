@@ -12,6 +12,11 @@ inline constexpr int kExitInput = 1;
 inline constexpr int kExitRpc = 2;
 // A watched job ended FAILED or CANCELLED; `admin check` found damage.
 inline constexpr int kExitJobUnsuccessful = 3;
+// `regress compare`: a cell is WORSE (a regression).
+inline constexpr int kExitRegressWorse = 4;
+// `regress compare`: nothing is WORSE, but a cell is UNKNOWN (not enough evidence), or a
+// reference arm changed (ENVIRONMENT_CHANGED, NONDETERMINISM): a person must look.
+inline constexpr int kExitRegressUnresolved = 5;
 
 }  // namespace alicebench
 

@@ -292,6 +292,66 @@ int History(const HistoryFlags& f) {
   return kExitOk;
 }
 
+// ---- regress compare ---------------------------------------------------------------------------
+
+struct CompareFlags {
+  RegressCommon common;
+  std::string run;
+  std::string baseline;
+  int resamples = 0;
+  uint64_t seed = 0;
+};
+
+// 4 when a cell is WORSE; else 5 when one is UNKNOWN, ENVIRONMENT_CHANGED or NONDETERMINISM
+// (a person must look); else 0.
+int CompareExitCode(const v1::CompareRunsResponse& r) {
+  bool unresolved = false;
+  for (const v1::CellVerdict& c : r.cells()) {
+    if (c.verdict() == v1::CellVerdict::WORSE) return kExitRegressWorse;
+    unresolved = unresolved || c.verdict() == v1::CellVerdict::UNKNOWN ||
+                 c.verdict() == v1::CellVerdict::ENVIRONMENT_CHANGED ||
+                 c.verdict() == v1::CellVerdict::NONDETERMINISM;
+  }
+  return unresolved ? kExitRegressUnresolved : kExitOk;
+}
+
+int Compare(const CompareFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("regress compare", std::string(client.status().message()));
+  v1::CompareRunsRequest req;
+  req.set_run(f.run);
+  req.set_baseline(f.baseline);
+  req.set_resamples(f.resamples);
+  req.set_bootstrap_seed(f.seed);
+  absl::StatusOr<v1::CompareRunsResponse> r = (*client)->CompareRuns(req);
+  if (!r.ok()) return ReportRpcError("regress compare", r.status());
+  if (f.common.output == "json") {
+    std::cout << Json(*r) << "\n";
+    return CompareExitCode(*r);
+  }
+  std::cout << r->run() << " (" << r->run_code_version() << ") against " << r->baseline() << " ("
+            << r->baseline_code_version() << "), "
+            << (r->same_platform() ? "same platform" : "different platform") << "\n";
+  std::cout << absl::StrFormat("%-44s %-19s %9s %12s %12s %27s %9s  %s\n", "CELL", "VERDICT",
+                               "CHANGED", "BASELINE", "CANDIDATE", "DIFFERENCE [CI]", "Q",
+                               "REASON");
+  for (const v1::CellVerdict& c : r->cells()) {
+    std::cout << absl::StrFormat(
+        "%-44s %-19s %9s %12s %12s %27s %9s  %s\n", c.cell().key(),
+        v1::CellVerdict::Verdict_Name(c.verdict()),
+        absl::StrCat(c.changed_trials(), "/", c.common_trials()), Num(c.baseline_median()),
+        Num(c.candidate_median()),
+        absl::StrCat(Num(c.median_difference()), " [", Num(c.ci_lo()), ", ", Num(c.ci_hi()), "]"),
+        Num(c.q_value()), c.reason());
+    if (c.localised()) {
+      std::cout << absl::StrFormat("%-44s first difference: trial %d, step %d, %s\n", "",
+                                   c.first_difference_trial(), c.first_difference_step(),
+                                   c.first_difference_series());
+    }
+  }
+  return CompareExitCode(*r);
+}
+
 }  // namespace
 
 void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_spec) {
@@ -322,6 +382,20 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
       AddRegressCommon(cmd, &f->common);
       cmd->callback([f, exit_code] { *exit_code = SuiteShow(*f); });
     }
+  }
+  {
+    auto f = std::make_shared<CompareFlags>();
+    CLI::App* cmd = regress->add_subcommand(
+        "compare",
+        "Every cell of a run against a baseline (default: the suite's latest blessed run); exit "
+        "4 when a cell is WORSE, 5 when one is UNKNOWN or a reference arm changed");
+    cmd->add_option("run", f->run, "runs/ID or ID")->required();
+    cmd->add_option("--baseline", f->baseline, "runs/ID or ID of the same suite");
+    cmd->add_option("--resamples", f->resamples, "Bootstrap resamples per cell (default 2000)")
+        ->check(CLI::Range(1, 100000));
+    cmd->add_option("--seed", f->seed, "Bootstrap seed (default 1)");
+    AddRegressCommon(cmd, &f->common);
+    cmd->callback([f, exit_code] { *exit_code = Compare(*f); });
   }
   {
     auto f = std::make_shared<RunFlags>();

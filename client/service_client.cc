@@ -341,4 +341,13 @@ absl::StatusOr<v1::GetCellHistoryResponse> ServiceClient::GetCellHistory(
       req, deadline_);
 }
 
+absl::StatusOr<v1::CompareRunsResponse> ServiceClient::CompareRuns(
+    const v1::CompareRunsRequest& req) {
+  return Call<v1::CompareRunsRequest, v1::CompareRunsResponse>(
+      [this](grpc::ClientContext* c, const v1::CompareRunsRequest& r, v1::CompareRunsResponse* o) {
+        return regress_->CompareRuns(c, r, o);
+      },
+      req, deadline_);
+}
+
 }  // namespace alicebench

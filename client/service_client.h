@@ -70,6 +70,7 @@ class ServiceClient {
   absl::StatusOr<v1::ListRunsResponse> ListRuns(const v1::ListRunsRequest& req);
   absl::StatusOr<v1::Blessing> BlessRun(const v1::BlessRunRequest& req);
   absl::StatusOr<v1::GetCellHistoryResponse> GetCellHistory(const v1::GetCellHistoryRequest& req);
+  absl::StatusOr<v1::CompareRunsResponse> CompareRuns(const v1::CompareRunsRequest& req);
 
  private:
   std::shared_ptr<grpc::Channel> channel_;

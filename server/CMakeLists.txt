@@ -6,6 +6,7 @@ find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
 add_library(alicebench_service STATIC
   page_token.cc
   regress_api.cc
+  regress_compare.cc
   regress_runs.cc
   regress_store.cc
   sqlite.cc

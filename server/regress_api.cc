@@ -13,6 +13,7 @@
 #include "grpcpp/grpcpp.h"
 #include "server/errors.h"
 #include "server/job_api.h"
+#include "server/regress_compare.h"
 #include "server/results_api.h"
 #include "worker/common/status_macros.h"
 #include "worker/experiment/experiment.h"
@@ -29,6 +30,9 @@ constexpr int kDefaultHistoryRuns = 100;
 constexpr int kMaxHistoryRuns = 1000;
 // The CI level of a history point's median.
 constexpr double kHistoryCiLevel = 0.95;
+// CompareRuns lists at most this many changed trial indices per cell (all are counted): enough
+// to find them with `trials`, bounded for a cell where every trial changed.
+constexpr size_t kMaxListedChangedTrials = 100;
 
 std::string Hex16(uint64_t v) { return absl::StrFormat("%016x", v); }
 
@@ -412,6 +416,75 @@ absl::StatusOr<v1::GetCellHistoryResponse> RegressApi::GetCellHistory(
   return out;
 }
 
+absl::StatusOr<v1::CompareRunsResponse> RegressApi::CompareRuns(const v1::CompareRunsRequest& req) {
+  RunCompareQuery q;
+  AB_ASSIGN_OR_RETURN(q.run, RunFromName(req.run(), "run"));
+  if (!req.baseline().empty()) {
+    AB_ASSIGN_OR_RETURN(q.baseline, RunFromName(req.baseline(), "baseline"));
+  }
+  if (req.resamples() < 0 || req.resamples() > ResultQueries::kMaxResamples) {
+    return InvalidRequestField("resamples", absl::StrCat(req.resamples(), " is outside [0, ",
+                                                         ResultQueries::kMaxResamples, "]"));
+  }
+  if (req.resamples() != 0) q.resamples = req.resamples();
+  if (req.bootstrap_seed() != 0) q.bootstrap_seed = req.bootstrap_seed();
+  absl::StatusOr<RunComparison> c = CompareRunCells(db_, &store_, &runs_, &results_, q);
+  if (!c.ok()) {
+    if (c.status().code() == absl::StatusCode::kNotFound) {
+      return NotFoundIn(c.status(), q.baseline.empty() ? "run" : "run or baseline");
+    }
+    return c.status();
+  }
+  v1::CompareRunsResponse out;
+  out.set_run(absl::StrCat("runs/", c->run.record.id));
+  out.set_baseline(absl::StrCat("runs/", c->baseline.record.id));
+  out.set_run_code_version(c->run.record.code_version);
+  out.set_baseline_code_version(c->baseline.record.code_version);
+  out.set_same_platform(c->run.record.platform_digest == c->baseline.record.platform_digest);
+  out.set_resamples(q.resamples);
+  out.set_bootstrap_seed(q.bootstrap_seed);
+  for (size_t i = 0; i < c->cells.size(); ++i) {
+    const regress::CellComparison& r = c->cells[i];
+    v1::CellVerdict* v = out.add_cells();
+    *v->mutable_cell() = ApiCell(c->suite.cells[i]);
+    v1::CellVerdict::Verdict verdict = v1::CellVerdict::VERDICT_UNSPECIFIED;
+    (void)v1::CellVerdict::Verdict_Parse(regress::VerdictName(r.verdict), &verdict);
+    v->set_verdict(verdict);
+    v->set_reason(c->damaged_trials[i] == 0 ? r.reason
+                                            : absl::StrCat(r.reason, " (", c->damaged_trials[i],
+                                                           " damaged stored trials left out)"));
+    v->set_common_trials(r.common_trials);
+    v->set_identical_trials(r.identical_trials);
+    v->set_changed_trials(static_cast<int64_t>(r.changed_trials.size()));
+    for (size_t k = 0; k < r.changed_trials.size() && k < kMaxListedChangedTrials; ++k) {
+      v->add_first_changed_trials(r.changed_trials[k]);
+    }
+    v->set_only_baseline(r.only_baseline);
+    v->set_only_candidate(r.only_candidate);
+    if (r.first_difference) {
+      v->set_localised(true);
+      v->set_first_difference_trial(r.first_difference->trial);
+      v->set_first_difference_step(r.first_difference->step);
+      v->set_first_difference_series(r.first_difference->series);
+    }
+    v->set_baseline_median(r.baseline_median);
+    v->set_candidate_median(r.candidate_median);
+    v->set_median_difference(r.median_difference);
+    v->set_ci_lo(r.ci_lo);
+    v->set_ci_hi(r.ci_hi);
+    v->set_margin(r.margin);
+    v->set_wilcoxon_p(r.wilcoxon_p);
+    v->set_q_value(r.q_value);
+    v->set_tost_p(r.tost_p);
+    v->set_baseline_failed(r.baseline_failed);
+    v->set_candidate_failed(r.candidate_failed);
+    v->set_fisher_p(r.fisher_p);
+    v->set_fisher_q(r.fisher_q);
+    v->set_trials_to_resolve(r.trials_to_resolve);
+  }
+  return out;
+}
+
 namespace {
 
 class RegressService final : public v1::Regress::Service {
@@ -448,6 +521,10 @@ class RegressService final : public v1::Regress::Service {
   grpc::Status GetCellHistory(grpc::ServerContext*, const v1::GetCellHistoryRequest* req,
                               v1::GetCellHistoryResponse* resp) override {
     return Reply(api_.GetCellHistory(*req), resp);
+  }
+  grpc::Status CompareRuns(grpc::ServerContext*, const v1::CompareRunsRequest* req,
+                           v1::CompareRunsResponse* resp) override {
+    return Reply(api_.CompareRuns(*req), resp);
   }
 
  private:

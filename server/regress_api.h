@@ -47,7 +47,7 @@ class RegressApi {
  public:
   // Both must outlive this object.
   RegressApi(Store* store, JobManager* jobs)
-      : store_(store), jobs_(jobs), runs_(&store_, jobs), results_(store, jobs) {}
+      : db_(store), store_(store), jobs_(jobs), runs_(&store_, jobs), results_(store, jobs) {}
 
   absl::StatusOr<v1::Suite> CreateSuite(const v1::CreateSuiteRequest& req);
   absl::StatusOr<v1::Suite> GetSuite(const v1::GetSuiteRequest& req);
@@ -57,8 +57,10 @@ class RegressApi {
   absl::StatusOr<v1::ListRunsResponse> ListRuns(const v1::ListRunsRequest& req);
   absl::StatusOr<v1::Blessing> BlessRun(const v1::BlessRunRequest& req);
   absl::StatusOr<v1::GetCellHistoryResponse> GetCellHistory(const v1::GetCellHistoryRequest& req);
+  absl::StatusOr<v1::CompareRunsResponse> CompareRuns(const v1::CompareRunsRequest& req);
 
  private:
+  Store* db_;  // the trials CompareRuns loads
   RegressStore store_;
   JobManager* jobs_;
   RegressRuns runs_;

@@ -136,6 +136,61 @@ metric = "regret_path"
   EXPECT_TRUE(absl::StrContains(r.err, "--slot")) << r.err;
 }
 
+// `regress compare`: exit 0 when every cell is SAME (the same suite run twice, against the blessed
+// run by default), and 4 or 5 as the verdicts say when a candidate's alice has another lambda.
+TEST_F(CliTest, RegressCompareExitCodesFollowTheVerdicts) {
+  const std::string changed_spec = dir_.File("lambda.toml");
+  std::string text = SmallSpecToml(12, 60);
+  const std::string table = "[algorithms.alice]\n";
+  ASSERT_NE(text.find(table), std::string::npos);
+  text.replace(text.find(table), table.size(), table + "lambda = 0.0011\n");
+  std::ofstream(changed_spec) << text;
+  for (const auto& [name, file] :
+       {std::pair{"cmp", "spec.toml"}, std::pair{"cmpl", "lambda.toml"}}) {
+    const std::string suite = dir_.File(absl::StrCat(name, ".toml"));
+    std::ofstream(suite) << "name = \"" << name << "\"\n[[specs]]\nname = \"spec\"\nfile = \""
+                         << file << "\"\n[[cells]]\nspec = \"spec\"\nalgorithm = \"alice\"\n"
+                         << "metric = \"regret_path\"\n[[cells]]\nspec = \"spec\"\n"
+                         << "algorithm = \"optimal\"\nmetric = \"cum_cost\"\n";
+    Result r = Cli(absl::StrCat("regress suite add ", suite));
+    ASSERT_EQ(r.code, 0) << r.err;
+  }
+  auto run = [&](const std::string& suite, const std::string& slot) {
+    Result r =
+        Cli(absl::StrCat("regress run --suite ", suite, " --slot ", slot, " --watch -q -o json"));
+    EXPECT_EQ(r.code, 0) << r.err;
+    return r.code == 0 ? nlohmann::json::parse(r.out)["name"].get<std::string>() : std::string();
+  };
+  const std::string one = run("cmp", "one"), two = run("cmp", "two"), cand = run("cmpl", "one");
+  ASSERT_FALSE(one.empty() || two.empty() || cand.empty());
+
+  Result r = Cli(absl::StrCat("regress compare ", two));
+  EXPECT_EQ(r.code, 2) << r.err;  // nothing blessed: FAILED_PRECONDITION naming baseline
+  EXPECT_TRUE(absl::StrContains(r.err, "baseline")) << r.err;
+  r = Cli(absl::StrCat("regress bless ", one, " --reason first --who cli-test"));
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = Cli(absl::StrCat("regress compare ", two));
+  EXPECT_EQ(r.code, 0) << r.out << r.err;
+  EXPECT_TRUE(absl::StrContains(r.out, "SAME")) << r.out;
+
+  r = Cli(absl::StrCat("regress compare ", cand, " --baseline ", one, " -o json"));
+  const nlohmann::json cells = nlohmann::json::parse(r.out)["cells"];
+  ASSERT_EQ(cells.size(), 2u) << r.out;
+  int expected = 0;
+  for (const nlohmann::json& c : cells) {
+    const std::string v = c["verdict"].get<std::string>();
+    if (v == "WORSE") expected = 4;
+    if (expected == 0 && (v == "UNKNOWN" || v == "ENVIRONMENT_CHANGED" || v == "NONDETERMINISM"))
+      expected = 5;
+  }
+  EXPECT_NE(cells[0]["verdict"], "SAME") << r.out;  // alice's lambda changed
+  EXPECT_EQ(cells[1]["verdict"], "SAME") << r.out;  // the reference arm did not
+  EXPECT_EQ(r.code, expected) << r.out;
+  r = Cli(absl::StrCat("regress compare ", cand, " --baseline ", one));
+  EXPECT_EQ(r.code, expected) << r.out;
+  EXPECT_TRUE(absl::StrContains(r.out, "first difference: trial ")) << r.out;
+}
+
 TEST_F(CliTest, SubmitWatchAndQueryCommands) {
   Result r = Cli(absl::StrCat("submit ", spec_, " --watch --label team=cli"));
   ASSERT_EQ(r.code, 0) << r.err;

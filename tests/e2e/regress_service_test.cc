@@ -360,5 +360,78 @@ TEST_F(RegressServiceTest, ListRunsPagesAndTheCellHistoryFollowsTheRuns) {
   EXPECT_EQ(ErrorField(client_->GetCellHistory(h).status()), "cell");
 }
 
+// CompareRuns (tier 1 through the service): the same suite run twice is SAME in every cell, by
+// digests; a candidate suite whose alice has lambda 1.1e-3 instead of 1e-3 changes alice's cell,
+// localised to its first changed trial, and leaves the reference arm's cell SAME; without a
+// blessed run there is no default baseline, and a baseline without the cell is refused.
+TEST_F(RegressServiceTest, CompareRunsIsSameByDigestsAndLocalisesAChangedSpec) {
+  v1::Suite base = SmallSuite("cmp");
+  v1::Cell* reference = base.add_cells();
+  reference->set_spec("a");
+  reference->set_algorithm("optimal");
+  reference->set_metric(v1::CUM_COST);
+  reference->set_delta(0.05);
+  reference->set_alpha(0.05);
+  CreateOrDie(base);
+  v1::Suite candidate = base;
+  candidate.set_name("cmp-lambda");
+  v1::AlgorithmSpec* alice = candidate.mutable_specs(0)->mutable_spec()->mutable_algorithms(0);
+  ASSERT_EQ(alice->label(), "alice");
+  alice->mutable_alice()->set_lambda(1.1e-3);  // the default is 1e-3
+  CreateOrDie(candidate);
+
+  absl::StatusOr<v1::Run> one = StartRun("cmp", "one");
+  absl::StatusOr<v1::Run> two = StartRun("cmp", "two");
+  absl::StatusOr<v1::Run> changed = StartRun("cmp-lambda", "one");
+  ASSERT_TRUE(one.ok() && two.ok() && changed.ok());
+  for (const v1::Run* r : {&*one, &*two, &*changed}) {
+    ASSERT_EQ(WaitRun(r->name()).state(), v1::Job::SUCCEEDED);
+  }
+
+  v1::CompareRunsRequest req;
+  req.set_run(two->name());
+  EXPECT_EQ(ErrorField(client_->CompareRuns(req).status()), "baseline");  // nothing blessed
+
+  req.set_baseline(one->name());
+  absl::StatusOr<v1::CompareRunsResponse> same = client_->CompareRuns(req);
+  ASSERT_TRUE(same.ok()) << same.status();
+  EXPECT_TRUE(same->same_platform());
+  ASSERT_EQ(same->cells_size(), 2);
+  for (const v1::CellVerdict& c : same->cells()) {
+    EXPECT_EQ(c.verdict(), v1::CellVerdict::SAME) << c.cell().key() << ": " << c.reason();
+    EXPECT_EQ(c.common_trials(), kTrials);
+    EXPECT_EQ(c.identical_trials(), kTrials);
+    EXPECT_EQ(c.changed_trials(), 0);
+    EXPECT_FALSE(c.localised());
+  }
+
+  req.set_run(changed->name());
+  absl::StatusOr<v1::CompareRunsResponse> diff = client_->CompareRuns(req);
+  ASSERT_TRUE(diff.ok()) << diff.status();
+  ASSERT_EQ(diff->cells_size(), 2);
+  const v1::CellVerdict& a = diff->cells(0);
+  EXPECT_EQ(a.cell().algorithm(), "alice");
+  EXPECT_NE(a.verdict(), v1::CellVerdict::SAME) << a.reason();
+  EXPECT_GT(a.changed_trials(), 0);
+  ASSERT_TRUE(a.localised()) << a.reason();
+  ASSERT_GT(a.first_changed_trials_size(), 0);
+  EXPECT_EQ(a.first_difference_trial(), a.first_changed_trials(0));
+  EXPECT_GE(a.first_difference_step(), 1);
+  EXPECT_LE(a.first_difference_step(), kHorizon);
+  const v1::CellVerdict& opt = diff->cells(1);
+  EXPECT_EQ(opt.cell().algorithm(), "optimal");
+  EXPECT_EQ(opt.verdict(), v1::CellVerdict::SAME) << opt.reason();  // its streams are its own
+
+  // The baseline's suite must have the candidate's cells.
+  v1::Suite other = SmallSuite("cmp-other");
+  other.mutable_cells(0)->set_algorithm("optimal");
+  CreateOrDie(other);
+  absl::StatusOr<v1::Run> other_run = StartRun("cmp-other", "one");
+  ASSERT_TRUE(other_run.ok()) << other_run.status();
+  WaitRun(other_run->name());
+  req.set_baseline(other_run->name());
+  EXPECT_EQ(ErrorField(client_->CompareRuns(req).status()), "baseline");
+}
+
 }  // namespace
 }  // namespace alicebench

@@ -1,0 +1,47 @@
+// CompareRuns on internal types: every cell of a suite's run against a baseline run of the same
+// suite, each cell's trials loaded from the store and judged by worker/regress/verdict.h
+// (CompareCell, then Benjamini-Hochberg across the cells, then the reference-arm rule).
+// server/regress_api.cc maps the result to the v1 CompareRunsResponse.
+#ifndef ALICEBENCH_SERVER_REGRESS_COMPARE_H_
+#define ALICEBENCH_SERVER_REGRESS_COMPARE_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "server/regress_api.h"  // CellKey
+#include "server/regress_runs.h"
+#include "server/regress_store.h"
+#include "server/results.h"
+#include "server/store.h"
+#include "worker/regress/verdict.h"
+
+namespace alicebench {
+
+struct RunComparison {
+  RunInfo run, baseline;
+  SuiteRecord suite;
+  std::vector<regress::CellComparison> cells;  // in suite.cells' order
+  std::vector<int64_t> damaged_trials;         // per cell: stored trials left out (both runs)
+};
+
+struct RunCompareQuery {
+  std::string run;       // the candidate's id
+  std::string baseline;  // a run id; empty: the candidate suite's latest blessed run
+  int resamples = 2000;
+  uint64_t bootstrap_seed = 1;
+};
+
+// The candidate's cells, each against the baseline run's cell of the same key (CellKey): the
+// baseline may be a run of another suite that has those cells (a candidate spec registered as a
+// suite of its own). FailedPrecondition (naming `run` or `baseline`) when a run has not
+// succeeded, the baseline's suite lacks one of the cells, or the suite has no blessed run and
+// none is given; NotFound for an unknown run; the errors of CompareCell otherwise.
+absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regress,
+                                              RegressRuns* runs, ResultQueries* results,
+                                              const RunCompareQuery& q);
+
+}  // namespace alicebench
+
+#endif  // ALICEBENCH_SERVER_REGRESS_COMPARE_H_
