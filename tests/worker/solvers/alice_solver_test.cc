@@ -1062,7 +1062,6 @@ TEST(AliceSolverTest, OutputReuseGivesIdenticalResults) {
   }
 }
 
-#ifdef ALICEBENCH_COUNT_MALLOC
 // Issue 10: the problem Alice solved at step 185 of alice_exp3's trial 50, written from the
 // controller's own state before the fix (tests/data/alice_exp3_trial50_step185.json). The
 // smallest eigenvalue of S, 49.3, is 4.0e-13 of the largest (1.2e14), but ~20 times above the
@@ -1133,6 +1132,7 @@ TEST(AliceSolverTest, IllConditionedSOfExp3Trial50IsMinimisedAndCertified) {
   EXPECT_GT(bad.optimality_gap, 1e14);
 }
 
+#ifdef ALICEBENCH_COUNT_MALLOC
 TEST(AliceSolverTest, FrobeniusSolveDoesNotAllocate) {
   Gen g(13);
   for (int k = 0; k < 40; ++k) {
