@@ -141,6 +141,20 @@ constexpr char kRunColumns[] =
     "r.id, s.name, r.slot, r.code_version, r.platform, r.platform_digest, r.create_time_ms, "
     "r.seq";
 
+// Whether the literal `text` contains the literal `part`: the static_asserts below keep each
+// query's column list equal to kRunColumns. A loop over indices, because string_view::find is
+// not a constant expression under GCC 12's -fsanitize=undefined (its null check is
+// instrumented), which broke the asan preset's build.
+template <size_t N, size_t M>
+constexpr bool ContainsLiteral(const char (&text)[N], const char (&part)[M]) {
+  for (size_t i = 0; i + M <= N; ++i) {
+    size_t k = 0;
+    while (k + 1 < M && text[i + k] == part[k]) ++k;
+    if (k + 1 == M) return true;
+  }
+  return false;
+}
+
 // A row selected with kRunColumns (columns 0..7), then its jobs.
 absl::StatusOr<RunRecord> ReadRun(Conn& c, const Stmt& st) {
   static constexpr char kJobs[] =
@@ -178,7 +192,7 @@ absl::StatusOr<RunRecord> RunById(Conn& c, const std::string& id) {
   static constexpr char kSql[] =
       "SELECT r.id, s.name, r.slot, r.code_version, r.platform, r.platform_digest, "
       "r.create_time_ms, r.seq FROM runs r JOIN suites s ON s.seq = r.suite_seq WHERE r.id = ?1";
-  static_assert(std::string_view(kSql).find(kRunColumns) != std::string_view::npos);
+  static_assert(ContainsLiteral(kSql, kRunColumns));
   AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
   st.Bind(1, id);
   AB_ASSIGN_OR_RETURN(const bool row, st.Step());
@@ -399,7 +413,7 @@ absl::StatusOr<RunPage> RegressStore::ListRuns(const std::string& suite, int pag
         "SELECT r.id, s.name, r.slot, r.code_version, r.platform, r.platform_digest, "
         "r.create_time_ms, r.seq FROM runs r JOIN suites s ON s.seq = r.suite_seq "
         "WHERE r.seq < ?1 AND (?2 = '' OR s.name = ?2) ORDER BY r.seq DESC LIMIT ?3";
-    static_assert(std::string_view(kSql).find(kRunColumns) != std::string_view::npos);
+    static_assert(ContainsLiteral(kSql, kRunColumns));
     std::vector<std::string> ids;
     int64_t last_seq = 0;
     {
