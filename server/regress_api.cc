@@ -428,13 +428,9 @@ absl::StatusOr<v1::CompareRunsResponse> RegressApi::CompareRuns(const v1::Compar
   }
   if (req.resamples() != 0) q.resamples = req.resamples();
   if (req.bootstrap_seed() != 0) q.bootstrap_seed = req.bootstrap_seed();
-  absl::StatusOr<RunComparison> c = CompareRunCells(db_, &store_, &runs_, &results_, q);
-  if (!c.ok()) {
-    if (c.status().code() == absl::StatusCode::kNotFound) {
-      return NotFoundIn(c.status(), q.baseline.empty() ? "run" : "run or baseline");
-    }
-    return c.status();
-  }
+  AB_ASSIGN_OR_RETURN(const RunComparison compared,
+                      CompareRunCells(db_, &store_, &runs_, &results_, q));
+  const RunComparison* c = &compared;
   v1::CompareRunsResponse out;
   out.set_run(absl::StrCat("runs/", c->run.record.id));
   out.set_baseline(absl::StrCat("runs/", c->baseline.record.id));

@@ -20,7 +20,12 @@ absl::Status Precondition(const std::string& field, const std::string& what) {
 
 absl::StatusOr<RunInfo> SucceededRun(RegressRuns* runs, const std::string& id,
                                      const std::string& field) {
-  AB_ASSIGN_OR_RETURN(RunInfo info, runs->GetRun(id));
+  absl::StatusOr<RunInfo> found = runs->GetRun(id);
+  if (!found.ok()) {
+    if (found.status().code() != absl::StatusCode::kNotFound) return found.status();
+    return WithField(WithReason(found.status(), kReasonNotFound), field);
+  }
+  RunInfo info = *std::move(found);
   if (info.state != JobState::kSucceeded) {
     return Precondition(field, absl::StrCat("run ", id, " is ", JobStateName(info.state),
                                             "; only runs whose every job succeeded compare"));

@@ -37,7 +37,8 @@ struct RunCompareQuery {
 // baseline may be a run of another suite that has those cells (a candidate spec registered as a
 // suite of its own). FailedPrecondition (naming `run` or `baseline`) when a run has not
 // succeeded, the baseline's suite lacks one of the cells, or the suite has no blessed run and
-// none is given; NotFound for an unknown run; the errors of CompareCell otherwise.
+// none is given; NotFound naming `run` or `baseline` for an unknown run; the errors of
+// CompareCell otherwise.
 absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regress,
                                               RegressRuns* runs, ResultQueries* results,
                                               const RunCompareQuery& q);

@@ -431,6 +431,10 @@ TEST_F(RegressServiceTest, CompareRunsIsSameByDigestsAndLocalisesAChangedSpec) {
   WaitRun(other_run->name());
   req.set_baseline(other_run->name());
   EXPECT_EQ(ErrorField(client_->CompareRuns(req).status()), "baseline");
+  req.set_baseline("runs/run-0000000000000000");
+  absl::Status unknown = client_->CompareRuns(req).status();
+  EXPECT_EQ(unknown.code(), absl::StatusCode::kNotFound) << unknown;
+  EXPECT_EQ(ErrorField(unknown), "baseline");
 }
 
 }  // namespace
