@@ -2,10 +2,7 @@
 
 #include <sqlite3.h>
 
-#include <chrono>
 #include <limits>
-#include <mutex>
-#include <random>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -24,16 +21,7 @@ namespace alicebench {
 using sqlite::Conn;
 using sqlite::Stmt;
 
-std::string NewRunId() {
-  static std::mutex mu;
-  static std::mt19937_64 gen([] {
-    std::random_device rd;
-    return (static_cast<uint64_t>(rd()) << 32) ^ rd() ^
-           static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
-  }());
-  std::lock_guard<std::mutex> lock(mu);
-  return absl::StrFormat("run-%016x", gen());
-}
+std::string NewRunId() { return NewRandomId("run"); }
 
 namespace {
 

@@ -67,7 +67,7 @@ bool IsTerminal(JobState state) {
          state == JobState::kCancelled;
 }
 
-std::string NewJobId() {
+std::string NewRandomId(const char* prefix) {
   static std::mutex mu;
   static std::mt19937_64 gen([] {
     std::random_device rd;
@@ -75,8 +75,10 @@ std::string NewJobId() {
            static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
   }());
   std::lock_guard<std::mutex> lock(mu);
-  return absl::StrFormat("job-%016x", gen());
+  return absl::StrFormat("%s-%016x", prefix, gen());
 }
+
+std::string NewJobId() { return NewRandomId("job"); }
 
 namespace {
 

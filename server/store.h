@@ -45,6 +45,8 @@ bool IsTerminal(JobState state);  // SUCCEEDED, FAILED, CANCELLED
 inline constexpr size_t kMaxJobIdBytes = 128;
 inline constexpr size_t kMaxStoredLabelBytes = 128;
 
+// "<prefix>-<16 hex>" from one seeded generator for the whole server (job and run ids).
+std::string NewRandomId(const char* prefix);
 // A new job id, "job-<16 hex>" (random): what CreateJob assigns to a job without one.
 std::string NewJobId();
 
