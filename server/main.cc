@@ -70,6 +70,11 @@ int main(int argc, char** argv) {
   }
   std::fprintf(stderr, "alicebench-server %s: database %s, %d trial threads\n",
                alicebench::CodeVersion(), config.db.c_str(), config.EffectiveThreads());
+  if ((*server)->store()->QuickCheckedAtOpen()) {
+    std::fprintf(stderr,
+                 "alicebench-server: the store was not closed cleanly last time; its "
+                 "quick_check passed\n");
+  }
   std::printf("listening on %s\n", (*server)->address().c_str());
   std::fflush(stdout);
 

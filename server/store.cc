@@ -324,6 +324,8 @@ class Store::Impl {
   std::mutex backup_mu_;
   // Init created the database file (it did not exist): an empty file is then this call's own.
   bool created_file_ = false;
+  // Init ran PRAGMA quick_check (Store::QuickCheckedAtOpen).
+  bool quick_checked_ = false;
 };
 
 Store::Impl::~Impl() {
@@ -356,6 +358,16 @@ absl::Status Store::Impl::Init() {
       }
     }  // any other error: SQLite's open below reports it
   }
+  // A store closed cleanly leaves no WAL file: its last connection checkpoints the WAL and
+  // deletes it. Any process that dies with the file open (kill -9, a crash, a power loss)
+  // leaves path-wal behind, even one that only read. So a WAL file before this call's first
+  // connection means the last session did not end cleanly (or another process has the file
+  // open now), and only then is the O(size) quick_check worth its time at start-up.
+  bool unclean = false;
+  if (path_ != ":memory:" && path_.rfind("file:", 0) != 0) {
+    struct stat wal;
+    unclean = ::stat(absl::StrCat(path_, "-wal").c_str(), &wal) == 0;
+  }
   AB_ASSIGN_OR_RETURN(
       std::unique_ptr<Conn> writer_conn,
       Conn::Open(path_, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, opts_.busy_timeout_ms));
@@ -382,7 +394,8 @@ absl::Status Store::Impl::Init() {
     return absl::FailedPreconditionError(absl::StrCat(
         "store ", path_, ": not an alicebench store (has tables but no schema version)"));
   }
-  if (*version > 0) {
+  if (*version > 0 && (unclean || opts_.quick_check == StoreOptions::QuickCheck::kAlways)) {
+    quick_checked_ = true;
     absl::StatusOr<std::vector<std::string>> check = w.QueryColumn("PRAGMA quick_check");
     if (!check.ok()) {
       return absl::DataLossError(absl::StrCat("store ", path_, ": quick_check failed: ",
@@ -457,6 +470,8 @@ Store::Store(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Store::~Store() = default;
 
 int Store::SchemaVersion() { return kSchemaVersion; }
+
+bool Store::QuickCheckedAtOpen() const { return impl_->quick_checked_; }
 
 absl::StatusOr<std::unique_ptr<Store>> Store::Open(const std::string& path, StoreOptions opts) {
   auto impl = std::make_unique<Impl>(path, opts);

@@ -176,13 +176,20 @@ struct StoreOptions {
   // test can make the database "full" (SQLITE_FULL, ResourceExhausted) without filling a disk;
   // Store::SetMaxPageCountForTesting changes it on an open store.
   int64_t max_page_count = 0;
+  // When Open runs PRAGMA quick_check, which reads every page (O(size): bench/store_bench.cc
+  // measures it on a multi-GB file). kAfterUncleanShutdown: only when the previous session did
+  // not close the store (its WAL file is still there); `alicebench admin check` runs the full
+  // integrity_check on demand. kAlways: at every Open.
+  enum class QuickCheck { kAfterUncleanShutdown, kAlways };
+  QuickCheck quick_check = QuickCheck::kAfterUncleanShutdown;
 };
 
 class Store {
  public:
   // Opens (creating if absent) the database at `path` and migrates it to the current schema.
   // Errors: FailedPrecondition when the file's schema (PRAGMA user_version) is NEWER than this
-  // binary's; DataLoss when it is not a database or PRAGMA quick_check is not "ok", and when
+  // binary's; DataLoss when it is not a database or PRAGMA quick_check (run after an unclean
+  // shutdown, StoreOptions::quick_check) is not "ok", and when
   // the file exists but is empty (0 bytes) and this call did not create it: SQLite would take
   // it for a new database, but a store is never empty once opened, so an empty file is a
   // truncated store or a mistake, not something to initialise silently.
@@ -196,6 +203,8 @@ class Store {
 
   // The schema version this binary writes (PRAGMA user_version).
   static int SchemaVersion();
+  // Open ran PRAGMA quick_check: the previous session ended uncleanly, or kAlways.
+  bool QuickCheckedAtOpen() const;
 
   // ---- Jobs. Every write is durable when it returns.
 

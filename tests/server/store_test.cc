@@ -666,7 +666,37 @@ TEST_F(StoreTest, GarbageFileIsRefused) {
   EXPECT_EQ(s.status().code(), absl::StatusCode::kDataLoss) << s.status();
 }
 
-TEST_F(StoreTest, CorruptPagesAreRefusedAtOpen) {
+// quick_check reads the whole file, so start-up runs it only after an unclean shutdown (a WAL
+// file left behind) or when asked to; a clean close and reopen skips it.
+TEST_F(StoreTest, QuickCheckRunsAtOpenOnlyAfterAnUncleanShutdownOrWhenAsked) {
+  {
+    auto store = OpenOrDie(path_);
+    ASSERT_NE(store, nullptr);
+    EXPECT_FALSE(store->QuickCheckedAtOpen()) << "a new store has nothing to check";
+    ASSERT_TRUE(store->PutResults(store->CreateJob(NewJob("q"))->id, Trials(0, 0, 5)).get().ok());
+  }
+  ASSERT_FALSE(fs::exists(path_ + "-wal"));
+  {
+    auto store = OpenOrDie(path_);
+    ASSERT_NE(store, nullptr);
+    EXPECT_FALSE(store->QuickCheckedAtOpen()) << "the last session closed the store";
+  }
+  {
+    StoreOptions always;
+    always.quick_check = StoreOptions::QuickCheck::kAlways;
+    auto store = OpenOrDie(path_, always);
+    ASSERT_NE(store, nullptr);
+    EXPECT_TRUE(store->QuickCheckedAtOpen());
+  }
+  // What a process killed with the store open leaves (measured with a reader killed by
+  // _exit: a 0-byte WAL; a writer's holds frames, see AcknowledgedResultsSurviveKill9).
+  std::ofstream(path_ + "-wal", std::ios::binary).close();
+  auto store = OpenOrDie(path_);
+  ASSERT_NE(store, nullptr);
+  EXPECT_TRUE(store->QuickCheckedAtOpen());
+}
+
+TEST_F(StoreTest, CorruptPagesAreRefusedAtOpenAfterAnUncleanShutdownOrWhenAsked) {
   {
     auto store = OpenOrDie(path_);
     const std::string job = store->CreateJob(NewJob("c"))->id;
@@ -682,7 +712,14 @@ TEST_F(StoreTest, CorruptPagesAreRefusedAtOpen) {
     std::mt19937_64 rng(2);
     for (int i = 0; i < 4 * 16384; ++i) f.put(static_cast<char>(rng()));
   }
-  absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path_);
+  StoreOptions always;
+  always.quick_check = StoreOptions::QuickCheck::kAlways;
+  absl::StatusOr<std::unique_ptr<Store>> s = Store::Open(path_, always);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kDataLoss) << s.status();
+  // The same damage after an unclean shutdown (its WAL file left behind), default options.
+  std::ofstream(path_ + "-wal", std::ios::binary).close();
+  s = Store::Open(path_);
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.status().code(), absl::StatusCode::kDataLoss) << s.status();
 }
@@ -1058,6 +1095,8 @@ TEST_F(StoreTest, AcknowledgedResultsSurviveKill9) {
 
     auto store = OpenOrDie(path_);
     ASSERT_NE(store, nullptr);
+    // The killed child left its WAL file: start-up took this for the unclean shutdown it was.
+    EXPECT_TRUE(store->QuickCheckedAtOpen());
     absl::StatusOr<std::string> check = store->Check();
     ASSERT_TRUE(check.ok());
     EXPECT_EQ(*check, "ok");
