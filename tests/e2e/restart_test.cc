@@ -10,6 +10,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <map>
@@ -255,6 +256,108 @@ TEST(RestartTest, KillNineAtRandomMomentsLosesAndDuplicatesNothing) {
 
   Kill9(server);  // the end of the test: one more crash, the file is still sound
   EXPECT_EQ(IntegrityCheck(db), "ok");
+}
+
+// A regression run survives kill -9 as its jobs do: the server is killed twice while a run's
+// jobs are running, each restart resumes them, a second StartRun of the slot after a crash names
+// the same run (idempotent across restarts), and the finished run compares SAME, cell by cell
+// and trial by trial, with a run of the same suite that nobody interrupted.
+TEST(RestartTest, KillNineDuringARegressRunEndsSameAsAnUninterruptedRun) {
+  constexpr int kRunKills = 2;
+  constexpr int64_t kSpecTrials = 600;
+  constexpr int64_t kSpecHorizon = 300;
+  TempDir dir;
+  const std::string db = dir.File("regress_restart.db");
+  const std::string config = dir.File("server.toml");
+  WriteConfig(config, db, "threads = 2\nblock_size = 4\n");
+  Child server = StartServer(config);
+  ASSERT_FALSE(server.address.empty());
+
+  v1::CreateSuiteRequest suite_req;
+  v1::Suite* suite = suite_req.mutable_suite();
+  suite->set_name("restart");
+  for (int i = 0; i < 2; ++i) {
+    v1::SuiteSpec* spec = suite->add_specs();
+    spec->set_name(absl::StrCat("s", i));
+    *spec->mutable_spec() = SmallSpec(kSpecTrials, kSpecHorizon, /*seed=*/41 + i);
+    for (const char* algorithm : {"alice", "optimal"}) {
+      v1::Cell* cell = suite->add_cells();
+      cell->set_spec(spec->name());
+      cell->set_algorithm(algorithm);
+      cell->set_delta(0.05);
+      cell->set_alpha(0.05);
+    }
+  }
+  const int64_t total = 2 * 2 * kSpecTrials;  // two specs of two algorithms
+  {
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+    absl::StatusOr<v1::Suite> created = client->CreateSuite(suite_req);
+    ASSERT_TRUE(created.ok()) << created.status();
+  }
+  auto start_run = [&](const std::string& slot) {
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+    v1::StartRunRequest req;
+    req.set_suite("restart");
+    req.set_slot(slot);
+    return client->StartRun(req);
+  };
+  auto run_done = [&](const v1::Run& run) {
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(20));
+    int64_t done = 0;
+    for (const v1::RunJob& j : run.jobs()) done += std::max<int64_t>(Done(*client, j.job()), 0);
+    return done;
+  };
+  absl::StatusOr<v1::Run> run = start_run("killed");
+  ASSERT_TRUE(run.ok()) << run.status();
+  ASSERT_EQ(run->jobs_size(), 2);
+
+  for (int k = 0; k < kRunKills; ++k) {
+    // Kill once a further tenth of the run's trials is stored (bounded: at most 60 s).
+    const int64_t target = run_done(*run) + total / 10;
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (run_done(*run) < target && std::chrono::steady_clock::now() < give_up)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    const int64_t before = run_done(*run);
+    EXPECT_LT(before, total) << "kill " << k + 1 << " came after the run had ended";
+    Kill9(server);
+    EXPECT_EQ(IntegrityCheck(db), "ok") << "after kill " << k + 1;
+    server = StartServer(config);
+    ASSERT_FALSE(server.address.empty());
+    absl::StatusOr<v1::Run> again = start_run("killed");
+    ASSERT_TRUE(again.ok()) << again.status();
+    EXPECT_EQ(again->name(), run->name()) << "the slot named another run after kill " << k + 1;
+    ASSERT_EQ(again->jobs_size(), 2);
+    for (int j = 0; j < 2; ++j) EXPECT_EQ(again->jobs(j).job(), run->jobs(j).job());
+    std::printf("regress run kill %d: %lld of %lld trials stored before, %lld after restart\n",
+                k + 1, static_cast<long long>(before), static_cast<long long>(total),
+                static_cast<long long>(run_done(*again)));
+  }
+
+  auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
+  for (const v1::RunJob& j : run->jobs()) {
+    const v1::Job end = WaitForEnd(*client, j.job());
+    ASSERT_EQ(end.state(), v1::Job::SUCCEEDED) << j.job() << ": " << end.error().message();
+    EXPECT_FALSE(end.nondeterministic()) << j.job();
+  }
+  absl::StatusOr<v1::Run> reference = start_run("uninterrupted");
+  ASSERT_TRUE(reference.ok()) << reference.status();
+  ASSERT_NE(reference->name(), run->name());
+  for (const v1::RunJob& j : reference->jobs()) {
+    ASSERT_EQ(WaitForEnd(*client, j.job()).state(), v1::Job::SUCCEEDED) << j.job();
+  }
+  v1::CompareRunsRequest cmp;
+  cmp.set_run(run->name());
+  cmp.set_baseline(reference->name());
+  absl::StatusOr<v1::CompareRunsResponse> verdicts = client->CompareRuns(cmp);
+  ASSERT_TRUE(verdicts.ok()) << verdicts.status();
+  ASSERT_EQ(verdicts->cells_size(), 4);
+  for (const v1::CellVerdict& c : verdicts->cells()) {
+    EXPECT_EQ(c.verdict(), v1::CellVerdict::SAME) << c.cell().key() << ": " << c.reason();
+    EXPECT_EQ(c.common_trials(), kSpecTrials) << c.cell().key();
+    EXPECT_EQ(c.identical_trials(), kSpecTrials) << c.cell().key();
+    EXPECT_EQ(c.only_baseline() + c.only_candidate(), 0) << c.cell().key();
+  }
+  Kill9(server);
 }
 
 // SIGTERM while a job runs: health turns NOT_SERVING (or the port closes) and never back to
