@@ -422,6 +422,11 @@ absl::StatusOr<v1::CompareRunsResponse> RegressApi::CompareRuns(const v1::Compar
   if (!req.baseline().empty()) {
     AB_ASSIGN_OR_RETURN(q.baseline, RunFromName(req.baseline(), "baseline"));
   }
+  if (!req.baseline_code_version().empty() && !req.baseline().empty()) {
+    return InvalidRequestField("baseline_code_version",
+                               "give a baseline run or a baseline code version, not both");
+  }
+  q.baseline_code_version = req.baseline_code_version();
   if (req.resamples() < 0 || req.resamples() > ResultQueries::kMaxResamples) {
     return InvalidRequestField("resamples", absl::StrCat(req.resamples(), " is outside [0, ",
                                                          ResultQueries::kMaxResamples, "]"));

@@ -70,7 +70,24 @@ absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regres
   RunComparison out;
   AB_ASSIGN_OR_RETURN(out.run, SucceededRun(runs, q.run, "run"));
   std::string baseline_id = q.baseline;
-  if (baseline_id.empty()) {
+  if (baseline_id.empty() && !q.baseline_code_version.empty()) {
+    AB_ASSIGN_OR_RETURN(const std::vector<std::string> ids,
+                        regress->CodeVersionRuns(out.run.record.suite, q.baseline_code_version));
+    for (const std::string& id : ids) {  // blessed first, then newest first
+      if (id == out.run.record.id) continue;
+      AB_ASSIGN_OR_RETURN(const RunInfo info, runs->GetRun(id));
+      if (info.state == JobState::kSucceeded) {
+        baseline_id = id;
+        break;
+      }
+    }
+    if (baseline_id.empty()) {
+      return Precondition(
+          "baseline_code_version",
+          absl::StrCat("suite ", out.run.record.suite, " has no succeeded run of code version ",
+                       q.baseline_code_version, " other than ", q.run));
+    }
+  } else if (baseline_id.empty()) {
     AB_ASSIGN_OR_RETURN(baseline_id, regress->LatestBlessedRun(out.run.record.suite));
     if (baseline_id.empty()) {
       return Precondition("baseline", absl::StrCat("suite ", out.run.record.suite,

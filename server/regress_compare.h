@@ -29,6 +29,10 @@ struct RunComparison {
 struct RunCompareQuery {
   std::string run;       // the candidate's id
   std::string baseline;  // a run id; empty: the candidate suite's latest blessed run
+  // With `baseline` empty, a pinned code version instead: the candidate suite's run of that
+  // code version other than the candidate, the latest blessed one, else the latest SUCCEEDED
+  // one (FailedPrecondition naming `baseline_code_version` when there is none).
+  std::string baseline_code_version;
   int resamples = 2000;
   uint64_t bootstrap_seed = 1;
 };

@@ -455,6 +455,28 @@ absl::StatusOr<std::vector<RunRecord>> RegressStore::RecentRuns(const std::strin
   return out;
 }
 
+absl::StatusOr<std::vector<std::string>> RegressStore::CodeVersionRuns(
+    const std::string& suite, const std::string& code_version) {
+  std::vector<std::string> out;
+  const absl::Status done = store_->RunRead([&](Conn& c) -> absl::Status {
+    AB_ASSIGN_OR_RETURN(const int64_t suite_seq, SuiteSeq(c, suite));
+    static constexpr char kSql[] =
+        "SELECT r.id, (SELECT max(b.seq) FROM blessings b WHERE b.run_seq = r.seq) AS blessed "
+        "FROM runs r WHERE r.suite_seq = ?1 AND r.code_version = ?2 "
+        "ORDER BY blessed IS NULL, blessed DESC, r.seq DESC";
+    AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
+    st.Bind(1, suite_seq).Bind(2, code_version);
+    for (;;) {
+      AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+      if (!row) break;
+      out.push_back(st.Text(0));
+    }
+    return absl::OkStatus();
+  });
+  if (!done.ok()) return done;
+  return out;
+}
+
 absl::StatusOr<BlessingRecord> RegressStore::Bless(const BlessingRecord& blessing) {
   BlessingRecord row = blessing;
   if (row.time_ms == 0) row.time_ms = NowMs();

@@ -107,6 +107,11 @@ class RegressStore {
                                    const std::string& page_token);
   // The newest `max_runs` runs of `suite`, oldest first.
   absl::StatusOr<std::vector<RunRecord>> RecentRuns(const std::string& suite, int max_runs);
+  // The ids of `suite`'s runs built from `code_version` (RunRecord.code_version), in the order
+  // a pinned code-version baseline prefers them: the blessed ones first, the latest blessing
+  // first, then the others, newest first. NotFound for an unknown suite.
+  absl::StatusOr<std::vector<std::string>> CodeVersionRuns(const std::string& suite,
+                                                           const std::string& code_version);
 
   // Appends a blessing of an existing run (NotFound otherwise) and returns it as stored.
   absl::StatusOr<BlessingRecord> Bless(const BlessingRecord& blessing);

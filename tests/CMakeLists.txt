@@ -76,7 +76,7 @@ target_link_libraries(service_e2e_test PRIVATE alicebench_cli alicebench_service
 ab_gtest(regress_store_test server/regress_store_test.cc)
 target_link_libraries(regress_store_test PRIVATE alicebench_service SQLite::SQLite3)
 ab_gtest(regress_service_test e2e/regress_service_test.cc)
-target_link_libraries(regress_service_test PRIVATE alicebench_cli alicebench_service)
+target_link_libraries(regress_service_test PRIVATE alicebench_cli alicebench_service SQLite::SQLite3)
 ab_gtest(service_parts_test server/service_parts_test.cc)
 target_link_libraries(service_parts_test PRIVATE alicebench_service)
 ab_gtest(hostile_watch_test e2e/hostile_watch_test.cc)

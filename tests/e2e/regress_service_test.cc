@@ -1,7 +1,9 @@
 // The Regress service end to end (proto/alicebench/v1/regress.proto): a small suite over a
 // server on a loopback port, runs idempotent on (suite, slot) also when raced and across a
 // restart, blessings that require a reason, request and suite-file errors that name their
-// field, ListRuns pages and a cell's history.
+// field, ListRuns pages, a cell's history and CompareRuns' baselines.
+#include <sqlite3.h>
+
 #include <set>
 #include <string>
 #include <thread>
@@ -358,6 +360,78 @@ TEST_F(RegressServiceTest, ListRunsPagesAndTheCellHistoryFollowsTheRuns) {
   }
   h.set_cell("a/alice/REGRET_PATH@3");
   EXPECT_EQ(ErrorField(client_->GetCellHistory(h).status()), "cell");
+}
+
+// CompareRuns with a pinned code version as the baseline (baseline_code_version): the
+// suite's latest blessed run of that version, else its latest succeeded one, never the
+// candidate itself; FAILED_PRECONDITION naming the field when the version has no such run,
+// INVALID_ARGUMENT naming it when a baseline run is given too. Every run here is built by this
+// server, so two of them are relabelled "0.9.0-pinned" in the database while it is stopped (the
+// version a build bakes in cannot be chosen at run time).
+TEST_F(RegressServiceTest, APinnedCodeVersionIsItsLatestBlessedElseLatestSucceededRun) {
+  CreateOrDie(SmallSuite("pin"));
+  std::vector<std::string> runs;  // "runs/run-..."
+  for (const char* slot : {"old-1", "old-2", "new"}) {
+    absl::StatusOr<v1::Run> r = StartRun("pin", slot);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_EQ(WaitRun(r->name()).state(), v1::Job::SUCCEEDED);
+    runs.push_back(r->name());
+  }
+  const std::string pinned = "0.9.0-pinned";
+  Stop();
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(dir_.File("regress.db").c_str(), &db), SQLITE_OK);
+    sqlite3_stmt* st = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(db, "UPDATE runs SET code_version = ?1 WHERE id IN (?2, ?3)", -1,
+                                 &st, nullptr),
+              SQLITE_OK);
+    sqlite3_bind_text(st, 1, pinned.c_str(), -1, SQLITE_TRANSIENT);
+    sqlite3_bind_text(st, 2, runs[0].substr(5).c_str(), -1, SQLITE_TRANSIENT);
+    sqlite3_bind_text(st, 3, runs[1].substr(5).c_str(), -1, SQLITE_TRANSIENT);
+    EXPECT_EQ(sqlite3_step(st), SQLITE_DONE);
+    EXPECT_EQ(sqlite3_changes(db), 2);
+    sqlite3_finalize(st);
+    sqlite3_close(db);
+  }
+  Start();
+
+  v1::CompareRunsRequest req;
+  req.set_run(runs[2]);
+  req.set_baseline_code_version(pinned);
+  absl::StatusOr<v1::CompareRunsResponse> latest = client_->CompareRuns(req);
+  ASSERT_TRUE(latest.ok()) << latest.status();
+  EXPECT_EQ(latest->baseline(), runs[1]);  // nothing blessed: the newer of the two
+  EXPECT_EQ(latest->baseline_code_version(), pinned);
+  EXPECT_NE(latest->run_code_version(), pinned);
+
+  v1::BlessRunRequest bless;
+  bless.set_name(runs[0]);
+  bless.set_reason("the pinned release");
+  bless.set_who("gtest");
+  ASSERT_TRUE(client_->BlessRun(bless).ok());
+  absl::StatusOr<v1::CompareRunsResponse> blessed = client_->CompareRuns(req);
+  ASSERT_TRUE(blessed.ok()) << blessed.status();
+  EXPECT_EQ(blessed->baseline(), runs[0]);  // blessed beats newer
+  ASSERT_EQ(blessed->cells_size(), 1);
+  EXPECT_EQ(blessed->cells(0).verdict(), v1::CellVerdict::SAME);  // the same build, in truth
+
+  // The candidate is the only run of its own version: it is not its own baseline.
+  req.set_baseline_code_version(latest->run_code_version());
+  absl::Status own = client_->CompareRuns(req).status();
+  EXPECT_EQ(own.code(), absl::StatusCode::kFailedPrecondition) << own;
+  EXPECT_EQ(ErrorField(own), "baseline_code_version");
+  req.set_baseline_code_version("0.0.0-never-built");
+  absl::Status none = client_->CompareRuns(req).status();
+  EXPECT_EQ(none.code(), absl::StatusCode::kFailedPrecondition) << none;
+  EXPECT_EQ(ErrorField(none), "baseline_code_version");
+  EXPECT_NE(none.message().find("0.0.0-never-built"), absl::string_view::npos) << none;
+
+  req.set_baseline_code_version(pinned);
+  req.set_baseline(runs[1]);
+  absl::Status both = client_->CompareRuns(req).status();
+  EXPECT_EQ(both.code(), absl::StatusCode::kInvalidArgument) << both;
+  EXPECT_EQ(ErrorField(both), "baseline_code_version");
 }
 
 // CompareRuns (tier 1 through the service): the same suite run twice is SAME in every cell, by
