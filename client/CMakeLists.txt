@@ -7,6 +7,7 @@ add_library(alicebench_cli STATIC
   figure.cc
   progress.cc
   regress_commands.cc
+  regress_report.cc
   regress_slot.cc
   report.cc
   service_client.cc

@@ -12,11 +12,12 @@ inline constexpr int kExitInput = 1;
 inline constexpr int kExitRpc = 2;
 // A watched job ended FAILED or CANCELLED; `admin check` found damage.
 inline constexpr int kExitJobUnsuccessful = 3;
-// `regress compare`: a cell is WORSE (a regression).
-inline constexpr int kExitRegressWorse = 4;
-// `regress compare`: nothing is WORSE, but a cell is UNKNOWN (not enough evidence), or a
-// reference arm changed (ENVIRONMENT_CHANGED, NONDETERMINISM): a person must look.
-inline constexpr int kExitRegressUnresolved = 5;
+// `regress compare`, `regress report`, `regress run --fail-on` (client/regress_report.h): a
+// cell that --fail-on flags is WORSE, SLOWER, ENVIRONMENT_CHANGED or NONDETERMINISM.
+inline constexpr int kExitRegressFlagged = 4;
+// The same commands: no cell gives 4, but one that --fail-on flags is UNKNOWN (not enough
+// evidence; also a first run with no baseline yet, for `regress run --fail-on`).
+inline constexpr int kExitRegressUnknown = 5;
 
 }  // namespace alicebench
 

@@ -1,9 +1,11 @@
 #include "client/regress_commands.h"
 
 #include <cstdlib>
+#include <fstream>
 #include <iostream>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -13,6 +15,7 @@
 #include "alicebench/v1/regress.pb.h"
 #include "client/command_common.h"
 #include "client/exit_codes.h"
+#include "client/regress_report.h"
 #include "client/regress_slot.h"
 #include "client/suite_file.h"
 #include "google/protobuf/util/time_util.h"
@@ -27,6 +30,11 @@ constexpr double kSuiteAddDeadlineSeconds = 120.0;
 struct RegressCommon : Common {
   std::string output = "table";
 };
+
+// --fail-on (client/regress_report.h's ParseFailOn).
+constexpr char kFailOnHelp[] =
+    "Comma list of worse, slower, unknown, environment, nondeterminism: the cells that make the "
+    "exit code 4 (5 for unknown)";
 
 void AddRegressCommon(CLI::App* cmd, RegressCommon* c) {
   AddCommon(cmd, c);
@@ -136,10 +144,88 @@ int SuiteShow(const SuiteFlags& f) {
   return kExitOk;
 }
 
+// ---- regress compare / report ------------------------------------------------------------------
+
+// What `regress compare`, `regress report` and `regress run --fail-on` share: the baseline, the
+// bootstrap, the gate and where the report goes.
+struct ReportFlags {
+  std::string baseline;
+  std::string baseline_version;
+  std::string fail_on = kDefaultFailOn;
+  std::string out;
+  int resamples = 0;
+  uint64_t seed = 0;
+};
+
+void AddReportFlags(CLI::App* cmd, ReportFlags* f) {
+  CLI::Option* baseline = cmd->add_option("--baseline", f->baseline,
+                                          "runs/ID or ID (default: the suite's latest "
+                                          "blessed run)");
+  cmd->add_option("--baseline-version", f->baseline_version,
+                  "A pinned code version as the baseline: its latest blessed run, else its "
+                  "latest succeeded one")
+      ->excludes(baseline);
+  cmd->add_option("--resamples", f->resamples, "Bootstrap resamples per cell (default 2000)")
+      ->check(CLI::Range(1, 100000));
+  cmd->add_option("--seed", f->seed, "Bootstrap seed (default 1)");
+  cmd->add_option("--out", f->out, "Write the report to FILE instead of stdout");
+}
+
+// The report in `output`'s format to stdout or to f.out; the exit code of the gate, or
+// kExitInput when the file cannot be written.
+int EmitReport(const std::string& cmd, const ReportFlags& f, ReportFormat format,
+               const FailOn& gate, const v1::CompareRunsResponse& r, const v1::Run& run) {
+  const std::string text = RenderReport(r, run, format);
+  if (f.out.empty()) {
+    std::cout << text;
+    std::cout.flush();
+  } else {
+    std::ofstream file(f.out, std::ios::binary | std::ios::trunc);
+    file << text;
+    file.close();
+    if (!file) return InputError(cmd, absl::StrCat("--out: ", f.out, ": cannot be written"));
+  }
+  return ReportExitCode(r, gate);
+}
+
+// CompareRuns of `run` with f's baseline, then GetRun for the report's header.
+int CompareAndReport(const std::string& cmd, ServiceClient& client, const std::string& run,
+                     const ReportFlags& f, ReportFormat format, const FailOn& gate) {
+  v1::CompareRunsRequest req;
+  req.set_run(run);
+  req.set_baseline(f.baseline);
+  req.set_baseline_code_version(f.baseline_version);
+  req.set_resamples(f.resamples);
+  req.set_bootstrap_seed(f.seed);
+  absl::StatusOr<v1::CompareRunsResponse> r = client.CompareRuns(req);
+  if (!r.ok()) return ReportRpcError(cmd, r.status());
+  absl::StatusOr<v1::Run> candidate = client.GetRun(r->run());
+  if (!candidate.ok()) return ReportRpcError(cmd, candidate.status());
+  return EmitReport(cmd, f, format, gate, *r, *candidate);
+}
+
+struct CompareFlags {
+  RegressCommon common;
+  ReportFlags report;
+  std::string run;
+};
+
+int Compare(const std::string& cmd, const CompareFlags& f) {
+  absl::StatusOr<FailOn> gate = ParseFailOn(f.report.fail_on);
+  if (!gate.ok()) return InputError(cmd, std::string(gate.status().message()));
+  absl::StatusOr<ReportFormat> format = ParseReportFormat(f.common.output);
+  if (!format.ok()) return InputError(cmd, std::string(format.status().message()));
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError(cmd, std::string(client.status().message()));
+  return CompareAndReport(cmd, **client, f.run, f.report, *format, *gate);
+}
+
 // ---- regress run / runs / get ------------------------------------------------------------------
 
 struct RunFlags {
   RegressCommon common;
+  ReportFlags report;    // used with --fail-on
+  bool fail_on = false;  // --fail-on was given
   std::string suite;
   std::string slot;
   std::string run;
@@ -150,7 +236,48 @@ struct RunFlags {
   bool all = false;
 };
 
+// Each job of the run watched to its end in turn (progress on stderr unless `quiet`), then the
+// run as it ended.
+absl::StatusOr<v1::Run> WaitForRun(ServiceClient& client, const v1::Run& run, bool quiet) {
+  for (const v1::RunJob& j : run.jobs()) {
+    if (!quiet) std::cerr << j.spec() << " (" << j.job() << ")\n";
+    absl::StatusOr<v1::JobProgress> last = WatchWithProgress(client, j.job(), quiet);
+    if (!last.ok()) return last.status();
+  }
+  return client.GetRun(run.name());
+}
+
+// `--fail-on`: the ended run against its baseline. With no baseline given and none blessed yet
+// (a suite's first run) nothing can be judged: every cell counts as UNKNOWN, so the exit code is
+// kExitRegressUnknown when the list flags unknown, else kExitOk.
+int GateRun(ServiceClient& client, const v1::Run& run, const RunFlags& f, ReportFormat format,
+            const FailOn& gate) {
+  if (f.report.baseline.empty() && f.report.baseline_version.empty()) {
+    absl::StatusOr<v1::Suite> suite = client.GetSuite(run.suite());
+    if (!suite.ok()) return ReportRpcError("regress run", suite.status());
+    if (suite->baseline().empty()) {
+      std::cerr << "alicebench regress run: " << run.suite()
+                << " has no blessed run yet: nothing to compare " << run.name()
+                << " with (bless one: regress bless " << run.name() << " --reason ...)\n";
+      return gate.unknown ? kExitRegressUnknown : kExitOk;
+    }
+  }
+  return CompareAndReport("regress run", client, run.name(), f.report, format, gate);
+}
+
 int RunStart(const RunFlags& f) {
+  FailOn gate;
+  if (f.fail_on) {
+    absl::StatusOr<FailOn> parsed = ParseFailOn(f.report.fail_on);
+    if (!parsed.ok()) return InputError("regress run", std::string(parsed.status().message()));
+    gate = *parsed;
+  }
+  absl::StatusOr<ReportFormat> format = ParseReportFormat(f.common.output);
+  if (!format.ok()) return InputError("regress run", std::string(format.status().message()));
+  if (!f.fail_on && (*format == ReportFormat::kMarkdown || *format == ReportFormat::kJunit)) {
+    return InputError("regress run", absl::StrCat("-o ", f.common.output,
+                                                  ": a report format, only with --fail-on"));
+  }
   absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
   if (!client.ok()) return InputError("regress run", std::string(client.status().message()));
   v1::StartRunRequest req;
@@ -162,14 +289,16 @@ int RunStart(const RunFlags& f) {
   }
   absl::StatusOr<v1::Run> run = (*client)->StartRun(req);
   if (!run.ok()) return ReportRpcError("regress run", run.status());
-  if (f.watch) {
-    for (const v1::RunJob& j : run->jobs()) {
-      if (!f.quiet) std::cerr << j.spec() << " (" << j.job() << ")\n";
-      absl::StatusOr<v1::JobProgress> last = WatchWithProgress(**client, j.job(), f.quiet);
-      if (!last.ok()) return ReportRpcError("regress run", last.status());
-    }
-    run = (*client)->GetRun(run->name());
+  if (f.watch || f.fail_on) {
+    // --fail-on waits too, quietly unless --watch is given.
+    run = WaitForRun(**client, *run, f.quiet || !f.watch);
     if (!run.ok()) return ReportRpcError("regress run", run.status());
+  }
+  if (f.fail_on) {
+    // stdout is the report; the run's name and state go to stderr.
+    std::cerr << run->name() << ": " << StateName(run->state()) << "\n";
+    if (run->state() != v1::Job::SUCCEEDED) return kExitJobUnsuccessful;
+    return GateRun(**client, *run, f, *format, gate);
   }
   if (f.common.output == "json") {
     std::cout << Json(*run) << "\n";
@@ -292,66 +421,6 @@ int History(const HistoryFlags& f) {
   return kExitOk;
 }
 
-// ---- regress compare ---------------------------------------------------------------------------
-
-struct CompareFlags {
-  RegressCommon common;
-  std::string run;
-  std::string baseline;
-  int resamples = 0;
-  uint64_t seed = 0;
-};
-
-// 4 when a cell is WORSE; else 5 when one is UNKNOWN, ENVIRONMENT_CHANGED or NONDETERMINISM
-// (a person must look); else 0.
-int CompareExitCode(const v1::CompareRunsResponse& r) {
-  bool unresolved = false;
-  for (const v1::CellVerdict& c : r.cells()) {
-    if (c.verdict() == v1::CellVerdict::WORSE) return kExitRegressWorse;
-    unresolved = unresolved || c.verdict() == v1::CellVerdict::UNKNOWN ||
-                 c.verdict() == v1::CellVerdict::ENVIRONMENT_CHANGED ||
-                 c.verdict() == v1::CellVerdict::NONDETERMINISM;
-  }
-  return unresolved ? kExitRegressUnresolved : kExitOk;
-}
-
-int Compare(const CompareFlags& f) {
-  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
-  if (!client.ok()) return InputError("regress compare", std::string(client.status().message()));
-  v1::CompareRunsRequest req;
-  req.set_run(f.run);
-  req.set_baseline(f.baseline);
-  req.set_resamples(f.resamples);
-  req.set_bootstrap_seed(f.seed);
-  absl::StatusOr<v1::CompareRunsResponse> r = (*client)->CompareRuns(req);
-  if (!r.ok()) return ReportRpcError("regress compare", r.status());
-  if (f.common.output == "json") {
-    std::cout << Json(*r) << "\n";
-    return CompareExitCode(*r);
-  }
-  std::cout << r->run() << " (" << r->run_code_version() << ") against " << r->baseline() << " ("
-            << r->baseline_code_version() << "), "
-            << (r->same_platform() ? "same platform" : "different platform") << "\n";
-  std::cout << absl::StrFormat("%-44s %-19s %9s %12s %12s %27s %9s  %s\n", "CELL", "VERDICT",
-                               "CHANGED", "BASELINE", "CANDIDATE", "DIFFERENCE [CI]", "Q",
-                               "REASON");
-  for (const v1::CellVerdict& c : r->cells()) {
-    std::cout << absl::StrFormat(
-        "%-44s %-19s %9s %12s %12s %27s %9s  %s\n", c.cell().key(),
-        v1::CellVerdict::Verdict_Name(c.verdict()),
-        absl::StrCat(c.changed_trials(), "/", c.common_trials()), Num(c.baseline_median()),
-        Num(c.candidate_median()),
-        absl::StrCat(Num(c.median_difference()), " [", Num(c.ci_lo()), ", ", Num(c.ci_hi()), "]"),
-        Num(c.q_value()), c.reason());
-    if (c.localised()) {
-      std::cout << absl::StrFormat("%-44s first difference: trial %d, step %d, %s\n", "",
-                                   c.first_difference_trial(), c.first_difference_step(),
-                                   c.first_difference_series());
-    }
-  }
-  return CompareExitCode(*r);
-}
-
 }  // namespace
 
 void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_spec) {
@@ -383,19 +452,22 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
       cmd->callback([f, exit_code] { *exit_code = SuiteShow(*f); });
     }
   }
-  {
+  for (const char* name : {"compare", "report"}) {
     auto f = std::make_shared<CompareFlags>();
     CLI::App* cmd = regress->add_subcommand(
-        "compare",
-        "Every cell of a run against a baseline (default: the suite's latest blessed run); exit "
-        "4 when a cell is WORSE, 5 when one is UNKNOWN or a reference arm changed");
+        name,
+        "Every cell of a run against a baseline (default: the suite's latest blessed run), as a "
+        "table, Markdown, JSON or JUnit XML; exit 4 when --fail-on flags a WORSE, SLOWER, "
+        "ENVIRONMENT_CHANGED or NONDETERMINISM cell, else 5 when it flags an UNKNOWN one");
     cmd->add_option("run", f->run, "runs/ID or ID")->required();
-    cmd->add_option("--baseline", f->baseline, "runs/ID or ID of the same suite");
-    cmd->add_option("--resamples", f->resamples, "Bootstrap resamples per cell (default 2000)")
-        ->check(CLI::Range(1, 100000));
-    cmd->add_option("--seed", f->seed, "Bootstrap seed (default 1)");
-    AddRegressCommon(cmd, &f->common);
-    cmd->callback([f, exit_code] { *exit_code = Compare(*f); });
+    AddReportFlags(cmd, &f->report);
+    cmd->add_option("--fail-on", f->report.fail_on,
+                    absl::StrCat(kFailOnHelp, " (default ", kDefaultFailOn, ")"));
+    AddCommon(cmd, &f->common);
+    cmd->add_option("-o,--output", f->common.output, "table, md, json or junit")
+        ->check(CLI::IsMember({"table", "md", "json", "junit"}));
+    cmd->callback(
+        [f, exit_code, name] { *exit_code = Compare(absl::StrCat("regress ", name), *f); });
   }
   {
     auto f = std::make_shared<RunFlags>();
@@ -407,8 +479,24 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
                     "@monthly for the UTC slot that contains now (default: a new one)");
     cmd->add_flag("--watch", f->watch, "Watch every job to its end; exit 3 unless all succeed");
     cmd->add_flag("-q,--quiet", f->quiet, "No progress on stderr");
-    AddRegressCommon(cmd, &f->common);
-    cmd->callback([f, exit_code] { *exit_code = RunStart(*f); });
+    CLI::Option* fail_on = cmd->add_option(
+        "--fail-on", f->report.fail_on,
+        absl::StrCat("Wait for the run, compare it with its baseline and exit as `regress "
+                     "compare` (stdout is the report). ",
+                     kFailOnHelp));
+    AddReportFlags(cmd, &f->report);
+    for (const char* name :
+         {"--baseline", "--baseline-version", "--resamples", "--seed", "--out"}) {
+      cmd->get_option(name)->needs(fail_on);  // they only shape the comparison
+    }
+    AddCommon(cmd, &f->common);
+    cmd->add_option("-o,--output", f->common.output,
+                    "table or json; md and junit too with --fail-on (the report's format)")
+        ->check(CLI::IsMember({"table", "md", "json", "junit"}));
+    cmd->callback([f, exit_code, fail_on] {
+      f->fail_on = fail_on->count() > 0;
+      *exit_code = RunStart(*f);
+    });
   }
   {
     auto f = std::make_shared<RunFlags>();

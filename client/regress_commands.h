@@ -1,7 +1,8 @@
 // `alicebench regress ...` (docs/regress.md, docs/cli.md): suites (add FILE, list, show),
-// runs (run --suite S [--slot ID] [--watch], runs, get), blessings (bless RUN --reason) and a
-// cell's history, over the Regress service. Data to stdout, progress and logs to stderr; exit
-// codes are client/exit_codes.h's.
+// runs (run --suite S [--slot ID] [--watch] [--fail-on LIST], runs, get), blessings (bless RUN
+// --reason), a cell's history and a run's comparison with its baseline (compare and report, both
+// rendered by client/regress_report.h), over the Regress service. Data to stdout, progress and logs
+// to stderr; exit codes are client/exit_codes.h's.
 #ifndef ALICEBENCH_CLIENT_REGRESS_COMMANDS_H_
 #define ALICEBENCH_CLIENT_REGRESS_COMMANDS_H_
 
