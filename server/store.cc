@@ -209,6 +209,19 @@ CREATE TABLE blessings (
 );
 CREATE INDEX blessings_by_run ON blessings (run_seq);
 )sql",
+    // 2 -> 3: the engine's time per task (block of trials of one algorithm), for the speed tier
+    // of a regression comparison. A block run again (a resumed job) replaces its row.
+    R"sql(
+CREATE TABLE task_times (
+  job_seq INTEGER NOT NULL REFERENCES jobs (seq) ON DELETE CASCADE,
+  algorithm INTEGER NOT NULL,
+  first_trial INTEGER NOT NULL,
+  trials INTEGER NOT NULL,     -- the trials the task ran (fewer than the block's if it stopped)
+  cpu_ns INTEGER NOT NULL,     -- CLOCK_THREAD_CPUTIME_ID of the task's thread
+  wall_ns INTEGER NOT NULL,    -- steady clock
+  PRIMARY KEY (job_seq, algorithm, first_trial)
+) WITHOUT ROWID;
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -625,7 +638,7 @@ absl::StatusOr<JobPage> Store::ListJobs(const JobQuery& q) {
 absl::Status Store::DeleteJob(const std::string& id) {
   return impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
     static constexpr char kState[] = "SELECT seq, state FROM jobs WHERE id = ?1";
-    // ON DELETE CASCADE (foreign_keys=ON) removes its labels, results and digest conflicts.
+    // ON DELETE CASCADE (foreign_keys=ON) removes its labels, results, conflicts and times.
     static constexpr char kDelete[] = "DELETE FROM jobs WHERE seq = ?1";
     int64_t seq = 0;
     {
@@ -797,6 +810,73 @@ absl::Status Store::Flush() {
   op.deferred = true;
   impl_->writer_->Enqueue(std::move(op));
   return f.get();
+}
+
+// ---- Task times
+
+void Store::PutTaskTimeAsync(const std::string& job_id, const TaskTime& time,
+                             std::function<void(absl::Status)> done) {
+  absl::Status bad;
+  if (time.algorithm < 0) {
+    bad = Invalid("time.algorithm", absl::StrCat(time.algorithm, " is negative"));
+  } else if (time.first_trial < 0) {
+    bad = Invalid("time.first_trial", absl::StrCat(time.first_trial, " is negative"));
+  } else if (time.trials <= 0) {
+    bad = Invalid("time.trials", absl::StrCat(time.trials, " is not positive"));
+  } else if (time.cpu_ns < 0) {
+    bad = Invalid("time.cpu_ns", absl::StrCat(time.cpu_ns, " is negative"));
+  } else if (time.wall_ns < 0) {
+    bad = Invalid("time.wall_ns", absl::StrCat(time.wall_ns, " is negative"));
+  }
+  if (!bad.ok()) {
+    impl_->writer_->Complete(std::move(done), std::move(bad), /*deferred=*/true);
+    return;
+  }
+  WriteOp op;
+  op.fn = [job_id, time](Conn& c) -> absl::Status {
+    static constexpr char kSql[] =
+        "INSERT OR REPLACE INTO task_times (job_seq, algorithm, first_trial, trials, cpu_ns, "
+        "wall_ns) VALUES (?1, ?2, ?3, ?4, ?5, ?6)";
+    AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(c, job_id));
+    AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
+    st.Bind(1, seq).Bind(2, int64_t{time.algorithm}).Bind(3, time.first_trial);
+    st.Bind(4, time.trials).Bind(5, time.cpu_ns).Bind(6, time.wall_ns);
+    return st.Run();
+  };
+  // A measurement, durable as results are (synchronous=NORMAL): an fsync per task would cost
+  // more than the rows are worth, and a time lost to a power loss only leaves its block out of
+  // a speed comparison.
+  op.fn_full_sync = false;
+  op.done = std::move(done);
+  op.deferred = true;
+  impl_->writer_->Enqueue(std::move(op));
+}
+
+absl::StatusOr<std::vector<TaskTime>> Store::LoadTaskTimes(const std::string& job_id,
+                                                           int algorithm) {
+  if (algorithm < 0) {
+    return Invalid("algorithm", absl::StrCat(algorithm, " is negative"));
+  }
+  static constexpr char kSql[] =
+      "SELECT first_trial, trials, cpu_ns, wall_ns FROM task_times "
+      "WHERE job_seq = ?1 AND algorithm = ?2 ORDER BY first_trial";
+  Impl::Lease lease(impl_.get());
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  st.Bind(1, seq).Bind(2, int64_t{algorithm});
+  std::vector<TaskTime> out;
+  for (;;) {
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+    if (!row) break;
+    TaskTime t;
+    t.algorithm = algorithm;
+    t.first_trial = st.Int(0);
+    t.trials = st.Int(1);
+    t.cpu_ns = st.Int(2);
+    t.wall_ns = st.Int(3);
+    out.push_back(t);
+  }
+  return out;
 }
 
 namespace {

@@ -112,6 +112,17 @@ struct TrialPage {
   std::string next_page_token;
 };
 
+// The engine's time for one task: trials [first_trial, first_trial + trials) of one algorithm,
+// run by RunBlock on one thread (server/job_manager.cc measures it). A measurement, not a
+// result: it differs from run to run, and a block run again replaces it.
+struct TaskTime {
+  int algorithm = 0;
+  int64_t first_trial = 0;
+  int64_t trials = 0;   // the trials the task ran: fewer than its block's when it was stopped
+  int64_t cpu_ns = 0;   // CPU time of the task's thread (CLOCK_THREAD_CPUTIME_ID)
+  int64_t wall_ns = 0;  // elapsed time (steady clock)
+};
+
 // A stored result that failed verification: its blob does not decode (checksum, length,
 // structure), or the row's own columns (digest, outcome, failure step, checkpoint count)
 // disagree with the blob's header. The trial is a function of (spec, algorithm, index), so
@@ -215,8 +226,8 @@ class Store {
   // The same with every filter and the byte budget of JobQuery. A label_key filter gives
   // tokens of its own (a token of another filter is refused as above).
   absl::StatusOr<JobPage> ListJobs(const JobQuery& query);
-  // Deletes a finished job (SUCCEEDED, FAILED or CANCELLED) with its labels, results and
-  // digest conflicts, in one transaction. NotFound("job <id>: not found");
+  // Deletes a finished job (SUCCEEDED, FAILED or CANCELLED) with its labels, results, digest
+  // conflicts and task times, in one transaction. NotFound("job <id>: not found");
   // FailedPrecondition when the stored state is QUEUED or RUNNING. The caller (JobManager)
   // makes sure no task of the job is still running.
   absl::Status DeleteJob(const std::string& id);
@@ -293,6 +304,20 @@ class Store {
                                        const std::string& page_token);
   // NotFound("job <id> algorithm <a> trial <t>: not found") when absent.
   absl::StatusOr<TrialResult> GetTrial(const std::string& job_id, int algorithm, int64_t trial);
+
+  // ---- Task times (the speed tier of a regression comparison, docs/regress.md).
+
+  // Queues `time` for the writer thread, like PutResultsAsync, and returns at once; `done` runs
+  // on the completion thread once it is committed, with synchronous=NORMAL like results (a
+  // power loss may drop the last ones: the comparison then leaves those blocks out). The row
+  // of (job, time.algorithm, time.first_trial) is replaced when present. InvalidArgument naming
+  // the field ("time.trials") for a negative algorithm, first trial or time, or trials <= 0;
+  // NotFound for an unknown job.
+  void PutTaskTimeAsync(const std::string& job_id, const TaskTime& time,
+                        std::function<void(absl::Status)> done);
+  // The job's stored times of `algorithm`, ordered by first_trial; empty when it has none (a
+  // job stored before times were kept). NotFound for an unknown job.
+  absl::StatusOr<std::vector<TaskTime>> LoadTaskTimes(const std::string& job_id, int algorithm);
 
   // Digest conflicts recorded for the job (re-delivered results whose digest differed).
   struct DigestConflict {

@@ -232,13 +232,14 @@ TEST_F(RegressStoreTest, AReopenedDatabaseKeepsEverything) {
 }
 
 TEST_F(RegressStoreTest, AVersion1DatabaseIsMigrated) {
-  // A store as version 1 left it: without the regression tables.
+  // A store as version 1 left it: without the regression tables (nor the later task times).
   Reopen();
   regress_.reset();
   store_.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
   ASSERT_EQ(sqlite3_exec(db,
+                         "DROP TABLE task_times; "
                          "DROP TABLE blessings; DROP TABLE run_jobs; DROP TABLE runs; "
                          "DROP TABLE suite_cells; DROP TABLE suite_specs; DROP TABLE suites; "
                          "PRAGMA user_version = 1;",
@@ -248,7 +249,16 @@ TEST_F(RegressStoreTest, AVersion1DatabaseIsMigrated) {
   Open();
   ASSERT_TRUE(regress_->CreateSuite(Suite("paper")).ok());
   EXPECT_TRUE(regress_->CreateRun(Run("paper", "daily")).ok());
-  EXPECT_EQ(Store::SchemaVersion(), 2);
+  // Every later migration ran too: the file is at this binary's version.
+  regress_.reset();
+  store_.reset();
+  ASSERT_EQ(sqlite3_open_v2(path_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int64(st, 0), Store::SchemaVersion());
+  sqlite3_finalize(st);
+  sqlite3_close(db);
 }
 
 TEST(FingerprintTest, IsaLevelsFollowThePsAbi) {

@@ -26,6 +26,7 @@
 #include "gtest/gtest.h"
 #include "server/trial_codec.h"
 #include "tests/server/trial_testing.h"
+#include "worker/common/field_error.h"
 
 namespace alicebench {
 namespace {
@@ -1324,6 +1325,155 @@ TEST_F(StoreTest, ListTrialsEndsAPageEarlyPastItsVerificationBudget) {
     if (token.empty()) break;
   }
   EXPECT_EQ(seen, (std::vector<int64_t>{0, 1, 2, 3, 4, 5, 6}));
+}
+
+// PutTaskTimeAsync's status, once its commit (or its refusal) is done.
+absl::Status PutTime(Store* store, const std::string& job, const TaskTime& t) {
+  std::promise<absl::Status> p;
+  std::future<absl::Status> f = p.get_future();
+  store->PutTaskTimeAsync(job, t, [&p](absl::Status s) { p.set_value(std::move(s)); });
+  return f.get();
+}
+
+// count(*) of `table` in the file at `path`, read with its own connection (committed rows).
+int64_t CountRows(const std::string& path, const std::string& table) {
+  sqlite3* db = nullptr;
+  int64_t n = -1;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK) {
+    sqlite3_stmt* st = nullptr;
+    const std::string sql = absl::StrCat("SELECT count(*) FROM ", table);
+    if (sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr) == SQLITE_OK &&
+        sqlite3_step(st) == SQLITE_ROW) {
+      n = sqlite3_column_int64(st, 0);
+    }
+    sqlite3_finalize(st);
+  }
+  sqlite3_close(db);
+  return n;
+}
+
+TEST_F(StoreTest, TaskTimesRoundTripAndARunAgainReplacesItsRow) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("times"))->id;
+  const std::string other = store->CreateJob(NewJob("other"))->id;
+  // Out of order, two algorithms, two jobs; values past 32 bits.
+  const std::vector<TaskTime> put = {
+      {0, 32, 16, 7'000'000'123, 9'000'000'456},
+      {0, 0, 16, 5'000'000'001, 5'500'000'002},
+      {1, 0, 16, 1'234'567, 2'345'678},
+      {0, 16, 16, 6'000'000'000, 6'100'000'000},
+  };
+  for (const TaskTime& t : put) ASSERT_TRUE(PutTime(store.get(), job, t).ok());
+  ASSERT_TRUE(PutTime(store.get(), other, {0, 0, 4, 11, 12}).ok());
+  auto same = [](const TaskTime& a, const TaskTime& b) {
+    return a.algorithm == b.algorithm && a.first_trial == b.first_trial && a.trials == b.trials &&
+           a.cpu_ns == b.cpu_ns && a.wall_ns == b.wall_ns;
+  };
+  absl::StatusOr<std::vector<TaskTime>> zero = store->LoadTaskTimes(job, 0);
+  ASSERT_TRUE(zero.ok()) << zero.status();
+  ASSERT_EQ(zero->size(), 3u);
+  EXPECT_TRUE(same((*zero)[0], put[1]));  // ordered by first trial
+  EXPECT_TRUE(same((*zero)[1], put[3]));
+  EXPECT_TRUE(same((*zero)[2], put[0]));
+  absl::StatusOr<std::vector<TaskTime>> one = store->LoadTaskTimes(job, 1);
+  ASSERT_TRUE(one.ok()) << one.status();
+  ASSERT_EQ(one->size(), 1u);
+  EXPECT_TRUE(same((*one)[0], put[2]));
+  EXPECT_TRUE(store->LoadTaskTimes(job, 2)->empty());
+  ASSERT_EQ(store->LoadTaskTimes(other, 0)->size(), 1u);
+
+  // The block run again (a resumed job, fewer trials this time): its row is replaced.
+  const TaskTime again{0, 16, 5, 2'000'000'000, 2'100'000'000};
+  ASSERT_TRUE(PutTime(store.get(), job, again).ok());
+  zero = store->LoadTaskTimes(job, 0);
+  ASSERT_EQ(zero->size(), 3u);
+  EXPECT_TRUE(same((*zero)[1], again));
+
+  // Bad times name their field and store nothing; an unknown job is NotFound.
+  const std::vector<std::pair<TaskTime, std::string>> bad = {
+      {{-1, 0, 1, 1, 1}, "time.algorithm"}, {{0, -1, 1, 1, 1}, "time.first_trial"},
+      {{0, 48, 0, 1, 1}, "time.trials"},    {{0, 48, 1, -1, 1}, "time.cpu_ns"},
+      {{0, 48, 1, 1, -1}, "time.wall_ns"},
+  };
+  for (const auto& [t, field] : bad) {
+    const absl::Status s = PutTime(store.get(), job, t);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << field << ": " << s;
+    const std::optional<FieldErrorInfo> f = GetFieldError(s);
+    ASSERT_TRUE(f.has_value()) << s;
+    EXPECT_EQ(f->path, field);
+  }
+  EXPECT_EQ(store->LoadTaskTimes(job, 0)->size(), 3u);
+  EXPECT_EQ(PutTime(store.get(), "job-none", {0, 0, 1, 1, 1}).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->LoadTaskTimes("job-none", 0).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(store->LoadTaskTimes(job, -1).status().code(), absl::StatusCode::kInvalidArgument);
+
+  // They survive a reopen, and go with their job.
+  store.reset();
+  store = OpenOrDie(path_);
+  ASSERT_NE(store, nullptr);
+  zero = store->LoadTaskTimes(job, 0);
+  ASSERT_TRUE(zero.ok()) << zero.status();
+  ASSERT_EQ(zero->size(), 3u);
+  EXPECT_TRUE(same((*zero)[2], put[0]));
+  ASSERT_TRUE(store->SetJobState(job, JobState::kSucceeded).ok());
+  ASSERT_TRUE(store->DeleteJob(job).ok());
+  ASSERT_TRUE(store->Flush().ok());
+  EXPECT_EQ(CountRows(path_, "task_times"), 1);  // the other job's
+  EXPECT_EQ(store->LoadTaskTimes(other, 0)->size(), 1u);
+}
+
+TEST_F(StoreTest, AVersion2DatabaseIsMigratedKeepingEverything) {
+  std::string job;
+  {
+    auto store = OpenOrDie(path_);
+    ASSERT_NE(store, nullptr);
+    job = store->CreateJob(NewJob("old", {"suite=a"}, "req-1"))->id;
+    ASSERT_TRUE(store->PutResults(job, Trials(0, 0, 12)).get().ok());
+    ASSERT_TRUE(store->PutResults(job, Trials(1, 0, 12)).get().ok());
+    ASSERT_TRUE(store->SetJobState(job, JobState::kSucceeded).ok());
+  }
+  // The file as version 2 left it: without the task_times table.
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(db, "DROP TABLE task_times; PRAGMA user_version = 2;", nullptr, nullptr,
+                           nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  EXPECT_EQ(CountRows(path_, "task_times"), -1);  // no such table
+  {
+    auto store = OpenOrDie(path_);
+    ASSERT_NE(store, nullptr);
+    absl::StatusOr<JobRecord> rec = store->GetJob(job);
+    ASSERT_TRUE(rec.ok()) << rec.status();
+    EXPECT_EQ(rec->name, "old");
+    EXPECT_EQ(rec->request_id, "req-1");
+    EXPECT_EQ(rec->labels, std::vector<std::string>{"suite=a"});
+    EXPECT_EQ(rec->state, JobState::kSucceeded);
+    absl::StatusOr<std::vector<TrialResult>> all = store->LoadResults(job);
+    ASSERT_TRUE(all.ok()) << all.status();
+    ASSERT_EQ(all->size(), 24u);
+    for (const TrialResult& r : *all) {
+      EXPECT_EQ(BitDiff(r, MakeTrial(r.algorithm, r.trial, kCheckpoints)), "");
+    }
+    // A job stored before times were kept has none, and can get them now.
+    absl::StatusOr<std::vector<TaskTime>> none = store->LoadTaskTimes(job, 0);
+    ASSERT_TRUE(none.ok()) << none.status();
+    EXPECT_TRUE(none->empty());
+    ASSERT_TRUE(PutTime(store.get(), job, {0, 0, 12, 10, 20}).ok());
+    EXPECT_EQ(store->LoadTaskTimes(job, 0)->size(), 1u);
+    EXPECT_EQ(*store->Check(), "ok");
+  }
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(path_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  ASSERT_EQ(sqlite3_prepare_v2(db, "PRAGMA user_version", -1, &st, nullptr), SQLITE_OK);
+  ASSERT_EQ(sqlite3_step(st), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_column_int64(st, 0), Store::SchemaVersion());
+  sqlite3_finalize(st);
+  sqlite3_close(db);
+  EXPECT_EQ(CountRows(path_, "task_times"), 1);
 }
 
 }  // namespace
