@@ -28,6 +28,7 @@ namespace {
 constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
 
 std::atomic<JobManager::RunningWriteHook> g_running_write_hook{nullptr};
+std::atomic<JobManager::TaskTimeHook> g_task_time_hook{nullptr};
 
 // The missing trial indices of one algorithm as blocks of consecutive indices.
 void AppendBlocks(const std::string& job_id, int algorithm, int64_t trials,
@@ -603,6 +604,8 @@ void JobManager::SetRunningWriteHookForTesting(RunningWriteHook hook) {
   g_running_write_hook.store(hook);
 }
 
+void JobManager::SetTaskTimeHookForTesting(TaskTimeHook hook) { g_task_time_hook.store(hook); }
+
 absl::StatusOr<JobInfo> JobManager::CancelJob(const std::string& id) {
   absl::StatusOr<JobRecord> rec = store_->GetJob(id);
   if (!rec.ok()) {
@@ -704,8 +707,21 @@ void JobManager::RunTask(const Task& task) {
   }
   // Block b of every algorithm is queued side by side, so they share its SharedBlock.
   const std::shared_ptr<const SharedBlock> shared = a->shared->Get(task.first, task.count);
+  // The task's CPU time is RunBlock's on this thread (it runs the block on one thread, and the
+  // SDP libraries' BLAS is kept to one, worker/solvers/sdp.h) without the shared draws: each
+  // trial of the block is drawn for every algorithm by the first task to reach it, so they
+  // would be charged to whichever algorithm happened to get there first.
+  const auto wall_start = std::chrono::steady_clock::now();
+  const int64_t cpu_start = ThreadCpuNs();
+  const int64_t draws_start = SharedDrawCpuNs();
   std::vector<TrialResult> results =
       RunBlock(*a->exp, task.algorithm, task.first, task.count, &a->stop, shared.get());
+  auto own_cpu_ns = [&] { return ThreadCpuNs() - cpu_start - (SharedDrawCpuNs() - draws_start); };
+  if (TaskTimeHook hook = g_task_time_hook.load()) hook(task.job_id, task.algorithm, own_cpu_ns());
+  const int64_t cpu_ns = own_cpu_ns();
+  const int64_t wall_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                              std::chrono::steady_clock::now() - wall_start)
+                              .count();
   if (results.empty()) {
     std::lock_guard<std::mutex> lock(mu_);
     TaskFinished(a, 1);
@@ -713,6 +729,20 @@ void JobManager::RunTask(const Task& task) {
   }
   const int64_t n = static_cast<int64_t>(results.size());
   const int algorithm = task.algorithm;
+  // Queued before the results, so the writer commits it no later than them: once the job has
+  // all its trials, it has their times. A time that cannot be stored leaves its block out of a
+  // speed comparison; it does not fail the job (its results are what the job is for).
+  const std::string job_id = task.job_id;
+  const int64_t first = task.first;
+  store_->PutTaskTimeAsync(job_id, TaskTime{algorithm, first, n, cpu_ns, wall_ns},
+                           [job_id, algorithm, first](absl::Status s) {
+                             if (s.ok()) return;
+                             std::fprintf(stderr,
+                                          "alicebench-server: job %s: storing the time of "
+                                          "algorithm %d block %" PRId64 " failed: %s\n",
+                                          job_id.c_str(), algorithm, first,
+                                          std::string(s.message()).c_str());
+                           });
   // The store encodes them during the call; they stay here for FinishedResults.
   auto stored = std::make_shared<std::vector<TrialResult>>(std::move(results));
   store_->PutResultsAsync(task.job_id, *stored,

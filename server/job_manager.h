@@ -3,8 +3,9 @@
 //   CreateJob: Experiment::Create (the one validation) -> limits -> the job row with its
 //   canonical spec bytes, hash and code version (durable) -> tasks (block b of every algorithm,
 //   then block b+1, ...) on the task queue -> returns QUEUED.
-//   A task runs RunBlock on the executor; its results go to the store's writer thread; the job's
-//   progress counts DURABLE trials only, so what a watcher sees as done is queryable.
+//   A task runs RunBlock on the executor; its results, and its CPU and wall time
+//   (Store::TaskTime), go to the store's writer thread; the job's progress counts DURABLE
+//   trials only, so what a watcher sees as done is queryable.
 //   The job ends SUCCEEDED when every (algorithm, trial) is stored, CANCELLED after a cancel
 //   once its running tasks have returned (their finished trials are kept), FAILED on a store
 //   error.
@@ -146,6 +147,13 @@ class JobManager {
   // default) disables it.
   using RunningWriteHook = void (*)(const std::string& job_id);
   static void SetRunningWriteHookForTesting(RunningWriteHook hook);
+  // Testing only (fault injection): called by every task right after its RunBlock, inside the
+  // region whose thread CPU and wall time are stored as the task's time (Store::TaskTime), with
+  // the job id, the algorithm index and the CPU nanoseconds charged to the task so far (its
+  // RunBlock's, without the shared draws); CPU the hook burns counts as the task's, so a test
+  // can slow one algorithm down. Null (the default) disables it.
+  using TaskTimeHook = void (*)(const std::string& job_id, int algorithm, int64_t cpu_ns);
+  static void SetTaskTimeHookForTesting(TaskTimeHook hook);
 
   // Testing only: jobs currently tracked in memory (queued, running or finishing).
   int64_t ActiveJobsForTesting();

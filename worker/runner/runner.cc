@@ -11,6 +11,7 @@
 #include <limits>
 #include <mutex>
 
+#include "worker/common/clock.h"
 #include "worker/controllers/controller.h"
 #include "worker/controllers/dean/dean_protocol.h"
 #include "worker/experiment/prime.h"
@@ -78,7 +79,12 @@ struct SharedTrial {
 
 namespace {
 void DrawShared(const Experiment& e, int64_t trial, SharedTrial* shared);
+
+// SharedDrawCpuNs of this thread.
+thread_local int64_t t_shared_draw_cpu_ns = 0;
 }  // namespace
+
+int64_t SharedDrawCpuNs() { return t_shared_draw_cpu_ns; }
 
 // Each trial is drawn by its first user (std::call_once: a concurrent user of the same trial
 // waits for it, ~60 us), so the algorithms of a block that run side by side leapfrog through its
@@ -94,7 +100,11 @@ class SharedBlock {
   // REQUIRES: Holds(trial).
   const SharedTrial& Trial(int64_t trial) const {
     const size_t i = static_cast<size_t>(trial - first_);
-    std::call_once(drawn_[i], [&] { DrawShared(e_, trial, &trials_[i]); });
+    std::call_once(drawn_[i], [&] {
+      const int64_t start = ThreadCpuNs();
+      DrawShared(e_, trial, &trials_[i]);
+      t_shared_draw_cpu_ns += ThreadCpuNs() - start;
+    });
     return trials_[i];
   }
 

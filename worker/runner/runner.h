@@ -59,6 +59,12 @@ class SharedBlocks {
 // blocks of 16 trials take 384 kB.
 inline constexpr int64_t kMaxSharedBlockDoubles = int64_t{1} << 21;
 
+// CPU nanoseconds (ThreadCpuNs, worker/common/clock.h) the calling thread has spent drawing
+// SharedBlock trials, in all. Whichever task of a block reaches a trial first draws it for every
+// algorithm, so a caller that times RunBlock subtracts the difference of this around it to
+// charge an algorithm for its own work only.
+int64_t SharedDrawCpuNs();
+
 // Trials [first, first + count) of one algorithm, in order, with one controller reused. Stops
 // between trials when *cancel becomes true (the trials done so far are returned). With
 // `shared` (SharedBlocks::Get of the same or an enclosing block), x_0, w and the comparator
