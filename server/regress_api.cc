@@ -416,6 +416,42 @@ absl::StatusOr<v1::GetCellHistoryResponse> RegressApi::GetCellHistory(
   return out;
 }
 
+namespace {
+
+v1::SpeedVerdict ApiSpeed(const CellSpeed& s) {
+  v1::SpeedVerdict out;
+  out.set_reference_arm(s.reference_arm);
+  if (!s.comparison) {
+    out.set_verdict(v1::SpeedVerdict::UNMEASURED);
+    out.set_reason(s.unmeasured);
+    return out;
+  }
+  const regress::SpeedComparison& c = *s.comparison;
+  switch (c.verdict) {
+    case regress::SpeedVerdict::kSame:
+      out.set_verdict(v1::SpeedVerdict::SAME);
+      break;
+    case regress::SpeedVerdict::kFaster:
+      out.set_verdict(v1::SpeedVerdict::FASTER);
+      break;
+    case regress::SpeedVerdict::kSlower:
+      out.set_verdict(v1::SpeedVerdict::SLOWER);
+      break;
+  }
+  out.set_reason(c.reason);
+  out.set_factor(c.factor);
+  out.set_factor_lo(c.factor_lo);
+  out.set_factor_hi(c.factor_hi);
+  out.set_p_value(c.p_value);
+  out.set_threshold(c.threshold);
+  out.set_alpha(c.alpha);
+  out.set_baseline_blocks(c.baseline_blocks);
+  out.set_candidate_blocks(c.candidate_blocks);
+  return out;
+}
+
+}  // namespace
+
 absl::StatusOr<v1::CompareRunsResponse> RegressApi::CompareRuns(const v1::CompareRunsRequest& req) {
   RunCompareQuery q;
   AB_ASSIGN_OR_RETURN(q.run, RunFromName(req.run(), "run"));
@@ -477,6 +513,7 @@ absl::StatusOr<v1::CompareRunsResponse> RegressApi::CompareRuns(const v1::Compar
     v->set_fisher_p(r.fisher_p);
     v->set_fisher_q(r.fisher_q);
     v->set_trials_to_resolve(r.trials_to_resolve);
+    *v->mutable_speed() = ApiSpeed(c->speed[i]);
   }
   return out;
 }

@@ -1,8 +1,10 @@
 #include "server/regress_compare.h"
 
 #include <algorithm>
+#include <map>
 #include <memory>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "server/errors.h"
@@ -62,6 +64,101 @@ regress::Side SideOf(const CellTrials& c) {
   return s;
 }
 
+// One run's stored task times of one algorithm, by first trial.
+absl::StatusOr<std::map<int64_t, TaskTime>> TimesByBlock(Store* store, const std::string& job,
+                                                         int algorithm) {
+  AB_ASSIGN_OR_RETURN(const std::vector<TaskTime> times, store->LoadTaskTimes(job, algorithm));
+  std::map<int64_t, TaskTime> out;
+  for (const TaskTime& t : times) out.emplace(t.first_trial, t);
+  return out;
+}
+
+// The speed tier of `cell` (CellSpeed): the cell's algorithm and the suite's first reference
+// arm, each run's times of both, matched by block.
+absl::StatusOr<CellSpeed> CompareCellSpeed(Store* store, const SuiteRecord& suite,
+                                           const CellRecord& cell, const std::string& base_job,
+                                           const CellTrials& base, const std::string& cand_job,
+                                           const CellTrials& cand) {
+  CellSpeed out;
+  if (suite.reference_arms.empty()) {
+    out.unmeasured = "the suite has no reference arm to divide the times by";
+    return out;
+  }
+  out.reference_arm = suite.reference_arms[0];
+  const std::string& ref = out.reference_arm;
+  if (cell.algorithm == ref) {
+    out.unmeasured = absl::StrCat(ref,
+                                  " is the reference arm: the other cells' times are "
+                                  "divided by its own");
+    return out;
+  }
+  struct Run {
+    const char* name;
+    const std::string& job;
+    const CellTrials& trials;
+    std::map<int64_t, TaskTime> algorithm, reference;
+  };
+  Run runs[] = {{"baseline", base_job, base, {}, {}}, {"candidate", cand_job, cand, {}, {}}};
+  for (Run& r : runs) {
+    const int ref_index = r.trials.experiment->FindAlgorithm(ref);
+    if (ref_index < 0) {
+      out.unmeasured =
+          absl::StrCat("the ", r.name, " run's spec ", cell.spec, " has no reference arm ", ref);
+      return out;
+    }
+    AB_ASSIGN_OR_RETURN(r.algorithm, TimesByBlock(store, r.job, r.trials.algorithm));
+    AB_ASSIGN_OR_RETURN(r.reference, TimesByBlock(store, r.job, ref_index));
+    if (r.algorithm.empty() || r.reference.empty()) {
+      out.unmeasured = absl::StrCat("the ", r.name, " run has no stored task times of ",
+                                    r.algorithm.empty() ? cell.algorithm : ref,
+                                    " (a job stored before times were kept)");
+      return out;
+    }
+  }
+  // The blocks that both arms of both runs ran whole and alike: the same first trial and the
+  // same number of trials (a block cut short by a shutdown, or recomputed by a repair, covers
+  // other trials and is left out).
+  std::vector<double> cpu[2][2];  // [run][0: algorithm, 1: reference], seconds
+  for (const auto& [first, t] : runs[1].algorithm) {
+    const TaskTime* row[2][2] = {};
+    bool everywhere = true;
+    for (int r = 0; r < 2 && everywhere; ++r) {
+      const auto a = runs[r].algorithm.find(first);
+      const auto f = runs[r].reference.find(first);
+      everywhere = a != runs[r].algorithm.end() && f != runs[r].reference.end();
+      if (everywhere) {
+        row[r][0] = &a->second;
+        row[r][1] = &f->second;
+      }
+    }
+    if (!everywhere) continue;
+    bool alike = true;
+    for (int r = 0; r < 2; ++r) {
+      for (int k = 0; k < 2; ++k) {
+        alike = alike && row[r][k]->trials == t.trials && row[r][k]->cpu_ns > 0;
+      }
+    }
+    if (!alike) continue;
+    for (int r = 0; r < 2; ++r) {
+      for (int k = 0; k < 2; ++k) {
+        cpu[r][k].push_back(1e-9 * static_cast<double>(row[r][k]->cpu_ns));
+      }
+    }
+  }
+  if (cpu[0][0].empty()) {
+    out.unmeasured =
+        absl::StrCat("no block of trials was timed alike in both runs for both ", cell.algorithm,
+                     " and ", ref, " (", runs[0].algorithm.size(), " baseline and ",
+                     runs[1].algorithm.size(), " candidate blocks of ", cell.algorithm, ")");
+    return out;
+  }
+  const regress::BlockTimes baseline{cpu[0][0], cpu[0][1]};
+  const regress::BlockTimes candidate{cpu[1][0], cpu[1][1]};
+  AB_ASSIGN_OR_RETURN(out.comparison,
+                      regress::CompareSpeed(baseline, candidate, {cell.delta, cell.alpha}));
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regress,
@@ -109,6 +206,12 @@ absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regres
                  cell.algorithm));
     AB_ASSIGN_OR_RETURN(const CellTrials cand,
                         LoadCell(store, results, out.run.jobs[spec].job_id, cell.algorithm));
+    AB_ASSIGN_OR_RETURN(
+        CellSpeed speed,
+        CompareCellSpeed(store, out.suite, cell,
+                         out.baseline.jobs[spec_index(baseline_suite, base_cell->spec)].job_id,
+                         base, out.run.jobs[spec].job_id, cand));
+    out.speed.push_back(std::move(speed));
     const regress::CellThresholds t{cell.delta, cell.alpha};
     AB_ASSIGN_OR_RETURN(regress::CellComparison c,
                         regress::CompareCell(SideOf(base), SideOf(cand), cell.metric,

@@ -1,11 +1,13 @@
 // CompareRuns on internal types: every cell of a suite's run against a baseline run of the same
 // suite, each cell's trials loaded from the store and judged by worker/regress/verdict.h
-// (CompareCell, then Benjamini-Hochberg across the cells, then the reference-arm rule).
+// (CompareCell, then Benjamini-Hochberg across the cells, then the reference-arm rule), and
+// each cell's speed from the stored task times (CellSpeed).
 // server/regress_api.cc maps the result to the v1 CompareRunsResponse.
 #ifndef ALICEBENCH_SERVER_REGRESS_COMPARE_H_
 #define ALICEBENCH_SERVER_REGRESS_COMPARE_H_
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,15 +17,29 @@
 #include "server/regress_store.h"
 #include "server/results.h"
 #include "server/store.h"
+#include "worker/regress/speed.h"
 #include "worker/regress/verdict.h"
 
 namespace alicebench {
+
+// The speed tier of one cell (worker/regress/speed.h), judged apart from its results' verdict:
+// the cell's algorithm's CPU time per block as a ratio to the suite's first reference arm in the
+// same block, candidate against baseline, over the blocks (first_trial and trials equal) that
+// both arms of both runs have a stored time of (Store::LoadTaskTimes).
+struct CellSpeed {
+  std::string reference_arm;  // the suite's first reference arm; empty when it has none
+  // nullopt: UNMEASURED, and `unmeasured` says why (a run without times for the cell, the cell's
+  // algorithm is the reference arm, no reference arm, or no block timed in both runs).
+  std::optional<regress::SpeedComparison> comparison;
+  std::string unmeasured;
+};
 
 struct RunComparison {
   RunInfo run, baseline;
   SuiteRecord suite;
   std::vector<regress::CellComparison> cells;  // in suite.cells' order
   std::vector<int64_t> damaged_trials;         // per cell: stored trials left out (both runs)
+  std::vector<CellSpeed> speed;                // per cell, in suite.cells' order
 };
 
 struct RunCompareQuery {

@@ -1,18 +1,26 @@
 // The Regress service end to end (proto/alicebench/v1/regress.proto): a small suite over a
 // server on a loopback port, runs idempotent on (suite, slot) also when raced and across a
 // restart, blessings that require a reason, request and suite-file errors that name their
-// field, ListRuns pages and a cell's history.
+// field, ListRuns pages and a cell's history, and the speed tier against an algorithm a test
+// hook slows down.
+#include <algorithm>
+#include <atomic>
+#include <cstdio>
 #include <set>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "client/service_client.h"
 #include "client/suite_file.h"
 #include "gtest/gtest.h"
+#include "server/job_manager.h"
 #include "server/server.h"
+#include "server/store.h"
 #include "tests/e2e/e2e_util.h"
+#include "worker/common/clock.h"
 #include "worker/common/field_error.h"
 #include "worker/model/spec_io.h"
 
@@ -32,7 +40,8 @@ class RegressServiceTest : public ::testing::Test {
     ServerConfig c;
     c.listen = "127.0.0.1:0";
     c.db = dir_.File("regress.db");
-    c.threads = 2;
+    c.threads = threads_;
+    if (block_size_ > 0) c.block_size = block_size_;
     absl::StatusOr<std::unique_ptr<ServiceServer>> s = ServiceServer::Start(c);
     ASSERT_TRUE(s.ok()) << s.status();
     server_ = std::move(*s);
@@ -102,6 +111,8 @@ class RegressServiceTest : public ::testing::Test {
   }
 
   TempDir dir_;
+  int threads_ = 2;         // the server's trial threads at the next Start
+  int64_t block_size_ = 0;  // > 0: the server's block_size at the next Start
   std::unique_ptr<ServiceServer> server_;
   std::unique_ptr<ServiceClient> client_;
 };
@@ -435,6 +446,163 @@ TEST_F(RegressServiceTest, CompareRunsIsSameByDigestsAndLocalisesAChangedSpec) {
   absl::Status unknown = client_->CompareRuns(req).status();
   EXPECT_EQ(unknown.code(), absl::StatusCode::kNotFound) << unknown;
   EXPECT_EQ(ErrorField(unknown), "baseline");
+}
+
+// The speed tier (tier 3): the task time hook slows one algorithm's tasks down by about 2x in one
+// run. CPU time of the task's thread is what is compared, as a ratio to the reference arm of
+// the same block, so a loaded machine changes neither verdict below.
+std::atomic<int> g_slowed_algorithm{-1};
+
+// JobManager::TaskTimeHook: burns as much CPU again as the slowed algorithm's RunBlock took, on
+// the task's thread inside the measured region, so that algorithm's stored CPU time doubles.
+void BurnCpuOfSlowedAlgorithm(const std::string& /*job_id*/, int algorithm, int64_t cpu_ns) {
+  if (algorithm != g_slowed_algorithm.load()) return;
+  const int64_t start = ThreadCpuNs();
+  // The clock is read every ~50 us (a system call each time), so the burn is arithmetic, not
+  // kernel entries that could disturb the next task; it overshoots by at most that.
+  volatile double sink = 1.0;
+  while (ThreadCpuNs() - start < cpu_ns) {
+    for (int i = 0; i < 20000; ++i) sink = sink * 1.0000001;
+  }
+}
+
+TEST_F(RegressServiceTest, ASlowedAlgorithmIsSlowerInItsCellOnly) {
+  // 16 blocks per algorithm and run: enough for Mann-Whitney and the shift's interval to place a
+  // 2x slowdown far beyond the 10% threshold, while the three runs take a few seconds.
+  constexpr int64_t kSpeedTrials = 128;
+  constexpr int64_t kSpeedBlock = 8;
+  constexpr int64_t kSpeedHorizon = 500;
+  // The threshold of every cell: the speed tier's default (worker/regress/speed.h).
+  constexpr double kThreshold = 0.10;
+  // One trial thread: the tasks then never share the machine with one another, so the slowed
+  // arm's burning cannot land beside one arm of a block more often than beside another (with
+  // two threads the unslowed alice_b moved by up to 1.24x against its reference that way).
+  Stop();
+  threads_ = 1;
+  block_size_ = kSpeedBlock;
+  Start();
+  // Three Alice arms and the optimal gain. The reference arm is an Alice arm (alice_ref): the
+  // ratio cancels what the machine does to both arms of a block only as far as they do the same
+  // kind of work, and the optimal gain, a few hundred ns a step, is moved far more by a busy
+  // neighbour than an arm that solves a cone program per step (on this 2-core machine its
+  // share of a block moved by up to 1.4x between runs of the same build).
+  v1::Suite suite;
+  suite.set_name("speed");
+  suite.add_reference_arms("alice_ref");
+  v1::SuiteSpec* spec = suite.add_specs();
+  spec->set_name("a");
+  absl::StatusOr<v1::ExperimentSpec> parsed =
+      ParseSpec(testing::SmallSpecToml(kSpeedTrials, kSpeedHorizon, 7,
+                                       "[[algorithms]]\nlabel = \"alice_b\"\n[algorithms.alice]\n"
+                                       "lambda = 0.002\n[[algorithms]]\nlabel = \"alice_ref\"\n"
+                                       "[algorithms.alice]\nlambda = 0.0005\n"),
+                SpecFormat::kToml);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  *spec->mutable_spec() = *parsed;
+  for (const char* algorithm : {"alice", "alice_b", "alice_ref"}) {
+    v1::Cell* c = suite.add_cells();
+    c->set_spec("a");
+    c->set_algorithm(algorithm);
+    c->set_metric(v1::CUM_COST);
+    c->set_delta(kThreshold);
+    c->set_alpha(0.05);
+  }
+  CreateOrDie(suite);
+  const std::vector<std::string> labels = {"alice", "optimal", "alice_b", "alice_ref"};
+  ASSERT_EQ(parsed->algorithms_size(), static_cast<int>(labels.size()));
+  for (size_t a = 0; a < labels.size(); ++a) {
+    ASSERT_EQ(parsed->algorithms(static_cast<int>(a)).label(), labels[a]);  // the spec's order
+  }
+  constexpr int kAlice = 0;
+
+  JobManager::SetTaskTimeHookForTesting(&BurnCpuOfSlowedAlgorithm);
+  auto run = [&](const std::string& slot, int slowed) {
+    g_slowed_algorithm.store(slowed);
+    absl::StatusOr<v1::Run> r = StartRun("speed", slot);
+    EXPECT_TRUE(r.ok()) << r.status();
+    v1::Run done = r.ok() ? WaitRun(r->name()) : v1::Run();
+    g_slowed_algorithm.store(-1);
+    EXPECT_EQ(done.state(), v1::Job::SUCCEEDED);
+    return done;
+  };
+  const v1::Run base = run("base", -1);
+  const v1::Run same = run("same", -1);
+  const v1::Run slowed = run("slowed", kAlice);
+  JobManager::SetTaskTimeHookForTesting(nullptr);
+  ASSERT_EQ(slowed.jobs_size(), 1);
+
+  // Every task stored its time, one row per block, and the median CPU per block is printed.
+  for (const v1::Run* r : {&base, &same, &slowed}) {
+    const std::string job = r->jobs(0).job().substr(5);  // "jobs/{id}"
+    std::string line = absl::StrCat("speed test: run ", r->slot(), ": median CPU per block");
+    for (size_t a = 0; a < labels.size(); ++a) {
+      absl::StatusOr<std::vector<TaskTime>> times =
+          server_->store()->LoadTaskTimes(job, static_cast<int>(a));
+      ASSERT_TRUE(times.ok()) << times.status();
+      ASSERT_EQ(static_cast<int64_t>(times->size()), kSpeedTrials / kSpeedBlock) << labels[a];
+      std::vector<int64_t> cpu;
+      for (size_t b = 0; b < times->size(); ++b) {
+        EXPECT_EQ((*times)[b].first_trial, static_cast<int64_t>(b) * kSpeedBlock);
+        EXPECT_EQ((*times)[b].trials, kSpeedBlock);
+        EXPECT_GT((*times)[b].cpu_ns, 0);
+        EXPECT_GT((*times)[b].wall_ns, 0);
+        cpu.push_back((*times)[b].cpu_ns);
+      }
+      std::sort(cpu.begin(), cpu.end());
+      absl::StrAppendFormat(&line, " %s %.3f ms", labels[a], 1e-6 * cpu[cpu.size() / 2]);
+    }
+    std::printf("%s\n", line.c_str());
+  }
+
+  auto compare = [&](const v1::Run& candidate) {
+    v1::CompareRunsRequest req;
+    req.set_run(candidate.name());
+    req.set_baseline(base.name());
+    absl::StatusOr<v1::CompareRunsResponse> r = client_->CompareRuns(req);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : v1::CompareRunsResponse();
+  };
+  auto print = [](const char* what, const v1::CellVerdict& c) {
+    std::printf("speed test: %s %s: %s\n", what, c.cell().algorithm().c_str(),
+                c.speed().reason().c_str());
+  };
+  // The same build twice: no cell is flagged, and the reference arm is not measured against
+  // itself.
+  const v1::CompareRunsResponse unslowed = compare(same);
+  ASSERT_EQ(unslowed.cells_size(), 3);
+  for (const v1::CellVerdict& c : unslowed.cells()) {
+    print("unslowed", c);
+    EXPECT_EQ(c.verdict(), v1::CellVerdict::SAME) << c.reason();  // tiers 1-2: the same bits
+    EXPECT_EQ(c.speed().reference_arm(), "alice_ref");
+    if (c.cell().algorithm() == "alice_ref") {
+      EXPECT_EQ(c.speed().verdict(), v1::SpeedVerdict::UNMEASURED);
+      EXPECT_NE(c.speed().reason().find("reference arm"), std::string::npos) << c.speed().reason();
+      continue;
+    }
+    EXPECT_EQ(c.speed().verdict(), v1::SpeedVerdict::SAME) << c.speed().reason();
+    EXPECT_EQ(c.speed().baseline_blocks(), kSpeedTrials / kSpeedBlock);
+    EXPECT_EQ(c.speed().candidate_blocks(), kSpeedTrials / kSpeedBlock);
+    EXPECT_EQ(c.speed().threshold(), kThreshold);
+  }
+
+  // alice slowed: its cell alone is SLOWER, by a factor whose whole interval is beyond the
+  // threshold; the results are still bit-identical.
+  const v1::CompareRunsResponse slower = compare(slowed);
+  ASSERT_EQ(slower.cells_size(), 3);
+  for (const v1::CellVerdict& c : slower.cells()) {
+    print("slowed", c);
+    EXPECT_EQ(c.verdict(), v1::CellVerdict::SAME) << c.reason();
+    const std::string& alg = c.cell().algorithm();
+    if (alg == "alice") {
+      EXPECT_EQ(c.speed().verdict(), v1::SpeedVerdict::SLOWER) << c.speed().reason();
+      EXPECT_GT(c.speed().factor_lo(), 1.0 + kThreshold) << c.speed().reason();
+      EXPECT_LT(c.speed().p_value(), c.speed().alpha());
+    } else if (alg == "alice_b") {  // the same controller as alice, not slowed
+      EXPECT_EQ(c.speed().verdict(), v1::SpeedVerdict::SAME) << c.speed().reason();
+    } else {
+      EXPECT_EQ(c.speed().verdict(), v1::SpeedVerdict::UNMEASURED) << c.speed().reason();
+    }
+  }
 }
 
 }  // namespace
