@@ -13,10 +13,11 @@ inline constexpr int kExitRpc = 2;
 // A watched job ended FAILED or CANCELLED; `admin check` found damage.
 inline constexpr int kExitJobUnsuccessful = 3;
 // `regress compare`, `regress report`, `regress run --fail-on` (client/regress_report.h): a
-// cell that --fail-on flags is WORSE, SLOWER, ENVIRONMENT_CHANGED or NONDETERMINISM.
+// cell that --fail-on flags is WORSE, SLOWER or NONDETERMINISM.
 inline constexpr int kExitRegressFlagged = 4;
 // The same commands: no cell gives 4, but one that --fail-on flags is UNKNOWN (not enough
-// evidence; also a first run with no baseline yet, for `regress run --fail-on`).
+// evidence; also a first run with no baseline yet, for `regress run --fail-on`) or
+// ENVIRONMENT_CHANGED (the algorithm was not judged on the new platform).
 inline constexpr int kExitRegressUnknown = 5;
 
 }  // namespace alicebench

@@ -34,7 +34,7 @@ struct RegressCommon : Common {
 // --fail-on (client/regress_report.h's ParseFailOn).
 constexpr char kFailOnHelp[] =
     "Comma list of worse, slower, unknown, environment, nondeterminism: the cells that make the "
-    "exit code 4 (5 for unknown)";
+    "exit code 4 (5 for unknown and environment)";
 
 void AddRegressCommon(CLI::App* cmd, RegressCommon* c) {
   AddCommon(cmd, c);
@@ -457,8 +457,8 @@ void RegisterRegressCommands(CLI::App& app, int* exit_code, SpecFileReader read_
     CLI::App* cmd = regress->add_subcommand(
         name,
         "Every cell of a run against a baseline (default: the suite's latest blessed run), as a "
-        "table, Markdown, JSON or JUnit XML; exit 4 when --fail-on flags a WORSE, SLOWER, "
-        "ENVIRONMENT_CHANGED or NONDETERMINISM cell, else 5 when it flags an UNKNOWN one");
+        "table, Markdown, JSON or JUnit XML; exit 4 when --fail-on flags a WORSE, SLOWER or "
+        "NONDETERMINISM cell, else 5 when it flags an UNKNOWN or ENVIRONMENT_CHANGED one");
     cmd->add_option("run", f->run, "runs/ID or ID")->required();
     AddReportFlags(cmd, &f->report);
     cmd->add_option("--fail-on", f->report.fail_on,

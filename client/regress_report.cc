@@ -314,11 +314,11 @@ int ReportExitCode(const v1::CompareRunsResponse& r, const FailOn& fail_on) {
   for (const v1::CellVerdict& c : r.cells()) {
     const Verdict v = c.verdict();
     if ((fail_on.worse && v == v1::CellVerdict::WORSE) || (fail_on.slower && Slower(c)) ||
-        (fail_on.environment && v == v1::CellVerdict::ENVIRONMENT_CHANGED) ||
         (fail_on.nondeterminism && v == v1::CellVerdict::NONDETERMINISM)) {
       return kExitRegressFlagged;
     }
-    unknown = unknown || (fail_on.unknown && v == v1::CellVerdict::UNKNOWN);
+    unknown = unknown || (fail_on.unknown && v == v1::CellVerdict::UNKNOWN) ||
+              (fail_on.environment && v == v1::CellVerdict::ENVIRONMENT_CHANGED);
   }
   return unknown ? kExitRegressUnknown : kExitOk;
 }

@@ -33,14 +33,18 @@ struct FailOn {
 };
 
 // The default of `regress compare`, `regress report` and `regress run --fail-on`'s list.
-inline constexpr char kDefaultFailOn[] = "worse,slower,unknown";
+// Everything: a nondeterministic reference arm is a defect to find, and a changed platform
+// leaves the algorithm unjudged until a run of the new platform is blessed; both are what a CI
+// gate must not pass silently (a list without them opts out).
+inline constexpr char kDefaultFailOn[] = "worse,slower,unknown,environment,nondeterminism";
 
 // A comma list of worse, slower, unknown, environment and nondeterminism (repeats are harmless).
 // InvalidArgument naming `--fail-on` and the item for anything else, an empty item included.
 absl::StatusOr<FailOn> ParseFailOn(absl::string_view list);
 
-// kExitRegressFlagged (4) when a cell is flagged as WORSE, SLOWER, ENVIRONMENT_CHANGED or
-// NONDETERMINISM; else kExitRegressUnknown (5) when one is flagged as UNKNOWN; else kExitOk.
+// kExitRegressFlagged (4) when a cell is flagged as WORSE, SLOWER or NONDETERMINISM; else
+// kExitRegressUnknown (5) when one is flagged as UNKNOWN or ENVIRONMENT_CHANGED (no verdict on
+// the algorithm: more trials, or a baseline of the new platform, would give one); else kExitOk.
 int ReportExitCode(const v1::CompareRunsResponse& r, const FailOn& fail_on);
 
 // The whole report, ending in a newline. `run` is the candidate (GetRun of r.run()): its suite,

@@ -239,7 +239,7 @@ TEST_F(RegressCliTest, FailOnListsGiveTheDocumentedExitCodes) {
                          c.fail_on));
     EXPECT_EQ(r.code, c.code) << c.fail_on << "\n" << r.out << r.err;
   }
-  // Without --fail-on: the default, worse,slower,unknown.
+  // Without --fail-on: the default, all five.
   EXPECT_EQ(Cli(absl::StrCat("regress compare ", one, " --baseline ", oracle)).code, 4);
   EXPECT_EQ(Cli(absl::StrCat("regress compare ", fourl, " --baseline ", four)).code, 5);
 

@@ -58,8 +58,7 @@ TEST(RegressReportTest, FailOnParsesEveryItemAndNamesABadOne) {
   EXPECT_TRUE(all->worse && all->slower && all->unknown && all->environment && all->nondeterminism);
   absl::StatusOr<FailOn> def = ParseFailOn(kDefaultFailOn);
   ASSERT_TRUE(def.ok());
-  EXPECT_TRUE(def->worse && def->slower && def->unknown);
-  EXPECT_FALSE(def->environment || def->nondeterminism);
+  EXPECT_TRUE(def->worse && def->slower && def->unknown && def->environment && def->nondeterminism);
   for (const std::string bad : {"worse,bogus", "WORSE", "worse,", "", "worse, slower"}) {
     absl::StatusOr<FailOn> f = ParseFailOn(bad);
     ASSERT_FALSE(f.ok()) << bad;
@@ -68,8 +67,8 @@ TEST(RegressReportTest, FailOnParsesEveryItemAndNamesABadOne) {
   EXPECT_THAT(ParseFailOn("worse,bogus").status().message(), HasSubstr("\"bogus\""));
 }
 
-// Each flagged kind alone, against a response holding one cell of it: 4 for worse, slower,
-// environment and nondeterminism, 5 for unknown; unflagged, the cell gives 0.
+// Each flagged kind alone, against a response holding one cell of it: 4 for worse, slower and
+// nondeterminism, 5 for unknown and environment; unflagged, the cell gives 0.
 TEST(RegressReportTest, ExitCodesFollowTheFailOnList) {
   v1::CellVerdict slower = Cell("s", v1::CellVerdict::SAME);
   slower.mutable_speed()->set_verdict(v1::SpeedVerdict::SLOWER);
@@ -81,7 +80,7 @@ TEST(RegressReportTest, ExitCodesFollowTheFailOnList) {
   const std::vector<Case> cases = {
       {Cell("w", v1::CellVerdict::WORSE), "worse", kExitRegressFlagged},
       {slower, "slower", kExitRegressFlagged},
-      {Cell("e", v1::CellVerdict::ENVIRONMENT_CHANGED), "environment", kExitRegressFlagged},
+      {Cell("e", v1::CellVerdict::ENVIRONMENT_CHANGED), "environment", kExitRegressUnknown},
       {Cell("n", v1::CellVerdict::NONDETERMINISM), "nondeterminism", kExitRegressFlagged},
       {Cell("u", v1::CellVerdict::UNKNOWN), "unknown", kExitRegressUnknown},
   };
@@ -102,10 +101,15 @@ TEST(RegressReportTest, ExitCodesFollowTheFailOnList) {
       Response({Cell("b", v1::CellVerdict::BETTER), Cell("q", v1::CellVerdict::EQUIVALENT),
                 Cell("s", v1::CellVerdict::SAME)});
   EXPECT_EQ(Exit(fine, "worse,slower,unknown,environment,nondeterminism"), kExitOk);
-  // The default flags a SLOWER cell whose results are SAME, and not a changed environment.
+  // The default flags a SLOWER cell whose results are SAME, nondeterminism, and a changed
+  // environment (5: the algorithm was not judged), which a WORSE cell outranks.
   EXPECT_EQ(Exit(Response({slower}), kDefaultFailOn), kExitRegressFlagged);
-  EXPECT_EQ(Exit(Response({Cell("e", v1::CellVerdict::ENVIRONMENT_CHANGED)}), kDefaultFailOn),
-            kExitOk);
+  EXPECT_EQ(Exit(Response({Cell("n", v1::CellVerdict::NONDETERMINISM)}), kDefaultFailOn),
+            kExitRegressFlagged);
+  const v1::CellVerdict environment = Cell("e", v1::CellVerdict::ENVIRONMENT_CHANGED);
+  EXPECT_EQ(Exit(Response({environment}), kDefaultFailOn), kExitRegressUnknown);
+  EXPECT_EQ(Exit(Response({environment, Cell("w", v1::CellVerdict::WORSE)}), kDefaultFailOn),
+            kExitRegressFlagged);
 }
 
 TEST(RegressReportTest, XmlEscapeLeavesNoMarkupAndNoIllegalCharacter) {

@@ -179,9 +179,8 @@ TEST_F(CliTest, RegressCompareExitCodesFollowTheVerdicts) {
   int expected = 0;
   for (const nlohmann::json& c : cells) {
     const std::string v = c["verdict"].get<std::string>();
-    if (v == "WORSE") expected = 4;
-    if (expected == 0 && (v == "UNKNOWN" || v == "ENVIRONMENT_CHANGED" || v == "NONDETERMINISM"))
-      expected = 5;
+    if (v == "WORSE" || v == "NONDETERMINISM") expected = 4;
+    if (expected == 0 && (v == "UNKNOWN" || v == "ENVIRONMENT_CHANGED")) expected = 5;
   }
   EXPECT_NE(cells[0]["verdict"], "SAME") << r.out;  // alice's lambda changed
   EXPECT_EQ(cells[1]["verdict"], "SAME") << r.out;  // the reference arm did not
