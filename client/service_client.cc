@@ -275,6 +275,22 @@ absl::StatusOr<v1::RepairJobResponse> ServiceClient::RepairJob(const std::string
       req, deadline_);
 }
 
+absl::StatusOr<v1::CompactProgress> ServiceClient::Compact(
+    const v1::CompactRequest& req, const std::function<void(const v1::RunCompaction&)>& on_run) {
+  grpc::ClientContext ctx;
+  SetDeadline(&ctx, deadline_);
+  std::unique_ptr<grpc::ClientReader<v1::CompactProgress>> reader = admin_->Compact(&ctx, req);
+  v1::CompactProgress p, last;
+  while (reader->Read(&p)) {
+    if (p.has_run() && on_run) on_run(p.run());
+    last = p;
+  }
+  grpc::Status s = reader->Finish();
+  if (!s.ok()) return FromGrpcStatus(s);
+  if (!last.done()) return absl::InternalError("Compact ended before its totals");
+  return last;
+}
+
 absl::StatusOr<v1::Suite> ServiceClient::CreateSuite(const v1::CreateSuiteRequest& req) {
   return Call<v1::CreateSuiteRequest, v1::Suite>(
       [this](grpc::ClientContext* c, const v1::CreateSuiteRequest& r, v1::Suite* o) {

@@ -60,6 +60,10 @@ class ServiceClient {
   // Every job's results and PRAGMA integrity_check, or (`job` set) that job's results only.
   absl::StatusOr<v1::CheckResponse> Check(const std::string& job = "");
   absl::StatusOr<v1::RepairJobResponse> RepairJob(const std::string& job, bool validate_only);
+  // Admin.Compact: each run's message to `on_run` as the server decides it; returns the last
+  // message (the totals). The whole stream is bounded by the client's deadline.
+  absl::StatusOr<v1::CompactProgress> Compact(
+      const v1::CompactRequest& req, const std::function<void(const v1::RunCompaction&)>& on_run);
 
   // The Regress service (regress.proto).
   absl::StatusOr<v1::Suite> CreateSuite(const v1::CreateSuiteRequest& req);

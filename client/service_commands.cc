@@ -581,6 +581,9 @@ struct AdminFlags {
   bool validate_only = false;
   bool no_wait = false;
   double timeout = 0.0;  // repair: how long to wait for the recomputed trials (0: no limit)
+  std::string suite;     // compact: only this suite's runs
+  bool dry_run = false;  // compact
+  int keep_runs = -1;    // compact: < 0 is the server's regress.keep_runs
 };
 
 // `admin check` reads every stored result on the server: on a large file that takes minutes
@@ -660,6 +663,33 @@ int AdminRepair(const AdminFlags& f) {
       return kExitOk;
     }
   }
+}
+
+// `admin compact` prints each run as the server decides it:
+//   runs/ID  SUITE  SLOT  ACTION  BYTES_BEFORE -> BYTES_AFTER
+// then the totals and the database file's size before and after.
+int AdminCompact(const AdminFlags& f) {
+  absl::StatusOr<std::unique_ptr<ServiceClient>> client = Connect(f.common);
+  if (!client.ok()) return InputError("admin compact", std::string(client.status().message()));
+  v1::CompactRequest req;
+  req.set_suite(f.suite);
+  req.set_dry_run(f.dry_run);
+  if (f.keep_runs >= 0) req.set_keep_runs(f.keep_runs);
+  absl::StatusOr<v1::CompactProgress> r = (*client)->Compact(req, [](const v1::RunCompaction& run) {
+    std::cout << absl::StrFormat("%s  %s  %s  %s  %d -> %d bytes", run.run(), run.suite(),
+                                 run.slot(), run.action(), run.bytes_before(), run.bytes_after())
+              << std::endl;
+    for (const std::string& why : run.skipped()) std::cout << "  left whole: " << why << "\n";
+  });
+  if (!r.ok()) return RpcError("admin compact", r.status());
+  std::cout << absl::StrFormat("total%s: %d -> %d bytes (keep_runs %d)\n",
+                               f.dry_run ? " (dry run)" : "", r->bytes_before(), r->bytes_after(),
+                               r->keep_runs());
+  std::cout << absl::StrFormat(
+      "database: %d -> %d bytes (%d bytes free for later writes, %d given back), %.3f s\n",
+      r->database_bytes_before(), r->database_bytes_after(), r->free_bytes_after(),
+      r->reclaimed_bytes(), r->seconds());
+  return kExitOk;
 }
 
 }  // namespace
@@ -895,6 +925,22 @@ void RegisterServiceCommands(CLI::App& app, int* exit_code, SpecFileReader read_
           ->check(CLI::NonNegativeNumber);
       AddCommon(cmd, &f->common);
       cmd->callback([f, exit_code] { *exit_code = AdminRepair(*f); });
+    }
+    {
+      auto f = std::make_shared<AdminFlags>();
+      f->common.deadline = kCheckDeadlineSeconds;  // it reads every old run's series
+      CLI::App* cmd = admin->add_subcommand(
+          "compact",
+          "Retention: compact the jobs of every suite's runs older than the newest keep_runs "
+          "and not blessed (docs/regress.md); prints each run's bytes before and after");
+      cmd->add_option("--suite", f->suite, "Only this suite's runs (suites/NAME or NAME)");
+      cmd->add_flag("--dry-run", f->dry_run, "Report what would be compacted, change nothing");
+      cmd->add_option("--keep-runs", f->keep_runs,
+                      "Runs kept whole per suite besides the blessed ones (default: the "
+                      "server's regress.keep_runs)")
+          ->check(CLI::NonNegativeNumber);
+      AddCommon(cmd, &f->common);
+      cmd->callback([f, exit_code] { *exit_code = AdminCompact(*f); });
     }
   }
 }

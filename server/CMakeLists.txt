@@ -13,6 +13,7 @@ add_library(alicebench_service STATIC
   store.cc
   store_writer.cc
   trial_codec.cc
+  compacted.cc
   config.cc
   errors.cc
   fingerprint.cc
@@ -23,6 +24,7 @@ add_library(alicebench_service STATIC
   results.cc
   results_api.cc
   results_cache.cc
+  retention.cc
   server.cc
   task_queue.cc
   watch_hub.cc

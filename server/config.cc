@@ -22,6 +22,8 @@ constexpr int64_t kMaxBlockSize = 1'000'000;
 constexpr int kMaxReadConnections = 64;
 // 1 TiB: far beyond any machine this runs on; the bound keeps MiB -> bytes from overflowing.
 constexpr int64_t kMaxResultsCacheMb = int64_t{1} << 20;
+// regress.keep_runs: a run a day for ~27 years; beyond that the key is surely a mistake.
+constexpr int64_t kMaxKeepRuns = 10000;
 // Open WatchJob streams: each costs about 100 KiB (hostile_watch_test measures 106 KiB per stream
 // for client and server in one process), so a million is already 100 GB; a typo should not
 // allow more.
@@ -91,6 +93,7 @@ const std::map<std::string, std::map<std::string, Setter>>& Keys() {
        {{"read_connections", IntSetter(&ServerConfig::read_connections)},
         {"sync_results", BoolSetter(&ServerConfig::sync_results)},
         {"results_cache_mb", IntSetter(&ServerConfig::results_cache_mb)}}},
+      {"regress", {{"keep_runs", IntSetter(&ServerConfig::regress_keep_runs)}}},
   };
   return *keys;
 }
@@ -155,6 +158,10 @@ absl::Status ValidateServerConfig(const ServerConfig& c) {
   if (c.results_cache_mb < 0 || c.results_cache_mb > kMaxResultsCacheMb) {
     return absl::InvalidArgumentError(absl::StrCat("store.results_cache_mb: ", c.results_cache_mb,
                                                    " is outside [0, ", kMaxResultsCacheMb, "]"));
+  }
+  if (c.regress_keep_runs < 0 || c.regress_keep_runs > kMaxKeepRuns) {
+    return absl::InvalidArgumentError(absl::StrCat("regress.keep_runs: ", c.regress_keep_runs,
+                                                   " is outside [0, ", kMaxKeepRuns, "]"));
   }
   return absl::OkStatus();
 }

@@ -64,6 +64,13 @@ struct ServerConfig {
   // blob. A job larger than this is not kept; the jobs running at once share the same budget.
   int64_t results_cache_mb = 256;
 
+  // Regression runs (docs/regress.md, Retention): per suite the newest this many runs and
+  // every blessed run keep their full series; Admin.Compact compacts the jobs of older ones.
+  // 10 nightly runs are the last week and a half: the runs a regression found by CompareRuns
+  // is investigated in (GetTrial, the localised first difference), at about 40 MB per paper
+  // suite run (docs/regress.md has the figures).
+  int64_t regress_keep_runs = 10;
+
   // The effective thread count (resolves 0).
   int EffectiveThreads() const;
   // backup_dir, or "backups" in the database's directory when it is empty.

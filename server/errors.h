@@ -38,6 +38,8 @@ inline constexpr char kReasonJobNotFound[] = "JOB_NOT_FOUND";
 inline constexpr char kReasonNotFound[] = "NOT_FOUND";
 inline constexpr char kReasonShuttingDown[] = "SHUTTING_DOWN";
 inline constexpr char kReasonFailedPrecondition[] = "FAILED_PRECONDITION";
+// A query needs what retention removed from a compacted job (docs/regress.md, Retention).
+inline constexpr char kReasonCompacted[] = "COMPACTED";
 inline constexpr char kReasonInternal[] = "INTERNAL";
 
 // Attaches a reason (and metadata) to `s` (a no-op for OK).

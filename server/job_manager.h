@@ -134,6 +134,8 @@ class JobManager {
   // SUCCEEDED.
   std::shared_ptr<const std::vector<TrialResult>> FinishedResults(const std::string& job_id);
   int64_t finished_results_hits() const { return finished_.hits(); }
+  // Drops the kept results of a job (retention compacted it: its queries no longer read them).
+  void DropFinishedResults(const std::string& job_id) { finished_.Erase(job_id); }
 
   // Refuses new jobs, interrupts running tasks between trials (their finished trials are
   // stored; the jobs stay RUNNING in the store and resume at the next start), ends every

@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "server/compacted.h"
 #include "server/errors.h"
 #include "server/trial_codec.h"
 #include "worker/common/status_macros.h"
@@ -35,19 +36,30 @@ absl::StatusOr<RunInfo> SucceededRun(RegressRuns* runs, const std::string& id,
 
 // One run's trials of one cell: the job's Experiment and the stored results of the algorithm
 // (all series: the first difference is looked for in each), damaged blobs left out and counted.
+// Of a compacted job (docs/regress.md, Retention): its rows with the values kept at the cell's
+// step (server/compacted.h, TrialsAtCell), which the verdict reads as it reads the series there.
 struct CellTrials {
   std::shared_ptr<const Experiment> experiment;
   int algorithm = 0;
   std::vector<TrialResult> results;
   int64_t damaged = 0;
+  bool compacted = false;
 };
 
 absl::StatusOr<CellTrials> LoadCell(Store* store, ResultQueries* results, const std::string& job,
-                                    const std::string& algorithm) {
+                                    const std::string& algorithm, int64_t step) {
   CellTrials c;
   AB_ASSIGN_OR_RETURN(const JobResults job_results, results->Open(job));
   c.experiment = job_results.experiment;
   AB_ASSIGN_OR_RETURN(c.algorithm, job_results.Algorithm(algorithm, "cell"));
+  if (job_results.compacted) {
+    c.compacted = true;
+    AB_ASSIGN_OR_RETURN(const std::string blob, store->CompactedCell(job, c.algorithm, step));
+    AB_ASSIGN_OR_RETURN(const CellValues values, DecodeCellValues(blob));
+    AB_ASSIGN_OR_RETURN(const std::vector<TrialSummary> rows, store->ResultRows(job, c.algorithm));
+    AB_ASSIGN_OR_RETURN(c.results, TrialsAtCell(c.algorithm, values, rows));
+    return c;
+  }
   std::vector<DamagedTrial> damaged;
   AB_ASSIGN_OR_RETURN(c.results, store->LoadResults(job, c.algorithm, kAllTrialFields, &damaged));
   c.damaged = static_cast<int64_t>(damaged.size());
@@ -91,6 +103,7 @@ absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regres
   std::vector<regress::CellThresholds> thresholds;
   std::vector<int> spec_of_cell;
   std::vector<bool> is_reference;
+  std::vector<std::string> compacted_side;  // per cell: "candidate", "baseline" or ""
   for (const CellRecord& cell : out.suite.cells) {
     // The baseline's cell of the same key: the same suite, or another suite with that cell
     // (a candidate spec registered as its own suite).
@@ -106,13 +119,16 @@ absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regres
         const CellTrials base,
         LoadCell(store, results,
                  out.baseline.jobs[spec_index(baseline_suite, base_cell->spec)].job_id,
-                 cell.algorithm));
-    AB_ASSIGN_OR_RETURN(const CellTrials cand,
-                        LoadCell(store, results, out.run.jobs[spec].job_id, cell.algorithm));
+                 cell.algorithm, cell.checkpoint));
+    AB_ASSIGN_OR_RETURN(const CellTrials cand, LoadCell(store, results, out.run.jobs[spec].job_id,
+                                                        cell.algorithm, cell.checkpoint));
     const regress::CellThresholds t{cell.delta, cell.alpha};
     AB_ASSIGN_OR_RETURN(regress::CellComparison c,
                         regress::CompareCell(SideOf(base), SideOf(cand), cell.metric,
                                              cell.checkpoint, t, q.bootstrap_seed, q.resamples));
+    // A compacted side has no series to localise a difference in (LoadCell).
+    if (base.compacted || cand.compacted) c.first_difference.reset();
+    compacted_side.push_back(cand.compacted ? "candidate" : base.compacted ? "baseline" : "");
     out.cells.push_back(std::move(c));
     out.damaged_trials.push_back(base.damaged + cand.damaged);
     thresholds.push_back(t);
@@ -125,6 +141,12 @@ absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regres
   regress::ApplyReferenceArms(
       &out.cells, spec_of_cell, is_reference,
       out.run.record.platform_digest == out.baseline.record.platform_digest);
+  for (size_t i = 0; i < out.cells.size(); ++i) {
+    if (compacted_side[i].empty() || out.cells[i].changed_trials.empty()) continue;
+    absl::StrAppend(&out.cells[i].reason, "; the first difference is not localised: the ",
+                    compacted_side[i],
+                    "'s job is compacted (retention keeps no series of an old run)");
+  }
   return out;
 }
 

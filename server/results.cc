@@ -11,6 +11,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "server/compacted.h"
 #include "server/errors.h"
 #include "server/trial_codec.h"
 #include "worker/common/status_macros.h"
@@ -55,7 +56,10 @@ absl::Status RequestError(absl::Status s) {
   return WithField(WithReason(s, kReasonInvalidRequest), field->path);
 }
 
+// The store's errors: NotFound with its reason; FailedPrecondition (only a compacted job's:
+// Store, Retention) with COMPACTED.
 absl::Status NotFound(absl::Status s) {
+  if (s.code() == absl::StatusCode::kFailedPrecondition) return WithReason(s, kReasonCompacted);
   if (s.code() != absl::StatusCode::kNotFound) return s;
   return WithReason(s, kReasonNotFound);
 }
@@ -87,6 +91,32 @@ size_t SeriesLength(const TrialResult& r, Metric m) {
   return 0;
 }
 
+// ResultQueries::Curves of a compacted job: the request checked as ComputeCurves checks it
+// (over no trials), then each algorithm's answer from its materialised curve.
+absl::StatusOr<CurvesResult> CompactedCurves(Store* store, const JobResults& job,
+                                             const std::vector<int>& wanted,
+                                             const CurveRequest& creq, JobState state) {
+  const Experiment& e = *job.experiment;
+  absl::StatusOr<std::vector<AlgorithmCurve>> checked =
+      ComputeCurves(e, std::vector<const TrialResult*>{}, creq);
+  if (!checked.ok()) return RequestError(checked.status());
+  CurvesResult out;
+  out.state = state;
+  out.convention = e.convention();
+  out.j_star = e.dynamics(0).J_star();
+  std::vector<int> order = wanted;
+  if (order.empty()) {
+    for (int a = 0; a < static_cast<int>(e.algorithms().size()); ++a) order.push_back(a);
+  }
+  for (int a : order) {
+    absl::StatusOr<std::string> blob = store->CompactedCurve(job.id, a, MetricName(creq.metric));
+    if (!blob.ok()) return NotFound(blob.status());
+    AB_ASSIGN_OR_RETURN(const StoredCurve stored, DecodeCurve(*blob));
+    AB_ASSIGN_OR_RETURN(out.curves.emplace_back().curve, CurveFromStored(e, a, stored, creq));
+  }
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<int> JobResults::Algorithm(const std::string& label,
@@ -107,7 +137,9 @@ absl::StatusOr<int> JobResults::Algorithm(const std::string& label,
 
 absl::StatusOr<JobResults> ResultQueries::Open(const std::string& id) {
   AB_ASSIGN_OR_RETURN(std::shared_ptr<const Experiment> exp, jobs_->ExperimentOf(id));
-  return JobResults{id, std::move(exp)};
+  absl::StatusOr<std::optional<Store::CompactionInfo>> compaction = store_->GetCompaction(id);
+  if (!compaction.ok()) return NotFound(compaction.status());
+  return JobResults{id, std::move(exp), compaction->has_value()};
 }
 
 absl::StatusOr<CurvesResult> ResultQueries::Curves(const JobResults& job, const CurvesQuery& q) {
@@ -120,6 +152,7 @@ absl::StatusOr<CurvesResult> ResultQueries::Curves(const JobResults& job, const 
   }
 
   AB_ASSIGN_OR_RETURN(const JobState state, jobs_->StateOf(id));
+  if (job.compacted) return CompactedCurves(store_, job, wanted, creq, state);
   // Read the state before the results: a job that is SUCCEEDED here has all of them stored.
   std::vector<const TrialResult*> view;
   std::vector<TrialResult> results;

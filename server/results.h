@@ -28,6 +28,9 @@ namespace alicebench {
 struct JobResults {
   std::string id;
   std::shared_ptr<const Experiment> experiment;
+  // Retention compacted it (docs/regress.md, Retention): curves come from its materialised
+  // ones, and the queries that need its series (Trial, Compare) are FailedPrecondition.
+  bool compacted = false;
 
   // The index of the algorithm labelled `label`: NotFound naming `field` (and the job's labels)
   // when the job has none of that label.
@@ -129,7 +132,9 @@ class ResultQueries {
   absl::StatusOr<JobResults> Open(const std::string& id);
 
   // The curves of the stored trials (of a finished job, the kept ones when there are), without
-  // the damaged ones, which are counted and named.
+  // the damaged ones, which are counted and named. Of a compacted job, from its materialised
+  // curves: the same bytes for a request they cover (server/compacted.h, CurveFromStored),
+  // FailedPrecondition naming the field otherwise.
   absl::StatusOr<CurvesResult> Curves(const JobResults& job, const CurvesQuery& q);
   // A page of trial rows, ordered by algorithm (spec order), then trial.
   absl::StatusOr<TrialsPage> Trials(const JobResults& job, const TrialsQuery& q);

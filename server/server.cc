@@ -24,6 +24,7 @@
 #include "server/report_info.h"
 #include "server/results.h"
 #include "server/results_api.h"
+#include "server/retention.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
@@ -319,6 +320,50 @@ class AdminImpl final : public v1::Admin::Service {
         req->validate_only() ? jobs_->GetJob(*id) : jobs_->RepairTrials(*id, std::move(trials));
     if (!job.ok()) return ToGrpcStatus(job.status());
     *resp->mutable_job() = ApiJob(std::move(*job));
+    return grpc::Status::OK;
+  }
+
+  grpc::Status Compact(grpc::ServerContext*, const v1::CompactRequest* req,
+                       grpc::ServerWriter<v1::CompactProgress>* writer) override {
+    const auto start = std::chrono::steady_clock::now();
+    RetentionQuery q;
+    if (!req->suite().empty()) {
+      absl::StatusOr<std::string> suite = SuiteFromName(req->suite(), "suite");
+      if (!suite.ok()) return ToGrpcStatus(suite.status());
+      q.suite = *suite;
+    }
+    q.dry_run = req->dry_run();
+    q.keep_runs = req->has_keep_runs() ? req->keep_runs()
+                                       : static_cast<int>(jobs_->config().regress_keep_runs);
+    RegressStore regress(store_);
+    absl::StatusOr<RetentionReport> report =
+        ApplyRetention(store_, &regress, jobs_, q, [&](const RunRetention& r) {
+          v1::CompactProgress p;
+          v1::RunCompaction* out = p.mutable_run();
+          out->set_run(absl::StrCat("runs/", r.run_id));
+          out->set_suite(absl::StrCat("suites/", r.suite));
+          out->set_slot(r.slot);
+          out->set_action(r.action);
+          out->set_jobs(r.jobs);
+          out->set_jobs_compacted(r.jobs_compacted);
+          out->set_bytes_before(r.bytes_before);
+          out->set_bytes_after(r.bytes_after);
+          for (const std::string& s : r.skipped) out->add_skipped(s);
+          writer->Write(p);  // a client gone away ends nothing: each job is its own transaction
+        });
+    if (!report.ok()) return ToGrpcStatus(report.status());
+    v1::CompactProgress last;
+    last.set_done(true);
+    last.set_keep_runs(q.keep_runs);
+    last.set_bytes_before(report->bytes_before);
+    last.set_bytes_after(report->bytes_after);
+    last.set_database_bytes_before(report->file_before.total);
+    last.set_database_bytes_after(report->file_after.total);
+    last.set_free_bytes_after(report->file_after.free);
+    last.set_reclaimed_bytes(report->reclaimed_bytes);
+    last.set_seconds(
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    writer->Write(last);
     return grpc::Status::OK;
   }
 

@@ -209,6 +209,33 @@ CREATE TABLE blessings (
 );
 CREATE INDEX blessings_by_run ON blessings (run_seq);
 )sql",
+    // 2 -> 3: retention (docs/regress.md, Retention). A job with a compacted_jobs row is
+    // compacted: its results rows keep their columns but their series blobs are empty, and
+    // its materialised curves (one per algorithm and metric) and the per-trial values at its
+    // suite's cells (one blob per algorithm and checkpoint) are kept instead
+    // (server/compacted.h).
+    R"sql(
+CREATE TABLE compacted_jobs (
+  job_seq INTEGER PRIMARY KEY REFERENCES jobs (seq) ON DELETE CASCADE,
+  time_ms INTEGER NOT NULL,
+  bytes_before INTEGER NOT NULL,  -- Store::JobBytes before and after the compaction
+  bytes_after INTEGER NOT NULL
+);
+CREATE TABLE compacted_curves (
+  job_seq INTEGER NOT NULL REFERENCES jobs (seq) ON DELETE CASCADE,
+  algorithm INTEGER NOT NULL,
+  metric TEXT NOT NULL,                   -- MetricName (worker/analysis/curves.h)
+  curve BLOB NOT NULL,
+  PRIMARY KEY (job_seq, algorithm, metric)
+);
+CREATE TABLE compacted_cells (
+  job_seq INTEGER NOT NULL REFERENCES jobs (seq) ON DELETE CASCADE,
+  algorithm INTEGER NOT NULL,
+  step INTEGER NOT NULL,
+  trial_values BLOB NOT NULL,
+  PRIMARY KEY (job_seq, algorithm, step)
+);
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -396,6 +423,9 @@ absl::Status Store::Impl::Init() {
     AB_ASSIGN_OR_RETURN(const int64_t pages, w.QueryInt("PRAGMA page_count"));
     if (pages == 0) {
       AB_RETURN_IF_ERROR(w.Exec(absl::StrCat("PRAGMA page_size = ", kNewFilePageSize)));
+      // Before the first table: a free-page map, so that the pages a compaction frees can be
+      // given back to the file system (Store::ReclaimFreePages; docs/regress.md, Retention).
+      AB_RETURN_IF_ERROR(w.Exec("PRAGMA auto_vacuum = INCREMENTAL"));
     }
   }
   AB_ASSIGN_OR_RETURN(std::vector<std::string> mode, w.QueryColumn("PRAGMA journal_mode = WAL"));
@@ -856,6 +886,23 @@ std::string RowProblem(std::string_view blob, int64_t outcome, int64_t failure_s
   return "";
 }
 
+absl::StatusOr<bool> IsCompacted(Conn& c, int64_t seq) {
+  AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare("SELECT 1 FROM compacted_jobs WHERE job_seq = ?1"));
+  st.Bind(1, seq);
+  return st.Step();
+}
+
+// FailedPrecondition when the job is compacted: `what` needs the series it no longer has.
+absl::Status RefuseCompacted(Conn& c, int64_t seq, const std::string& job_id, const char* what) {
+  AB_ASSIGN_OR_RETURN(const bool compacted, IsCompacted(c, seq));
+  if (!compacted) return absl::OkStatus();
+  return absl::FailedPreconditionError(
+      absl::StrCat("job ", job_id,
+                   " is compacted (retention, docs/regress.md): its per-trial series are gone, "
+                   "so ",
+                   what, " cannot be read; its curves, trial summaries and cell values remain"));
+}
+
 }  // namespace
 
 absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& job_id) {
@@ -892,6 +939,7 @@ absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& j
   AB_RETURN_IF_ERROR(c.Exec("BEGIN"));
   absl::Cleanup end = [&c] { (void)c.Exec("COMMIT"); };
   AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(c, job_id));
+  AB_RETURN_IF_ERROR(RefuseCompacted(c, seq, job_id, "its trials' series"));
   std::vector<TrialResult> out;
   {
     AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kCount));
@@ -954,6 +1002,8 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
       "ORDER BY algorithm, trial LIMIT ?5";
   Impl::Lease lease(impl_.get());
   AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  // A compacted job's rows have no blob to verify them against (Retention above).
+  AB_ASSIGN_OR_RETURN(const bool compacted, IsCompacted(lease.conn(), seq));
   AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq).Bind(2, alg).Bind(3, cursor[0]).Bind(4, cursor[1]).Bind(5, int64_t{size} + 1);
   TrialPage page;
@@ -981,7 +1031,9 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
     t.digest = st.U64(8);
     const std::string_view blob = st.Blob(9);
     verified_bytes += static_cast<int64_t>(blob.size());
-    t.problem = RowProblem(blob, st.Int(2), t.failure_step, t.checkpoints, t.digest);
+    if (!compacted) {
+      t.problem = RowProblem(blob, st.Int(2), t.failure_step, t.checkpoints, t.digest);
+    }
     page.trials.push_back(std::move(t));
   }
   return page;
@@ -994,6 +1046,7 @@ absl::StatusOr<TrialResult> Store::GetTrial(const std::string& job_id, int algor
       "WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
   Impl::Lease lease(impl_.get());
   AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_RETURN_IF_ERROR(RefuseCompacted(lease.conn(), seq, job_id, "a trial's series"));
   AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
   st.Bind(1, seq).Bind(2, int64_t{algorithm}).Bind(3, trial);
   std::vector<TrialResult> out;
@@ -1128,11 +1181,13 @@ absl::StatusOr<ResultsCheck> Store::VerifyResults(
       "SELECT r.job_seq, j.id, r.algorithm, r.trial, r.outcome, r.failure_step, r.checkpoints, "
       "r.digest, r.series FROM results r JOIN jobs j ON j.seq = r.job_seq "
       "WHERE (r.job_seq, r.algorithm, r.trial) > (?1, ?2, ?3) "
+      "AND r.job_seq NOT IN (SELECT job_seq FROM compacted_jobs) "
       "ORDER BY r.job_seq, r.algorithm, r.trial LIMIT ?4";
   static constexpr char kOne[] =
       "SELECT r.job_seq, j.id, r.algorithm, r.trial, r.outcome, r.failure_step, r.checkpoints, "
       "r.digest, r.series FROM results r JOIN jobs j ON j.seq = r.job_seq "
       "WHERE r.job_seq = ?1 AND (r.algorithm, r.trial) > (?2, ?3) "
+      "AND r.job_seq NOT IN (SELECT job_seq FROM compacted_jobs) "
       "ORDER BY r.algorithm, r.trial LIMIT ?4";
   int64_t seq = -1;
   if (!job_id.empty()) {
@@ -1211,6 +1266,8 @@ absl::StatusOr<int64_t> Store::ReopenForRepair(
         "UPDATE jobs SET state = 'RUNNING', error = '', update_time_ms = ?2 WHERE seq = ?1";
     deleted = 0;
     AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(c, job_id));
+    // Recomputing a compacted job's trials would leave it half whole: refused.
+    AB_RETURN_IF_ERROR(RefuseCompacted(c, seq, job_id, "its damaged trials"));
     for (const auto& [algorithm, trial] : trials) {
       AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
       st.Bind(1, seq).Bind(2, int64_t{algorithm}).Bind(3, trial);
@@ -1223,6 +1280,199 @@ absl::StatusOr<int64_t> Store::ReopenForRepair(
   });
   if (!s.ok()) return s;
   return deleted;
+}
+
+// ---- Retention
+
+namespace {
+
+// Store::JobBytes of the job `seq` on connection `c`.
+absl::StatusOr<int64_t> BytesOf(Conn& c, int64_t seq) {
+  // length() of a blob column reads the row's header, not the blob's overflow pages.
+  static constexpr char kSql[] =
+      "SELECT (SELECT coalesce(sum(length(series)), 0) + count(*) * ?2 FROM results "
+      "WHERE job_seq = ?1) + "
+      "(SELECT coalesce(sum(length(curve)), 0) FROM compacted_curves WHERE job_seq = ?1) + "
+      "(SELECT coalesce(sum(length(trial_values)), 0) FROM compacted_cells WHERE job_seq = ?1)";
+  AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
+  st.Bind(1, seq).Bind(2, Store::kResultRowBytes);
+  AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+  return row ? st.Int(0) : 0;
+}
+
+absl::StatusOr<std::optional<Store::CompactionInfo>> CompactionOf(Conn& c, int64_t seq) {
+  AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare("SELECT time_ms, bytes_before, bytes_after FROM "
+                                         "compacted_jobs WHERE job_seq = ?1"));
+  st.Bind(1, seq);
+  AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+  if (!row) return std::nullopt;
+  return Store::CompactionInfo{st.Int(0), st.Int(1), st.Int(2)};
+}
+
+// The one blob of `sql` (bound to seq, algorithm, key), or NotFound saying `what`.
+absl::StatusOr<std::string> OneBlob(Conn& c, const char* sql, int64_t seq, int algorithm,
+                                    const std::function<void(Stmt&)>& bind_key,
+                                    const std::string& what) {
+  AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(sql));
+  st.Bind(1, seq).Bind(2, int64_t{algorithm});
+  bind_key(st);
+  AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+  if (!row) return absl::NotFoundError(what);
+  const std::string_view blob = st.Blob(0);
+  return std::string(blob);
+}
+
+}  // namespace
+
+absl::StatusOr<int64_t> Store::JobBytes(const std::string& job_id) {
+  Impl::Lease lease(impl_.get());
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  return BytesOf(lease.conn(), seq);
+}
+
+absl::StatusOr<std::optional<Store::CompactionInfo>> Store::GetCompaction(
+    const std::string& job_id) {
+  Impl::Lease lease(impl_.get());
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  return CompactionOf(lease.conn(), seq);
+}
+
+absl::StatusOr<Store::CompactionInfo> Store::CompactJob(const std::string& job_id,
+                                                        const JobCompaction& compaction,
+                                                        bool* compacted) {
+  CompactionInfo info;
+  bool did = false;
+  absl::Status s = impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
+    static constexpr char kState[] = "SELECT state FROM jobs WHERE seq = ?1";
+    static constexpr char kCurve[] =
+        "INSERT INTO compacted_curves (job_seq, algorithm, metric, curve) VALUES (?1, ?2, ?3, ?4)";
+    static constexpr char kCell[] =
+        "INSERT INTO compacted_cells (job_seq, algorithm, step, trial_values) "
+        "VALUES (?1, ?2, ?3, ?4)";
+    static constexpr char kEmpty[] = "UPDATE results SET series = X'' WHERE job_seq = ?1";
+    static constexpr char kMark[] =
+        "INSERT INTO compacted_jobs (job_seq, time_ms, bytes_before, bytes_after) "
+        "VALUES (?1, ?2, ?3, ?4)";
+    did = false;
+    AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(c, job_id));
+    AB_ASSIGN_OR_RETURN(const std::optional<CompactionInfo> done, CompactionOf(c, seq));
+    if (done) {
+      info = *done;
+      return absl::OkStatus();
+    }
+    {
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
+      st.Bind(1, seq);
+      AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+      const std::string state = row ? st.Text(0) : "";
+      if (state != JobStateName(JobState::kSucceeded)) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("job ", job_id, " is ", state, "; only a SUCCEEDED job is compacted"));
+      }
+    }
+    AB_ASSIGN_OR_RETURN(info.bytes_before, BytesOf(c, seq));
+    for (const JobCompaction::Curve& curve : compaction.curves) {
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kCurve));
+      st.Bind(1, seq).Bind(2, int64_t{curve.algorithm}).Bind(3, curve.metric);
+      st.BindBlob(4, curve.blob);
+      AB_RETURN_IF_ERROR(st.Run());
+    }
+    for (const JobCompaction::Cell& cell : compaction.cells) {
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kCell));
+      st.Bind(1, seq).Bind(2, int64_t{cell.algorithm}).Bind(3, cell.step).BindBlob(4, cell.blob);
+      AB_RETURN_IF_ERROR(st.Run());
+    }
+    {
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kEmpty));
+      st.Bind(1, seq);
+      AB_RETURN_IF_ERROR(st.Run());
+    }
+    AB_ASSIGN_OR_RETURN(info.bytes_after, BytesOf(c, seq));
+    info.time_ms = NowMs();
+    AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kMark));
+    st.Bind(1, seq).Bind(2, info.time_ms).Bind(3, info.bytes_before).Bind(4, info.bytes_after);
+    AB_RETURN_IF_ERROR(st.Run());
+    did = true;
+    return absl::OkStatus();
+  });
+  if (!s.ok()) return s;
+  if (compacted != nullptr) *compacted = did;
+  return info;
+}
+
+absl::StatusOr<std::string> Store::CompactedCurve(const std::string& job_id, int algorithm,
+                                                  const std::string& metric) {
+  Impl::Lease lease(impl_.get());
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  return OneBlob(
+      lease.conn(),
+      "SELECT curve FROM compacted_curves WHERE job_seq = ?1 AND algorithm = ?2 AND metric = ?3",
+      seq, algorithm, [&](Stmt& st) { st.Bind(3, metric); },
+      absl::StrCat("job ", job_id, " algorithm ", algorithm, ": no compacted curve of ", metric));
+}
+
+absl::StatusOr<std::string> Store::CompactedCell(const std::string& job_id, int algorithm,
+                                                 int64_t step) {
+  Impl::Lease lease(impl_.get());
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  return OneBlob(
+      lease.conn(),
+      "SELECT trial_values FROM compacted_cells WHERE job_seq = ?1 AND algorithm = ?2 "
+      "AND step = ?3",
+      seq, algorithm, [&](Stmt& st) { st.Bind(3, step); },
+      absl::StrCat("job ", job_id, " algorithm ", algorithm, ": no compacted values at step ",
+                   step));
+}
+
+absl::StatusOr<std::vector<TrialSummary>> Store::ResultRows(const std::string& job_id,
+                                                            int algorithm) {
+  static constexpr char kSql[] =
+      "SELECT trial, outcome, failure_step, checkpoints, final_cost, final_comparator_cost, "
+      "final_x_norm2, digest FROM results WHERE job_seq = ?1 AND algorithm = ?2 ORDER BY trial";
+  Impl::Lease lease(impl_.get());
+  AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
+  AB_ASSIGN_OR_RETURN(Stmt st, lease.conn().Prepare(kSql));
+  st.Bind(1, seq).Bind(2, int64_t{algorithm});
+  std::vector<TrialSummary> out;
+  for (;;) {
+    AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+    if (!row) return out;
+    TrialSummary& t = out.emplace_back();
+    t.algorithm = algorithm;
+    t.trial = st.Int(0);
+    t.outcome = static_cast<Outcome>(st.Int(1));
+    t.failure_step = st.Int(2);
+    t.checkpoints = st.Int(3);
+    t.final_cost = st.Real(4);
+    t.final_comparator_cost = st.Real(5);
+    t.final_x_norm2 = st.Real(6);
+    t.digest = st.U64(7);
+  }
+}
+
+absl::StatusOr<int64_t> Store::ReclaimFreePages() {
+  int64_t freed = 0;
+  AB_RETURN_IF_ERROR(impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
+    AB_ASSIGN_OR_RETURN(const int64_t mode, c.QueryInt("PRAGMA auto_vacuum"));
+    constexpr int64_t kIncremental = 2;  // PRAGMA auto_vacuum's value for INCREMENTAL
+    if (mode != kIncremental) return absl::OkStatus();
+    AB_ASSIGN_OR_RETURN(const int64_t before, c.QueryInt("PRAGMA page_count"));
+    AB_RETURN_IF_ERROR(c.Exec("PRAGMA incremental_vacuum"));
+    AB_ASSIGN_OR_RETURN(const int64_t after, c.QueryInt("PRAGMA page_count"));
+    AB_ASSIGN_OR_RETURN(const int64_t page_size, c.QueryInt("PRAGMA page_size"));
+    freed = (before - after) * page_size;
+    return absl::OkStatus();
+  }));
+  return freed;
+}
+
+absl::StatusOr<Store::FileBytes> Store::DatabaseBytes() {
+  Impl::Lease lease(impl_.get());
+  Conn& c = lease.conn();
+  AB_ASSIGN_OR_RETURN(const int64_t pages, c.QueryInt("PRAGMA page_count"));
+  AB_ASSIGN_OR_RETURN(const int64_t free_pages, c.QueryInt("PRAGMA freelist_count"));
+  AB_ASSIGN_OR_RETURN(const int64_t page_size, c.QueryInt("PRAGMA page_size"));
+  return FileBytes{pages * page_size, free_pages * page_size};
 }
 
 }  // namespace alicebench

@@ -304,6 +304,69 @@ class Store {
   };
   absl::StatusOr<std::vector<DigestConflict>> ListDigestConflicts(const std::string& job_id);
 
+  // ---- Retention (docs/regress.md, Retention): compacted jobs.
+  //
+  // A compacted job keeps its jobs row, every results row's columns (ListTrials' summaries and
+  // the digests) and what `JobCompaction` holds; its series blobs are emptied (zero bytes).
+  // LoadResults and GetTrial of a compacted job are FailedPrecondition (it says the job is
+  // compacted); ListTrials lists its rows without verifying a blob (there is none), and
+  // VerifyResults leaves its rows out (their compacted blobs carry checksums of their own,
+  // checked on every decode).
+
+  // The compacted forms of a job (server/compacted.h encodes them; stored as given).
+  struct JobCompaction {
+    struct Curve {
+      int algorithm = 0;
+      std::string metric;  // MetricName
+      std::string blob;
+    };
+    struct Cell {
+      int algorithm = 0;
+      int64_t step = 0;
+      std::string blob;
+    };
+    std::vector<Curve> curves;
+    std::vector<Cell> cells;
+  };
+  struct CompactionInfo {
+    int64_t time_ms = 0;
+    int64_t bytes_before = 0;  // JobBytes just before the compaction
+    int64_t bytes_after = 0;   // and just after it
+  };
+  // The bytes a job's rows hold: each results row's series blob plus kResultRowBytes for its
+  // other columns, and the blobs of its compaction. NotFound for an unknown job.
+  absl::StatusOr<int64_t> JobBytes(const std::string& job_id);
+  // How the job was compacted, or nullopt when it is whole. NotFound for an unknown job.
+  absl::StatusOr<std::optional<CompactionInfo>> GetCompaction(const std::string& job_id);
+  // Compacts a SUCCEEDED job in ONE transaction of the writer (synchronous=FULL): stores
+  // `compaction`, empties every series blob of the job and marks it compacted, so a crash at
+  // any moment leaves it either whole or fully compacted. FailedPrecondition when the job is
+  // not SUCCEEDED; a job already compacted is left as it is (its CompactionInfo is returned and
+  // *compacted is false). NotFound for an unknown job.
+  absl::StatusOr<CompactionInfo> CompactJob(const std::string& job_id,
+                                            const JobCompaction& compaction,
+                                            bool* compacted = nullptr);
+  // The stored blobs of a compacted job; NotFound when there is none of that key.
+  absl::StatusOr<std::string> CompactedCurve(const std::string& job_id, int algorithm,
+                                             const std::string& metric);
+  absl::StatusOr<std::string> CompactedCell(const std::string& job_id, int algorithm, int64_t step);
+  // Every results row of (job, algorithm), ordered by trial, as stored (nothing verified, the
+  // blob not read): what a compacted job's cell is rebuilt from.
+  absl::StatusOr<std::vector<TrialSummary>> ResultRows(const std::string& job_id, int algorithm);
+  // Gives the database file's free pages back to the file system (PRAGMA incremental_vacuum;
+  // a file made before auto_vacuum = INCREMENTAL was set has no free-page map, and keeps its
+  // free pages for later writes instead). Returns the bytes the file shrank by.
+  absl::StatusOr<int64_t> ReclaimFreePages();
+  // page_count x page_size, and the free pages' bytes in it.
+  struct FileBytes {
+    int64_t total = 0;
+    int64_t free = 0;
+  };
+  absl::StatusOr<FileBytes> DatabaseBytes();
+  // JobBytes' estimate of a results row's columns other than its blob: eight integers and reals
+  // of at most 9 bytes each in SQLite's record format, the record header and the b-tree cell.
+  static constexpr int64_t kResultRowBytes = 96;
+
   // ---- Sibling tables (server/regress_store.h): their own queries over these connections.
 
   // Runs `fn` on the writer thread, in a savepoint of the next batch's transaction (as the job

@@ -2,7 +2,7 @@
 // while a job runs (a few times, bounded), the SQLite file passes PRAGMA integrity_check after
 // each kill, and after the last restart the job ends with exactly the trials of an
 // uninterrupted run: every (algorithm, trial) once, none lost, digests bit-identical to the
-// engine's.
+// engine's. The same while `admin compact` runs: each job whole or fully compacted.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -312,6 +312,124 @@ TEST(RestartTest, SigtermShutsDownGracefullyAndTheJobResumes) {
   ASSERT_EQ(kill(server.pid, SIGTERM), 0);
   ASSERT_EQ(waitpid(server.pid, &status, 0), server.pid);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "status " << status;
+}
+
+// Retention (docs/regress.md): kill -9 at random moments while `admin compact` runs leaves
+// every job of the old runs either whole (every series there and sound) or fully compacted,
+// never in between; its curves are the same bytes either way, and a compact after the last
+// restart compacts the rest.
+TEST(RestartTest, KillNineDuringCompactionLeavesEachJobWholeOrCompacted) {
+  TempDir dir;
+  const std::string db = dir.File("compact.db");
+  const std::string config = dir.File("server.toml");
+  WriteConfig(config, db, "threads = 2\n");
+  const uint64_t seed = std::random_device{}();
+  std::printf("kill schedule seed %llu\n", static_cast<unsigned long long>(seed));
+  std::mt19937_64 rng(seed);
+  // Each kill falls at 0.3 to 3 times the time a dry run takes (the same reads and computation,
+  // without the writes, which take about as long again), so before, between and inside the
+  // jobs' transactions on a fast machine as on a loaded one.
+  std::uniform_real_distribution<double> part(0.3, 3.0);
+  const v1::ExperimentSpec spec = SmallSpec(/*trials=*/400, /*horizon=*/200, /*seed=*/41);
+
+  Child server = StartServer(config);
+  ASSERT_FALSE(server.address.empty());
+  std::vector<std::string> old_jobs;  // of the runs retention compacts (all but the newest)
+  {
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
+    v1::CreateSuiteRequest create;
+    v1::Suite* suite = create.mutable_suite();
+    suite->set_name("kill");
+    v1::SuiteSpec* a = suite->add_specs();
+    a->set_name("a");
+    *a->mutable_spec() = spec;
+    v1::Cell* cell = suite->add_cells();
+    cell->set_spec("a");
+    cell->set_algorithm("alice");
+    cell->set_metric(v1::REGRET_PATH);
+    cell->set_delta(0.05);
+    cell->set_alpha(0.05);
+    ASSERT_TRUE(client->CreateSuite(create).ok());
+    constexpr int kRuns = 4;
+    for (int r = 0; r < kRuns; ++r) {
+      v1::StartRunRequest start;
+      start.set_suite("kill");
+      start.set_slot(absl::StrCat(r));
+      absl::StatusOr<v1::Run> run = client->StartRun(start);
+      ASSERT_TRUE(run.ok()) << run.status();
+      for (const v1::RunJob& j : run->jobs()) {
+        ASSERT_EQ(WaitForEnd(*client, j.job()).state(), v1::Job::SUCCEEDED);
+        if (r < kRuns - 1) old_jobs.push_back(j.job());
+      }
+    }
+  }
+  auto curves = [](ServiceClient& client, const std::string& job) {
+    v1::GetCurvesRequest req;
+    req.set_job(job);
+    absl::StatusOr<v1::GetCurvesResponse> r = client.GetCurves(req);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? r->SerializeAsString() : std::string("error");
+  };
+  std::map<std::string, std::string> before;
+  double dry_run_ms = 0.0;
+  {
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
+    for (const std::string& job : old_jobs) before[job] = curves(*client, job);
+    v1::CompactRequest dry;
+    dry.set_keep_runs(1);
+    dry.set_dry_run(true);
+    const auto t0 = std::chrono::steady_clock::now();
+    ASSERT_TRUE(client->Compact(dry, nullptr).ok());
+    dry_run_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  }
+  // Whole or compacted, each job, with its curves unchanged: the number compacted.
+  auto check_jobs = [&](ServiceClient& client) {
+    int compacted = 0;
+    for (const std::string& job : old_jobs) {
+      v1::GetTrialRequest trial;
+      trial.set_job(job);
+      trial.set_algorithm("alice");
+      absl::Status s = client.GetTrial(trial).status();
+      if (s.ok()) {
+        absl::StatusOr<v1::CheckResponse> check = client.Check(job);
+        EXPECT_TRUE(check.ok() && check->ok()) << job;
+        EXPECT_EQ(check->blobs_checked(), 2 * spec.trials()) << job << " is not whole";
+      } else {
+        EXPECT_EQ(ErrorReason(s), "COMPACTED") << s;
+        ++compacted;
+      }
+      EXPECT_EQ(curves(client, job), before[job]) << job;
+    }
+    return compacted;
+  };
+  for (int k = 0; k < kKills; ++k) {
+    const int ms = static_cast<int>(part(rng) * dry_run_ms);
+    std::thread compact([address = server.address] {
+      auto client = ServiceClient::Connect(address, absl::Seconds(60));
+      v1::CompactRequest req;
+      req.set_keep_runs(1);
+      (void)client->Compact(req, nullptr);  // cut short by the kill, or done before it
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+    Kill9(server);
+    compact.join();
+    EXPECT_EQ(IntegrityCheck(db), "ok") << "after kill " << k + 1;
+    server = StartServer(config);
+    ASSERT_FALSE(server.address.empty());
+    auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
+    std::printf("kill %d at %d ms (a dry run took %.0f ms): %d of %zu jobs compacted\n", k + 1, ms,
+                dry_run_ms, check_jobs(*client), old_jobs.size());
+  }
+  auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
+  v1::CompactRequest req;
+  req.set_keep_runs(1);
+  ASSERT_TRUE(client->Compact(req, nullptr).ok());
+  EXPECT_EQ(check_jobs(*client), static_cast<int>(old_jobs.size()));
+  int status = 0;
+  ASSERT_EQ(kill(server.pid, SIGTERM), 0);
+  ASSERT_EQ(waitpid(server.pid, &status, 0), server.pid);
+  EXPECT_EQ(IntegrityCheck(db), "ok");
 }
 
 }  // namespace

@@ -232,13 +232,15 @@ TEST_F(RegressStoreTest, AReopenedDatabaseKeepsEverything) {
 }
 
 TEST_F(RegressStoreTest, AVersion1DatabaseIsMigrated) {
-  // A store as version 1 left it: without the regression tables.
+  // A store as version 1 left it: without the regression tables (nor the later ones).
   Reopen();
   regress_.reset();
   store_.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
   ASSERT_EQ(sqlite3_exec(db,
+                         "DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
+                         "DROP TABLE compacted_jobs; "
                          "DROP TABLE blessings; DROP TABLE run_jobs; DROP TABLE runs; "
                          "DROP TABLE suite_cells; DROP TABLE suite_specs; DROP TABLE suites; "
                          "PRAGMA user_version = 1;",
@@ -248,7 +250,7 @@ TEST_F(RegressStoreTest, AVersion1DatabaseIsMigrated) {
   Open();
   ASSERT_TRUE(regress_->CreateSuite(Suite("paper")).ok());
   EXPECT_TRUE(regress_->CreateRun(Run("paper", "daily")).ok());
-  EXPECT_EQ(Store::SchemaVersion(), 2);
+  EXPECT_EQ(Store::SchemaVersion(), 3);
 }
 
 TEST(FingerprintTest, IsaLevelsFollowThePsAbi) {
