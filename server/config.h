@@ -67,8 +67,8 @@ struct ServerConfig {
   // Regression runs (docs/regress.md, Retention): per suite the newest this many runs and
   // every blessed run keep their full series; Admin.Compact compacts the jobs of older ones.
   // 10 nightly runs are the last week and a half: the runs a regression found by CompareRuns
-  // is investigated in (GetTrial, the localised first difference), at about 40 MB per paper
-  // suite run (docs/regress.md has the figures).
+  // is investigated in (GetTrial, the localised first difference), at about 20 MB of file per
+  // paper-suite run, 1.6 MB once compacted (docs/regress.md has the figures).
   int64_t regress_keep_runs = 10;
 
   // The effective thread count (resolves 0).

@@ -1349,7 +1349,20 @@ absl::StatusOr<Store::CompactionInfo> Store::CompactJob(const std::string& job_i
     static constexpr char kCell[] =
         "INSERT INTO compacted_cells (job_seq, algorithm, step, trial_values) "
         "VALUES (?1, ?2, ?3, ?4)";
-    static constexpr char kEmpty[] = "UPDATE results SET series = X'' WHERE job_seq = ?1";
+    // The rows are deleted and inserted again with an empty series rather than updated in
+    // place: an update leaves each row in its old, now nearly empty, b-tree page (the file of a
+    // paper-suite run shrank by 7 of the 17 MB its rows lost that way), while new rows are
+    // packed densely at the table's end and the emptied pages become free
+    // (bench/retention_bench.cc).
+    static constexpr char kRows[] =
+        "SELECT algorithm, trial, outcome, failure_step, checkpoints, final_cost, "
+        "final_comparator_cost, final_x_norm2, digest FROM results WHERE job_seq = ?1 "
+        "ORDER BY algorithm, trial";
+    static constexpr char kDelete[] = "DELETE FROM results WHERE job_seq = ?1";
+    static constexpr char kInsert[] =
+        "INSERT INTO results (job_seq, algorithm, trial, outcome, failure_step, checkpoints, "
+        "final_cost, final_comparator_cost, final_x_norm2, digest, series) "
+        "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, X'')";
     static constexpr char kMark[] =
         "INSERT INTO compacted_jobs (job_seq, time_ms, bytes_before, bytes_after) "
         "VALUES (?1, ?2, ?3, ?4)";
@@ -1382,9 +1395,36 @@ absl::StatusOr<Store::CompactionInfo> Store::CompactJob(const std::string& job_i
       st.Bind(1, seq).Bind(2, int64_t{cell.algorithm}).Bind(3, cell.step).BindBlob(4, cell.blob);
       AB_RETURN_IF_ERROR(st.Run());
     }
+    std::vector<TrialSummary> rows;
     {
-      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kEmpty));
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kRows));
       st.Bind(1, seq);
+      for (;;) {
+        AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+        if (!row) break;
+        TrialSummary& t = rows.emplace_back();
+        t.algorithm = static_cast<int>(st.Int(0));
+        t.trial = st.Int(1);
+        t.outcome = static_cast<Outcome>(st.Int(2));
+        t.failure_step = st.Int(3);
+        t.checkpoints = st.Int(4);
+        t.final_cost = st.Real(5);
+        t.final_comparator_cost = st.Real(6);
+        t.final_x_norm2 = st.Real(7);
+        t.digest = st.U64(8);
+      }
+    }
+    {
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
+      st.Bind(1, seq);
+      AB_RETURN_IF_ERROR(st.Run());
+    }
+    for (const TrialSummary& t : rows) {
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kInsert));
+      st.Bind(1, seq).Bind(2, int64_t{t.algorithm}).Bind(3, t.trial);
+      st.Bind(4, int64_t{static_cast<int>(t.outcome)}).Bind(5, t.failure_step);
+      st.Bind(6, t.checkpoints).Bind(7, t.final_cost).Bind(8, t.final_comparator_cost);
+      st.Bind(9, t.final_x_norm2).BindU64(10, t.digest);
       AB_RETURN_IF_ERROR(st.Run());
     }
     AB_ASSIGN_OR_RETURN(info.bytes_after, BytesOf(c, seq));
@@ -1452,7 +1492,7 @@ absl::StatusOr<std::vector<TrialSummary>> Store::ResultRows(const std::string& j
 
 absl::StatusOr<int64_t> Store::ReclaimFreePages() {
   int64_t freed = 0;
-  AB_RETURN_IF_ERROR(impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
+  absl::Status s = impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
     AB_ASSIGN_OR_RETURN(const int64_t mode, c.QueryInt("PRAGMA auto_vacuum"));
     constexpr int64_t kIncremental = 2;  // PRAGMA auto_vacuum's value for INCREMENTAL
     if (mode != kIncremental) return absl::OkStatus();
@@ -1462,7 +1502,8 @@ absl::StatusOr<int64_t> Store::ReclaimFreePages() {
     AB_ASSIGN_OR_RETURN(const int64_t page_size, c.QueryInt("PRAGMA page_size"));
     freed = (before - after) * page_size;
     return absl::OkStatus();
-  }));
+  });
+  if (!s.ok()) return s;
   return freed;
 }
 

@@ -11,8 +11,10 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
 #include <map>
+#include <mutex>
 #include <random>
 #include <string>
 #include <thread>
@@ -326,10 +328,12 @@ TEST(RestartTest, KillNineDuringCompactionLeavesEachJobWholeOrCompacted) {
   const uint64_t seed = std::random_device{}();
   std::printf("kill schedule seed %llu\n", static_cast<unsigned long long>(seed));
   std::mt19937_64 rng(seed);
-  // Each kill falls at 0.3 to 3 times the time a dry run takes (the same reads and computation,
-  // without the writes, which take about as long again), so before, between and inside the
-  // jobs' transactions on a fast machine as on a loaded one.
-  std::uniform_real_distribution<double> part(0.3, 3.0);
+  // The first kill falls a random few ms after the stream has reported the first compacted run
+  // (runs are reported newest first, the kept newest one at once): while the next run's job is
+  // being compacted or committed. The later ones at a random part of a dry run's time (the
+  // same reads and computation, without the writes), before the rest is compacted or inside it.
+  std::uniform_int_distribution<int> extra(0, kMaxExtraDelayMs);
+  std::uniform_real_distribution<double> part(0.1, 1.5);
   const v1::ExperimentSpec spec = SmallSpec(/*trials=*/400, /*horizon=*/200, /*seed=*/41);
 
   Child server = StartServer(config);
@@ -404,13 +408,28 @@ TEST(RestartTest, KillNineDuringCompactionLeavesEachJobWholeOrCompacted) {
     return compacted;
   };
   for (int k = 0; k < kKills; ++k) {
-    const int ms = static_cast<int>(part(rng) * dry_run_ms);
-    std::thread compact([address = server.address] {
+    std::mutex mu;
+    std::condition_variable cv;
+    int reported = 0;  // runs the stream has reported
+    std::thread compact([&, address = server.address] {
       auto client = ServiceClient::Connect(address, absl::Seconds(60));
       v1::CompactRequest req;
       req.set_keep_runs(1);
-      (void)client->Compact(req, nullptr);  // cut short by the kill, or done before it
+      // Cut short by the kill, or done before it.
+      (void)client->Compact(req, [&](const v1::RunCompaction&) {
+        std::lock_guard<std::mutex> lock(mu);
+        ++reported;
+        cv.notify_all();
+      });
     });
+    int ms = 0;
+    if (k == 0) {
+      std::unique_lock<std::mutex> lock(mu);
+      cv.wait_for(lock, std::chrono::seconds(30), [&] { return reported >= 2; });
+      ms = extra(rng);
+    } else {
+      ms = static_cast<int>(part(rng) * dry_run_ms);
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(ms));
     Kill9(server);
     compact.join();
@@ -418,8 +437,9 @@ TEST(RestartTest, KillNineDuringCompactionLeavesEachJobWholeOrCompacted) {
     server = StartServer(config);
     ASSERT_FALSE(server.address.empty());
     auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
-    std::printf("kill %d at %d ms (a dry run took %.0f ms): %d of %zu jobs compacted\n", k + 1, ms,
-                dry_run_ms, check_jobs(*client), old_jobs.size());
+    std::printf("kill %d at %d ms %s (a dry run took %.0f ms): %d of %zu jobs compacted\n", k + 1,
+                ms, k == 0 ? "after the first compacted run" : "after the call", dry_run_ms,
+                check_jobs(*client), old_jobs.size());
   }
   auto client = ServiceClient::Connect(server.address, absl::Seconds(60));
   v1::CompactRequest req;
