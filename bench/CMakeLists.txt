@@ -27,3 +27,7 @@ target_compile_definitions(service_bench PRIVATE ALICEBENCH_SOURCE_DIR="${PROJEC
 add_executable(startup_bench startup_bench.cc)
 target_link_libraries(startup_bench PRIVATE alicebench_service)
 target_compile_options(startup_bench PRIVATE ${ALICEBENCH_WARNINGS})
+add_executable(retention_bench retention_bench.cc)
+target_link_libraries(retention_bench PRIVATE alicebench_cli alicebench_service)
+target_compile_options(retention_bench PRIVATE ${ALICEBENCH_WARNINGS})
+target_compile_definitions(retention_bench PRIVATE ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

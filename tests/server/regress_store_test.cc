@@ -232,14 +232,15 @@ TEST_F(RegressStoreTest, AReopenedDatabaseKeepsEverything) {
 }
 
 TEST_F(RegressStoreTest, AVersion1DatabaseIsMigrated) {
-  // A store as version 1 left it: without the regression tables (nor the later task times).
+  // A store as version 1 left it: without the regression tables (nor the later ones).
   Reopen();
   regress_.reset();
   store_.reset();
   sqlite3* db = nullptr;
   ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
   ASSERT_EQ(sqlite3_exec(db,
-                         "DROP TABLE task_times; "
+                         "DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
+                         "DROP TABLE compacted_jobs; DROP TABLE task_times; "
                          "DROP TABLE blessings; DROP TABLE run_jobs; DROP TABLE runs; "
                          "DROP TABLE suite_cells; DROP TABLE suite_specs; DROP TABLE suites; "
                          "PRAGMA user_version = 1;",
