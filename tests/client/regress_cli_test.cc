@@ -181,7 +181,9 @@ TEST_F(RegressCliTest, ReportFormatsParseAsWhatTheyClaim) {
   EXPECT_TRUE(absl::StartsWith(
       rows[3], absl::StrCat("| ", parsed.cells(1).cell().key(), " | SAME | 0/12 | - |")))
       << rows[3];
-  EXPECT_TRUE(absl::StrContains(r.out, "**2 cells: 1 SAME, 1 WORSE**")) << r.out;
+  // The speed tier's counts follow (the reference arm's own cell is always UNMEASURED).
+  EXPECT_TRUE(absl::StrContains(r.out, "**2 cells: 1 SAME, 1 WORSE; speed: ")) << r.out;
+  EXPECT_TRUE(absl::StrContains(r.out, " 1 UNMEASURED**")) << r.out;
 
   // junit, to a file: one testsuite, a testcase per cell named by its key, WORSE a failure.
   const std::string xml = dir_.File("report.xml");

@@ -1471,12 +1471,15 @@ TEST_F(StoreTest, AVersion2DatabaseIsMigratedKeepingEverything) {
     ASSERT_TRUE(store->PutResults(job, Trials(1, 0, 12)).get().ok());
     ASSERT_TRUE(store->SetJobState(job, JobState::kSucceeded).ok());
   }
-  // The file as version 2 left it: without the task_times table.
+  // The file as version 2 left it: without the task_times table (nor retention's, version 4).
   {
     sqlite3* db = nullptr;
     ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(db, "DROP TABLE task_times; PRAGMA user_version = 2;", nullptr, nullptr,
-                           nullptr),
+    ASSERT_EQ(sqlite3_exec(db,
+                           "DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
+                           "DROP TABLE compacted_jobs; DROP TABLE task_times; "
+                           "PRAGMA user_version = 2;",
+                           nullptr, nullptr, nullptr),
               SQLITE_OK);
     sqlite3_close(db);
   }
