@@ -408,14 +408,19 @@ int History(const HistoryFlags& f) {
     return kExitOk;
   }
   std::cout << h->suite() << "  " << h->cell().key() << "\n";
-  std::cout << absl::StrFormat("%-26s %-28s %-24s %6s %12s %25s %-7s %s\n", "RUN", "SLOT",
-                               "CREATED", "TRIALS", "MEDIAN", "MEDIAN_CI", "BLESSED",
-                               "CODE_VERSION");
+  // LEVEL: "^" on the first run of a new level (worker/regress/changepoint.h) of the median
+  // ("m") or of the speed ratio ("s").
+  std::cout << absl::StrFormat("%-26s %-28s %-24s %6s %12s %25s %8s %-5s %-7s %s\n", "RUN", "SLOT",
+                               "CREATED", "TRIALS", "MEDIAN", "MEDIAN_CI", "SPEED", "LEVEL",
+                               "BLESSED", "CODE_VERSION");
   for (const v1::CellHistoryPoint& p : h->points()) {
+    const std::string level =
+        absl::StrCat(p.median_level_change() ? "^m" : "", p.speed_level_change() ? "^s" : "");
     std::cout << absl::StrFormat(
-        "%-26s %-28s %-24s %6d %12s %25s %-7s %s\n", p.run(), p.slot(), Time(p.create_time()),
-        p.trials(), Num(p.median()),
+        "%-26s %-28s %-24s %6d %12s %25s %8s %-5s %-7s %s\n", p.run(), p.slot(),
+        Time(p.create_time()), p.trials(), Num(p.median()),
         absl::StrCat("[", Num(p.median_lo()), ", ", Num(p.median_hi()), "]"),
+        p.speed_ratio() > 0 ? absl::StrFormat("%.3f", p.speed_ratio()) : "-", level,
         p.blessed() ? "yes" : "", p.code_version());
   }
   return kExitOk;

@@ -19,6 +19,7 @@
 #include "worker/experiment/experiment.h"
 #include "worker/model/spec_io.h"
 #include "worker/model/sweep.h"
+#include "worker/regress/changepoint.h"
 
 namespace alicebench {
 namespace {
@@ -361,6 +362,35 @@ absl::StatusOr<v1::Blessing> RegressApi::BlessRun(const v1::BlessRunRequest& req
   return ApiBlessing(b);
 }
 
+namespace {
+
+// The level changes of one quantity along a history (worker/regress/changepoint.h, default
+// options): `use` picks the points fitted, `value` reads the quantity, `mark` writes each
+// point's flag (true on the first point of a segment after the first) and level (its segment's
+// median; points left out get false and 0).
+template <typename Use, typename Value, typename Mark>
+absl::Status MarkLevels(v1::GetCellHistoryResponse* h, Use use, Value value, Mark mark) {
+  std::vector<int> index;
+  std::vector<double> series;
+  for (int i = 0; i < h->points_size(); ++i) {
+    mark(h->mutable_points(i), false, 0.0);
+    if (!use(h->points(i))) continue;
+    index.push_back(i);
+    series.push_back(value(h->points(i)));
+  }
+  if (series.empty()) return absl::OkStatus();
+  AB_ASSIGN_OR_RETURN(const regress::ChangePoints fit, regress::DetectChangePoints(series));
+  for (size_t s = 0; s < fit.segments.size(); ++s) {
+    for (int64_t k = fit.segments[s].begin; k < fit.segments[s].end; ++k) {
+      mark(h->mutable_points(index[static_cast<size_t>(k)]), s > 0 && k == fit.segments[s].begin,
+           fit.segments[s].level);
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::StatusOr<v1::GetCellHistoryResponse> RegressApi::GetCellHistory(
     const v1::GetCellHistoryRequest& req) {
   AB_ASSIGN_OR_RETURN(const std::string name, SuiteFromName(req.suite(), "suite"));
@@ -412,7 +442,25 @@ absl::StatusOr<v1::GetCellHistoryResponse> RegressApi::GetCellHistory(
     p->set_median(curve.quantiles.at(0).at(0));
     p->set_median_lo(curve.median_lo.at(0));
     p->set_median_hi(curve.median_hi.at(0));
+    AB_ASSIGN_OR_RETURN(
+        const std::optional<double> ratio,
+        RunSpeedRatio(db_, *suite, *cell, job.job_id, *results.experiment, algorithm));
+    p->set_speed_ratio(ratio.value_or(0.0));
   }
+  AB_RETURN_IF_ERROR(MarkLevels(
+      &out, [](const v1::CellHistoryPoint& p) { return std::isfinite(p.median()); },
+      [](const v1::CellHistoryPoint& p) { return p.median(); },
+      [](v1::CellHistoryPoint* p, bool change, double level) {
+        p->set_median_level_change(change);
+        p->set_median_level(level);
+      }));
+  AB_RETURN_IF_ERROR(MarkLevels(
+      &out, [](const v1::CellHistoryPoint& p) { return p.speed_ratio() > 0; },
+      [](const v1::CellHistoryPoint& p) { return p.speed_ratio(); },
+      [](v1::CellHistoryPoint* p, bool change, double level) {
+        p->set_speed_level_change(change);
+        p->set_speed_level(level);
+      }));
   return out;
 }
 

@@ -173,6 +173,30 @@ absl::StatusOr<CellSpeed> CompareCellSpeed(Store* store, const SuiteRecord& suit
 
 }  // namespace
 
+absl::StatusOr<std::optional<double>> RunSpeedRatio(Store* store, const SuiteRecord& suite,
+                                                    const CellRecord& cell, const std::string& job,
+                                                    const Experiment& experiment, int algorithm) {
+  if (suite.reference_arms.empty() || cell.algorithm == suite.reference_arms[0]) {
+    return std::nullopt;
+  }
+  const int ref_index = experiment.FindAlgorithm(suite.reference_arms[0]);
+  if (ref_index < 0) return std::nullopt;
+  AB_ASSIGN_OR_RETURN(const auto mine, TimesByBlock(store, job, algorithm));
+  AB_ASSIGN_OR_RETURN(const auto ref, TimesByBlock(store, job, ref_index));
+  std::vector<double> ratios;
+  for (const auto& [first, t] : mine) {
+    const auto r = ref.find(first);
+    if (r == ref.end() || r->second.trials != t.trials || t.cpu_ns <= 0 || r->second.cpu_ns <= 0) {
+      continue;
+    }
+    ratios.push_back(static_cast<double>(t.cpu_ns) / static_cast<double>(r->second.cpu_ns));
+  }
+  if (ratios.empty()) return std::nullopt;
+  std::sort(ratios.begin(), ratios.end());
+  const size_t n = ratios.size();
+  return n % 2 == 1 ? ratios[n / 2] : 0.5 * (ratios[n / 2 - 1] + ratios[n / 2]);
+}
+
 absl::StatusOr<RunComparison> CompareRunCells(Store* store, RegressStore* regress,
                                               RegressRuns* runs, ResultQueries* results,
                                               const RunCompareQuery& q) {

@@ -34,6 +34,14 @@ struct CellSpeed {
   std::string unmeasured;
 };
 
+// One run's speed for a cell's history: the median, over the job's blocks that both arms ran
+// whole (the same first trial and number of trials), of CPU(the cell's algorithm) / CPU(the
+// suite's first reference arm). nullopt when it cannot be measured, for CellSpeed's reasons (no
+// reference arm, the cell's algorithm is it, the job's spec lacks it, no stored times).
+absl::StatusOr<std::optional<double>> RunSpeedRatio(Store* store, const SuiteRecord& suite,
+                                                    const CellRecord& cell, const std::string& job,
+                                                    const Experiment& experiment, int algorithm);
+
 struct RunComparison {
   RunInfo run, baseline;
   SuiteRecord suite;

@@ -540,6 +540,37 @@ void BurnCpuOfSlowedAlgorithm(const std::string& /*job_id*/, int algorithm, int6
   }
 }
 
+// Three Alice arms and the optimal gain, in this order: alice, optimal, alice_b, alice_ref. The
+// reference arm is an Alice arm (alice_ref): the ratio cancels what the machine does to both arms
+// of a block only as far as they do the same kind of work, and the optimal gain, a few hundred
+// ns a step, is moved far more by a busy neighbour than an arm that solves a cone program per
+// step (on this 2-core machine its share of a block moved by up to 1.4x between runs of the
+// same build). One cell per Alice arm, with `threshold` as its delta.
+v1::Suite SpeedSuite(int64_t trials, int64_t horizon, double threshold) {
+  v1::Suite suite;
+  suite.set_name("speed");
+  suite.add_reference_arms("alice_ref");
+  v1::SuiteSpec* spec = suite.add_specs();
+  spec->set_name("a");
+  absl::StatusOr<v1::ExperimentSpec> parsed =
+      ParseSpec(testing::SmallSpecToml(trials, horizon, 7,
+                                       "[[algorithms]]\nlabel = \"alice_b\"\n[algorithms.alice]\n"
+                                       "lambda = 0.002\n[[algorithms]]\nlabel = \"alice_ref\"\n"
+                                       "[algorithms.alice]\nlambda = 0.0005\n"),
+                SpecFormat::kToml);
+  EXPECT_TRUE(parsed.ok()) << parsed.status();
+  if (parsed.ok()) *spec->mutable_spec() = *parsed;
+  for (const char* algorithm : {"alice", "alice_b", "alice_ref"}) {
+    v1::Cell* c = suite.add_cells();
+    c->set_spec("a");
+    c->set_algorithm(algorithm);
+    c->set_metric(v1::CUM_COST);
+    c->set_delta(threshold);
+    c->set_alpha(0.05);
+  }
+  return suite;
+}
+
 TEST_F(RegressServiceTest, ASlowedAlgorithmIsSlowerInItsCellOnly) {
   // 16 blocks per algorithm and run: enough for Mann-Whitney and the shift's interval to place a
   // 2x slowdown far beyond the 10% threshold, while the three runs take a few seconds.
@@ -555,32 +586,8 @@ TEST_F(RegressServiceTest, ASlowedAlgorithmIsSlowerInItsCellOnly) {
   threads_ = 1;
   block_size_ = kSpeedBlock;
   Start();
-  // Three Alice arms and the optimal gain. The reference arm is an Alice arm (alice_ref): the
-  // ratio cancels what the machine does to both arms of a block only as far as they do the same
-  // kind of work, and the optimal gain, a few hundred ns a step, is moved far more by a busy
-  // neighbour than an arm that solves a cone program per step (on this 2-core machine its
-  // share of a block moved by up to 1.4x between runs of the same build).
-  v1::Suite suite;
-  suite.set_name("speed");
-  suite.add_reference_arms("alice_ref");
-  v1::SuiteSpec* spec = suite.add_specs();
-  spec->set_name("a");
-  absl::StatusOr<v1::ExperimentSpec> parsed =
-      ParseSpec(testing::SmallSpecToml(kSpeedTrials, kSpeedHorizon, 7,
-                                       "[[algorithms]]\nlabel = \"alice_b\"\n[algorithms.alice]\n"
-                                       "lambda = 0.002\n[[algorithms]]\nlabel = \"alice_ref\"\n"
-                                       "[algorithms.alice]\nlambda = 0.0005\n"),
-                SpecFormat::kToml);
-  ASSERT_TRUE(parsed.ok()) << parsed.status();
-  *spec->mutable_spec() = *parsed;
-  for (const char* algorithm : {"alice", "alice_b", "alice_ref"}) {
-    v1::Cell* c = suite.add_cells();
-    c->set_spec("a");
-    c->set_algorithm(algorithm);
-    c->set_metric(v1::CUM_COST);
-    c->set_delta(kThreshold);
-    c->set_alpha(0.05);
-  }
+  const v1::Suite suite = SpeedSuite(kSpeedTrials, kSpeedHorizon, kThreshold);
+  const v1::ExperimentSpec* parsed = &suite.specs(0).spec();
   CreateOrDie(suite);
   const std::vector<std::string> labels = {"alice", "optimal", "alice_b", "alice_ref"};
   ASSERT_EQ(parsed->algorithms_size(), static_cast<int>(labels.size()));
@@ -676,6 +683,60 @@ TEST_F(RegressServiceTest, ASlowedAlgorithmIsSlowerInItsCellOnly) {
     } else {
       EXPECT_EQ(c.speed().verdict(), v1::SpeedVerdict::UNMEASURED) << c.speed().reason();
     }
+  }
+}
+
+// A cell's history marks where a level changed: three runs as built, then three with alice
+// slowed about 2x (the hook above), give one speed level change, at the fourth point, in alice's
+// history, while the results (bit-identical in every run) keep one median level throughout.
+TEST_F(RegressServiceTest, CellHistoryMarksTheRunWhereAnAlgorithmsSpeedChanged) {
+  constexpr int64_t kHistoryTrials = 64;
+  constexpr int64_t kHistoryBlock = 8;  // 8 blocks a run: each ratio is a median of 8
+  constexpr int64_t kHistoryHorizon = 300;
+  constexpr int kRunsPerLevel = 3;  // changepoint.h's smallest segment
+  Stop();
+  threads_ = 1;  // as in the test above: tasks never share the machine with one another
+  block_size_ = kHistoryBlock;
+  Start();
+  CreateOrDie(SpeedSuite(kHistoryTrials, kHistoryHorizon, 0.10));
+  JobManager::SetTaskTimeHookForTesting(&BurnCpuOfSlowedAlgorithm);
+  for (int i = 0; i < 2 * kRunsPerLevel; ++i) {
+    g_slowed_algorithm.store(i < kRunsPerLevel ? -1 : 0);  // alice, from the fourth run on
+    absl::StatusOr<v1::Run> r = StartRun("speed", absl::StrCat("r", i));
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(WaitRun(r->name()).state(), v1::Job::SUCCEEDED);
+  }
+  g_slowed_algorithm.store(-1);
+  JobManager::SetTaskTimeHookForTesting(nullptr);
+
+  auto history = [&](const std::string& algorithm) {
+    v1::GetCellHistoryRequest req;
+    req.set_suite("speed");
+    req.set_cell(absl::StrCat("a/", algorithm, "/CUM_COST@", kHistoryHorizon));
+    absl::StatusOr<v1::GetCellHistoryResponse> h = client_->GetCellHistory(req);
+    EXPECT_TRUE(h.ok()) << h.status();
+    return h.ok() ? *h : v1::GetCellHistoryResponse();
+  };
+  const v1::GetCellHistoryResponse alice = history("alice");
+  ASSERT_EQ(alice.points_size(), 2 * kRunsPerLevel);
+  for (int i = 0; i < alice.points_size(); ++i) {
+    const v1::CellHistoryPoint& p = alice.points(i);
+    std::printf("history: run %s speed ratio %.3f level %.3f%s\n", p.slot().c_str(),
+                p.speed_ratio(), p.speed_level(), p.speed_level_change() ? " (change)" : "");
+    EXPECT_EQ(p.slot(), absl::StrCat("r", i));  // oldest first
+    EXPECT_GT(p.speed_ratio(), 0.0);
+    EXPECT_EQ(p.speed_level_change(), i == kRunsPerLevel) << "point " << i;
+    EXPECT_FALSE(p.median_level_change()) << "point " << i;
+    EXPECT_EQ(p.median_level(), alice.points(0).median());
+  }
+  // The slowed level is about twice the first (the burn doubles alice's CPU per block).
+  EXPECT_GT(alice.points(kRunsPerLevel).speed_level(), 1.5 * alice.points(0).speed_level());
+  // The reference arm's own speed is not measured, so nothing is fitted or marked.
+  const v1::GetCellHistoryResponse ref = history("alice_ref");
+  ASSERT_EQ(ref.points_size(), 2 * kRunsPerLevel);
+  for (const v1::CellHistoryPoint& p : ref.points()) {
+    EXPECT_EQ(p.speed_ratio(), 0.0);
+    EXPECT_FALSE(p.speed_level_change());
   }
 }
 
