@@ -91,6 +91,24 @@ size_t SeriesLength(const TrialResult& r, Metric m) {
   return 0;
 }
 
+// A Curves answer without its curves: what every answer of the job starts with.
+CurvesResult CurvesHeader(const Experiment& e, JobState state) {
+  CurvesResult out;
+  out.state = state;
+  out.convention = e.convention();
+  out.j_star = e.dynamics(0).J_star();
+  return out;
+}
+
+// The algorithms a Curves answer lists, in order: `wanted`, or all `n` when it is empty.
+std::vector<int> AlgorithmOrder(const std::vector<int>& wanted, int n) {
+  std::vector<int> order = wanted;
+  if (order.empty()) {
+    for (int a = 0; a < n; ++a) order.push_back(a);
+  }
+  return order;
+}
+
 // ResultQueries::Curves of a compacted job: the request checked as ComputeCurves checks it
 // (over no trials), then each algorithm's answer from its materialised curve.
 absl::StatusOr<CurvesResult> CompactedCurves(Store* store, const JobResults& job,
@@ -100,15 +118,8 @@ absl::StatusOr<CurvesResult> CompactedCurves(Store* store, const JobResults& job
   absl::StatusOr<std::vector<AlgorithmCurve>> checked =
       ComputeCurves(e, std::vector<const TrialResult*>{}, creq);
   if (!checked.ok()) return RequestError(checked.status());
-  CurvesResult out;
-  out.state = state;
-  out.convention = e.convention();
-  out.j_star = e.dynamics(0).J_star();
-  std::vector<int> order = wanted;
-  if (order.empty()) {
-    for (int a = 0; a < static_cast<int>(e.algorithms().size()); ++a) order.push_back(a);
-  }
-  for (int a : order) {
+  CurvesResult out = CurvesHeader(e, state);
+  for (int a : AlgorithmOrder(wanted, static_cast<int>(e.algorithms().size()))) {
     absl::StatusOr<std::string> blob = store->CompactedCurve(job.id, a, MetricName(creq.metric));
     if (!blob.ok()) return NotFound(blob.status());
     AB_ASSIGN_OR_RETURN(const StoredCurve stored, DecodeCurve(*blob));
@@ -187,17 +198,10 @@ absl::StatusOr<CurvesResult> ResultQueries::Curves(const JobResults& job, const 
   absl::StatusOr<std::vector<AlgorithmCurve>> curves = ComputeCurves(e, view, creq);
   if (!curves.ok()) return RequestError(curves.status());
 
-  CurvesResult out;
-  out.state = state;
-  out.convention = e.convention();
-  out.j_star = e.dynamics(0).J_star();
-  std::vector<int> order = wanted;
-  if (order.empty()) {
-    for (int a = 0; a < static_cast<int>(curves->size()); ++a) order.push_back(a);
-  }
+  CurvesResult out = CurvesHeader(e, state);
   std::map<int, std::vector<int64_t>> damaged_by_algorithm;
   for (const DamagedTrial& d : damaged) damaged_by_algorithm[d.algorithm].push_back(d.trial);
-  for (int a : order) {
+  for (int a : AlgorithmOrder(wanted, static_cast<int>(curves->size()))) {
     AlgorithmCurveResult& c = out.curves.emplace_back();
     c.curve = std::move((*curves)[a]);
     auto lost = damaged_by_algorithm.find(a);
