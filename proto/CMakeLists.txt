@@ -4,6 +4,7 @@ set(_proto_files
   ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/rpc_status.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/service.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/regress.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/workers.proto
 )
 set(_gen_dir ${CMAKE_CURRENT_BINARY_DIR})
 set(_srcs)
@@ -28,12 +29,12 @@ add_library(alicebench_api_job_state INTERFACE)
 target_include_directories(alicebench_api_job_state INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(alicebench_api_job_state INTERFACE alicebench_proto)
 
-# alicebench_proto_grpc: the gRPC stubs of service.proto and regress.proto (server and client
+# alicebench_proto_grpc: the gRPC stubs of service.proto, regress.proto and workers.proto (server and client
 # only; the engine never links gRPC). Debian's gRPC ships a CMake config (libgrpc-dev,
 # libgrpc++-dev and protobuf-compiler-grpc must all be installed for find_package to succeed).
 find_package(gRPC CONFIG REQUIRED)
 set(_grpc_srcs)
-foreach(_svc service regress)
+foreach(_svc service regress workers)
   set(_grpc_proto ${CMAKE_CURRENT_SOURCE_DIR}/alicebench/v1/${_svc}.proto)
   set(_svc_srcs ${_gen_dir}/alicebench/v1/${_svc}.grpc.pb.cc ${_gen_dir}/alicebench/v1/${_svc}.grpc.pb.h)
   list(APPEND _grpc_srcs ${_svc_srcs})
