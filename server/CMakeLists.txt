@@ -28,6 +28,7 @@ add_library(alicebench_service STATIC
   server.cc
   task_queue.cc
   watch_hub.cc
+  workers_service.cc
 )
 target_include_directories(alicebench_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_service

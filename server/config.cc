@@ -12,12 +12,17 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "toml++/toml.h"
+#include "worker/common/status_macros.h"
 
 namespace alicebench {
 namespace {
 
 // Upper bounds that keep a typo in a config file from asking for something absurd.
 constexpr int kMaxThreads = 1024;
+// A lease shorter than a few heartbeat round trips on a loaded machine would expire under a
+// live worker; one longer than an hour keeps a dead worker's tasks from running for too long.
+constexpr int64_t kMinLeaseMs = 400;
+constexpr int64_t kMaxLeaseMs = 3'600'000;
 constexpr int64_t kMaxBlockSize = 1'000'000;
 constexpr int kMaxReadConnections = 64;
 // 1 TiB: far beyond any machine this runs on; the bound keeps MiB -> bytes from overflowing.
@@ -54,6 +59,17 @@ Setter IntSetter(int ServerConfig::*field) {
     return absl::OkStatus();
   };
 }
+// server.threads: 0 (lease only) to kMaxThreads; the automatic count is the key's absence.
+Setter ThreadsSetter() {
+  return [](const toml::node& n, const std::string& key, ServerConfig* c) {
+    AB_RETURN_IF_ERROR(IntSetter(&ServerConfig::threads)(n, key, c));
+    if (c->threads < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(key, ": ", c->threads, " is outside [0, ", kMaxThreads, "]"));
+    }
+    return absl::OkStatus();
+  };
+}
 Setter StringSetter(std::string ServerConfig::*field) {
   return [field](const toml::node& n, const std::string& key, ServerConfig* c) {
     const auto* v = n.as_string();
@@ -77,7 +93,8 @@ const std::map<std::string, std::map<std::string, Setter>>& Keys() {
        {{"listen", StringSetter(&ServerConfig::listen)},
         {"db", StringSetter(&ServerConfig::db)},
         {"backup_dir", StringSetter(&ServerConfig::backup_dir)},
-        {"threads", IntSetter(&ServerConfig::threads)},
+        {"threads", ThreadsSetter()},
+        {"lease_ms", IntSetter(&ServerConfig::lease_ms)},
         {"block_size", IntSetter(&ServerConfig::block_size)},
         {"shutdown_grace_ms", IntSetter(&ServerConfig::shutdown_grace_ms)}}},
       {"limits",
@@ -101,7 +118,7 @@ const std::map<std::string, std::map<std::string, Setter>>& Keys() {
 }  // namespace
 
 int ServerConfig::EffectiveThreads() const {
-  if (threads > 0) return threads;
+  if (threads >= 0) return threads;
   const int hw = static_cast<int>(std::thread::hardware_concurrency());
   return std::max(1, hw - 1);
 }
@@ -114,9 +131,14 @@ std::string ServerConfig::BackupDir() const {
 absl::Status ValidateServerConfig(const ServerConfig& c) {
   if (c.listen.empty()) return absl::InvalidArgumentError("server.listen: empty");
   if (c.db.empty()) return absl::InvalidArgumentError("server.db: empty");
-  if (c.threads < 0 || c.threads > kMaxThreads) {
+  // kAutoThreads is the default only: a file or flag gives 0 (lease only) to kMaxThreads.
+  if (c.threads < ServerConfig::kAutoThreads || c.threads > kMaxThreads) {
     return absl::InvalidArgumentError(
         absl::StrCat("server.threads: ", c.threads, " is outside [0, ", kMaxThreads, "]"));
+  }
+  if (c.lease_ms < kMinLeaseMs || c.lease_ms > kMaxLeaseMs) {
+    return absl::InvalidArgumentError(absl::StrCat("server.lease_ms: ", c.lease_ms, " is outside [",
+                                                   kMinLeaseMs, ", ", kMaxLeaseMs, "]"));
   }
   if (c.block_size < 1 || c.block_size > kMaxBlockSize) {
     return absl::InvalidArgumentError(

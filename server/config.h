@@ -20,10 +20,16 @@ struct ServerConfig {
   // no authentication, so a client must not pick where on the host a file is written. Empty:
   // "backups" next to the database (BackupDir()). Created (mode 0700) by the first backup.
   std::string backup_dir;
-  // Trials run on a TBB arena of this many threads; 0 = every core but one (at least one), so
-  // the gRPC threads stay responsive while the pool is busy.
-  int threads = 0;
+  // Trials run on a TBB arena of this many threads. 0: none, the server only leases its tasks
+  // to remote workers (docs/scale-out.md). kAutoThreads (the default, when the key is absent):
+  // every core but one (at least one), so the gRPC threads stay responsive while the pool is busy.
+  static constexpr int kAutoThreads = -1;
+  int threads = kAutoThreads;
   int64_t block_size = 16;  // trials per task (algorithm, block of trial indices)
+  // A remote worker's lease on a task lasts this long unless its heartbeats renew it; then the
+  // task is issued again. Long enough for several missed heartbeats (a worker beats every
+  // lease_ms / 4), short enough that a dead worker's tasks are re-run soon (docs/scale-out.md).
+  int64_t lease_ms = 10'000;
 
   // Limits (RESOURCE_EXHAUSTED with the limit in the message).
   // trials x horizon x algorithms of one job: bounds one job's CPU and storage.
@@ -71,7 +77,7 @@ struct ServerConfig {
   // paper-suite run, 1.6 MB once compacted (docs/regress.md has the figures).
   int64_t regress_keep_runs = 10;
 
-  // The effective thread count (resolves 0).
+  // The effective thread count (resolves kAutoThreads; 0 stays 0: lease only).
   int EffectiveThreads() const;
   // backup_dir, or "backups" in the database's directory when it is empty.
   std::string BackupDir() const;

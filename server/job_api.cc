@@ -231,6 +231,7 @@ v1::Job ApiJob(JobInfo info) {
   }
   job.set_spec_hash(absl::StrFormat("%016x", rec.spec_hash));
   job.set_code_version(rec.code_version);
+  job.set_allow_version_skew(AllowsVersionSkew(rec));
   job.set_request_id(rec.request_id);
   job.set_display_name(rec.name);
   if (info.validated_only) {  // nothing stored: no name, state, times or live progress

@@ -5,10 +5,15 @@
 #include <chrono>
 #include <cinttypes>
 #include <cstdio>
+#include <iterator>
+#include <random>
+#include <set>
+#include <tuple>
 #include <utility>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "server/errors.h"
 #include "worker/common/clock.h"
 #include "worker/common/field_error.h"
@@ -29,6 +34,16 @@ constexpr auto kAbandonPoll = std::chrono::milliseconds(100);
 
 std::atomic<JobManager::RunningWriteHook> g_running_write_hook{nullptr};
 std::atomic<JobManager::TaskTimeHook> g_task_time_hook{nullptr};
+
+// Lease deadlines are kept on the steady clock (a wall-clock step must not expire them).
+int64_t SteadyMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+// How often the finisher thread looks for expired leases when nothing else wakes it.
+constexpr auto kLeaseCheck = std::chrono::milliseconds(100);
 
 // The missing trial indices of one algorithm as blocks of consecutive indices.
 void AppendBlocks(const std::string& job_id, int algorithm, int64_t trials,
@@ -86,6 +101,11 @@ std::vector<Task> Interleave(std::vector<std::vector<Task>> per_algorithm) {
 
 const char* CodeVersion() { return ALICEBENCH_CODE_VERSION; }
 
+bool AllowsVersionSkew(const JobRecord& rec) {
+  return std::find(rec.labels.begin(), rec.labels.end(), kAllowVersionSkewLabel) !=
+         rec.labels.end();
+}
+
 struct JobManager::Active {
   std::string id;
   std::shared_ptr<const Experiment> exp;
@@ -115,6 +135,16 @@ struct JobManager::Active {
   int64_t repair_target = 0;
   JobState restore_state = JobState::kSucceeded;
   std::string restore_error;
+  // Remote workers (docs/scale-out.md): what GetSpec and a lease need of the job, and its tasks
+  // by (algorithm, first trial). A task is settled once: when its first copy's results arrive
+  // (true) or it ends without results (false: a stopped job); a later copy of it is then
+  // skipped, or only compared with the stored results.
+  std::string spec_bytes;
+  uint64_t spec_hash = 0;
+  std::string code_version;
+  bool allow_version_skew = false;
+  std::map<std::pair<int, int64_t>, bool> settled;
+  std::set<std::tuple<int, int64_t, std::string>> refused;  // (algorithm, first, worker id)
 };
 
 namespace {
@@ -135,7 +165,8 @@ JobManager::JobManager(Store* store, const ServerConfig& config)
     : store_(store),
       config_(config),
       queue_(std::make_unique<InMemoryTaskQueue>()),
-      finished_(config.results_cache_mb << 20) {}
+      finished_(config.results_cache_mb << 20),
+      lease_nonce_(std::random_device{}() ^ (static_cast<uint64_t>(NowMs()) << 20)) {}
 
 absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
                                                                const ServerConfig& config) {
@@ -157,8 +188,11 @@ absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
         std::lock_guard<std::mutex> lock(raw->mu_);
         return raw->active_.find(id) != raw->active_.end();
       });
-  m->executor_ = std::make_unique<LocalExecutor>(
-      m->queue_.get(), config.EffectiveThreads(), [raw](const Task& t) { raw->RunTask(t); });
+  // server.threads = 0: no executor, every task is leased to remote workers.
+  if (config.EffectiveThreads() > 0) {
+    m->executor_ = std::make_unique<LocalExecutor>(m->queue_.get(), config.EffectiveThreads(),
+                                                   [raw](const Task& t) { raw->RunTask(t); });
+  }
   m->finisher_ = std::thread([raw] { raw->FinisherLoop(); });
   AB_RETURN_IF_ERROR(m->Resume());
   return m;
@@ -196,6 +230,10 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
   a->id = rec.id;
   a->exp = exp;
   a->shared = std::make_unique<SharedBlocks>(*exp);
+  a->spec_bytes = rec.spec_bytes;
+  a->spec_hash = rec.spec_hash;
+  a->code_version = rec.code_version;
+  a->allow_version_skew = AllowsVersionSkew(rec);
   a->state = resumed ? rec.state : JobState::kQueued;
   a->trials = exp->trials();
   const int algorithms = static_cast<int>(exp->algorithms().size());
@@ -225,7 +263,7 @@ absl::Status JobManager::Activate(const JobRecord& rec, std::shared_ptr<const Ex
     Touch();
   }
   queue_->Push(std::move(tasks));
-  executor_->Notify(n);
+  if (executor_ != nullptr) executor_->Notify(n);
   return absl::OkStatus();
 }
 
@@ -270,6 +308,10 @@ absl::StatusOr<JobInfo> JobManager::RepairTrials(const std::string& job_id,
   a->id = job_id;
   a->exp = exp;
   a->shared = std::make_unique<SharedBlocks>(*exp);
+  a->spec_bytes = rec.spec_bytes;
+  a->spec_hash = rec.spec_hash;
+  a->code_version = rec.code_version;
+  a->allow_version_skew = AllowsVersionSkew(rec);
   a->state = JobState::kRunning;  // stored by ReopenForRepair
   a->trials = exp->trials();
   a->repairing = true;
@@ -300,7 +342,7 @@ absl::StatusOr<JobInfo> JobManager::RepairTrials(const std::string& job_id,
     Touch();
   }
   queue_->Push(std::move(tasks));
-  executor_->Notify(n);
+  if (executor_ != nullptr) executor_->Notify(n);
   std::fprintf(stderr,
                "alicebench-server: job %s: repairing %zu trials (%" PRId64
                " rows deleted), then back to %s\n",
@@ -630,7 +672,14 @@ absl::StatusOr<JobInfo> JobManager::CancelJob(const std::string& id) {
     std::lock_guard<std::mutex> lock(mu_);
     a->cancel_requested = true;
     a->stop.store(true);
-    TaskFinished(a, queue_->DropJob(id));
+    for (const Task& t : queue_->DropJob(id)) GiveUpTask(*a, t);
+    // Leased tasks end now too: a worker's results of them are not stored (its heartbeat
+    // learns the lease is lost, a late Complete finds the task given up).
+    for (auto it = leases_.begin(); it != leases_.end();) {
+      auto next = std::next(it);
+      if (it->second.task.job_id == id) EndLeaseLocked(it);
+      it = next;
+    }
     Touch();
   } else if (!IsTerminal(rec->state)) {
     bool tracked;
@@ -647,17 +696,19 @@ absl::StatusOr<JobInfo> JobManager::CancelJob(const std::string& id) {
   return Describe(now, /*with_spec=*/false);
 }
 
-void JobManager::RunTask(const Task& task) {
+std::shared_ptr<JobManager::Active> JobManager::BeginTask(const Task& task) {
   std::shared_ptr<Active> a;
   bool mark_running = false;
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = active_.find(task.job_id);
-    if (it == active_.end()) return;
+    if (it == active_.end()) return nullptr;
     a = it->second;
+    // A copy of a task whose lease expired: its results (or its end) arrived meanwhile.
+    if (a->settled.count({task.algorithm, task.first}) > 0) return nullptr;
     if (a->stop.load()) {
-      TaskFinished(a, 1);
-      return;
+      GiveUpTask(*a, task);
+      return nullptr;
     }
     if (!a->started) {
       a->started = true;
@@ -690,21 +741,29 @@ void JobManager::RunTask(const Task& task) {
       std::lock_guard<std::mutex> lock(mu_);
       if (a->failure.ok()) a->failure = s;
       a->stop.store(true);
-      TaskFinished(a, 1);
-      return;
+      GiveUpTask(*a, task);
+      return nullptr;
     }
   }
   // The per-step dynamics of a drifting schedule, computed by the job's first task (the others
   // wait for it); a step with no LQR comparator fails the job, naming the field and the step.
+  // A remote worker computes its own; this check fails the job here, once, rather than on
+  // every worker.
   if (absl::Status s = a->exp->Prepare(); !s.ok()) {
     std::lock_guard<std::mutex> lock(mu_);
     if (a->failure.ok()) {
       a->failure = absl::InvalidArgumentError(absl::StrCat("spec.", s.message()));
     }
     a->stop.store(true);
-    TaskFinished(a, 1);
-    return;
+    GiveUpTask(*a, task);
+    return nullptr;
   }
+  return a;
+}
+
+void JobManager::RunTask(const Task& task) {
+  const std::shared_ptr<Active> a = BeginTask(task);
+  if (a == nullptr) return;
   // Block b of every algorithm is queued side by side, so they share its SharedBlock.
   const std::shared_ptr<const SharedBlock> shared = a->shared->Get(task.first, task.count);
   // The task's CPU time is RunBlock's on this thread (it runs the block on one thread, and the
@@ -722,52 +781,241 @@ void JobManager::RunTask(const Task& task) {
   const int64_t wall_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                               std::chrono::steady_clock::now() - wall_start)
                               .count();
-  if (results.empty()) {
+  (void)TaskResults(a, task, std::move(results), cpu_ns, wall_ns);
+}
+
+bool JobManager::TaskResults(const std::shared_ptr<Active>& a, const Task& task,
+                             std::vector<TrialResult> results, int64_t cpu_ns, int64_t wall_ns) {
+  bool count;
+  {
     std::lock_guard<std::mutex> lock(mu_);
-    TaskFinished(a, 1);
-    return;
+    if (results.empty()) {
+      GiveUpTask(*a, task);
+      return false;
+    }
+    const auto [it, first_copy] = a->settled.emplace(std::make_pair(task.algorithm, task.first),
+                                                     /*with_results=*/true);
+    // A task given up (its job stopped) takes no late copy: the job may be ending already.
+    if (!first_copy && !it->second) return false;
+    count = first_copy;
   }
   const int64_t n = static_cast<int64_t>(results.size());
   const int algorithm = task.algorithm;
-  // Queued before the results, so the writer commits it no later than them: once the job has
-  // all its trials, it has their times. A time that cannot be stored leaves its block out of a
-  // speed comparison; it does not fail the job (its results are what the job is for).
   const std::string job_id = task.job_id;
-  const int64_t first = task.first;
-  store_->PutTaskTimeAsync(job_id, TaskTime{algorithm, first, n, cpu_ns, wall_ns},
-                           [job_id, algorithm, first](absl::Status s) {
-                             if (s.ok()) return;
-                             std::fprintf(stderr,
-                                          "alicebench-server: job %s: storing the time of "
-                                          "algorithm %d block %" PRId64 " failed: %s\n",
-                                          job_id.c_str(), algorithm, first,
-                                          std::string(s.message()).c_str());
-                           });
-  // The store encodes them during the call; they stay here for FinishedResults.
+  if (count) {
+    // Queued before the results, so the writer commits it no later than them: once the job has
+    // all its trials, it has their times. A time that cannot be stored leaves its block out of
+    // a speed comparison; it does not fail the job (its results are what the job is for).
+    const int64_t first = task.first;
+    store_->PutTaskTimeAsync(job_id, TaskTime{algorithm, first, n, cpu_ns, wall_ns},
+                             [job_id, algorithm, first](absl::Status s) {
+                               if (s.ok()) return;
+                               std::fprintf(stderr,
+                                            "alicebench-server: job %s: storing the time of "
+                                            "algorithm %d block %" PRId64 " failed: %s\n",
+                                            job_id.c_str(), algorithm, first,
+                                            std::string(s.message()).c_str());
+                             });
+  }
+  // The store encodes them during the call; they stay here for FinishedResults. A second copy
+  // goes to the store too: its rows are already there, so it only has its digests compared
+  // (a difference marks the job nondeterministic) and is never stored twice.
   auto stored = std::make_shared<std::vector<TrialResult>>(std::move(results));
-  store_->PutResultsAsync(task.job_id, *stored,
-                          [this, a, algorithm, n, stored](absl::Status s) {
-                            std::lock_guard<std::mutex> lock(mu_);
-                            if (s.ok()) {
-                              a->done[algorithm] += n;
-                              KeepResults(*a, stored.get());
-                            } else {
-                              if (a->failure.ok()) a->failure = s;
-                              a->stop.store(true);
-                            }
-                            TaskFinished(a, 1);
-                            Touch();
-                          });
+  store_->PutResultsAsync(
+      job_id, *stored, [this, a, algorithm, n, stored, count, job_id](absl::Status s) {
+        if (!count) {
+          if (!s.ok()) {
+            std::fprintf(stderr,
+                         "alicebench-server: job %s: a second copy of a task of algorithm %d "
+                         "was not checked: %s\n",
+                         job_id.c_str(), algorithm, std::string(s.message()).c_str());
+          }
+          return;
+        }
+        std::lock_guard<std::mutex> lock(mu_);
+        if (s.ok()) {
+          a->done[algorithm] += n;
+          KeepResults(*a, stored.get());
+        } else {
+          if (a->failure.ok()) a->failure = s;
+          a->stop.store(true);
+        }
+        TaskFinished(*a, 1);
+        Touch();
+      });
+  return count;
 }
 
-void JobManager::TaskFinished(const std::shared_ptr<Active>& a, int64_t n) {
+void JobManager::GiveUpTask(Active& a, const Task& task) {
+  if (a.settled.emplace(std::make_pair(task.algorithm, task.first), /*with_results=*/false)
+          .second) {
+    TaskFinished(a, 1);
+  }
+}
+
+void JobManager::TaskFinished(Active& a, int64_t n) {
   if (n <= 0) return;
-  a->outstanding -= n;
-  if (a->outstanding == 0 && !a->finishing) {
-    a->finishing = true;
-    to_finish_.push_back(a->id);
+  a.outstanding -= n;
+  if (a.outstanding == 0 && !a.finishing) {
+    a.finishing = true;
+    to_finish_.push_back(a.id);
     changed_.notify_all();
   }
+}
+
+absl::StatusOr<std::vector<LeasedTaskInfo>> JobManager::LeaseTasks(
+    const std::string& worker_id, int capacity, const std::string& code_version) {
+  AB_RETURN_IF_ERROR(CheckAccepting());
+  // What this worker may take, decided under mu_; the queue is then searched without mu_ (its
+  // predicate runs under the queue's lock, which is taken under mu_ elsewhere).
+  std::set<std::string> eligible;
+  std::set<std::tuple<std::string, int, int64_t>> refused;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ExpireLeasesLocked();
+    for (const auto& [id, a] : active_) {
+      if (a->stop.load() || (a->code_version != code_version && !a->allow_version_skew)) continue;
+      eligible.insert(id);
+      for (const auto& [alg, first, worker] : a->refused) {
+        if (worker == worker_id) refused.insert({id, alg, first});
+      }
+    }
+  }
+  std::vector<LeasedTaskInfo> out;
+  while (static_cast<int>(out.size()) < capacity && !eligible.empty()) {
+    std::optional<Task> t = queue_->TryPopIf([&](const Task& task) {
+      return eligible.count(task.job_id) > 0 &&
+             refused.count({task.job_id, task.algorithm, task.first}) == 0;
+    });
+    if (!t) break;
+    const std::shared_ptr<Active> a = BeginTask(*t);
+    if (a == nullptr) continue;
+    std::lock_guard<std::mutex> lock(mu_);
+    LeasedTaskInfo info;
+    info.lease_id = absl::StrFormat("%016x-%d", lease_nonce_, ++next_lease_);
+    info.task = *t;
+    info.spec_hash = a->spec_hash;
+    info.deadline_ms = NowMs() + config_.lease_ms;
+    leases_[info.lease_id] = Lease{*t, worker_id, SteadyMs() + config_.lease_ms, a};
+    out.push_back(std::move(info));
+  }
+  return out;
+}
+
+int64_t JobManager::RenewLeases(const std::string& worker_id,
+                                const std::vector<std::string>& lease_ids,
+                                std::vector<std::string>* lost) {
+  std::lock_guard<std::mutex> lock(mu_);
+  ExpireLeasesLocked();
+  const int64_t deadline = SteadyMs() + config_.lease_ms;
+  for (const std::string& id : lease_ids) {
+    auto it = leases_.find(id);
+    if (it == leases_.end() || it->second.worker_id != worker_id || it->second.job->stop.load()) {
+      lost->push_back(id);
+      continue;
+    }
+    it->second.deadline = deadline;
+  }
+  return NowMs() + config_.lease_ms;
+}
+
+absl::StatusOr<bool> JobManager::CompleteLease(const std::string& worker_id,
+                                               const std::string& lease_id, const VerifyFn& verify,
+                                               int64_t cpu_ns, int64_t wall_ns) {
+  Task task;
+  std::shared_ptr<Active> a;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ExpireLeasesLocked();
+    auto it = leases_.find(lease_id);
+    if (it == leases_.end()) {
+      it = ended_leases_.find(lease_id);
+      if (it == ended_leases_.end()) it = leases_.end();
+    }
+    if (it == leases_.end()) {
+      return WithField(absl::NotFoundError(absl::StrCat(
+                           "lease_id: lease ", lease_id,
+                           " is unknown (its job has ended, or the server restarted)")),
+                       "lease_id");
+    }
+    if (it->second.worker_id != worker_id) {
+      return WithField(absl::FailedPreconditionError(absl::StrCat("worker_id: lease ", lease_id,
+                                                                  " belongs to another worker")),
+                       "worker_id");
+    }
+    task = it->second.task;
+    a = it->second.job;
+  }
+  absl::StatusOr<std::vector<TrialResult>> results = verify(task, *a->exp);
+  std::unique_lock<std::mutex> lock(mu_);
+  auto live = leases_.find(lease_id);
+  if (!results.ok()) {
+    // Never again to this worker; the task runs elsewhere (a live lease's task is queued now;
+    // an expired one's was queued when it expired).
+    a->refused.insert({task.algorithm, task.first, worker_id});
+    if (live != leases_.end()) EndLeaseLocked(live);
+    return results.status();
+  }
+  if (live != leases_.end()) {
+    ended_leases_.insert(leases_.extract(live));
+  }
+  lock.unlock();
+  return TaskResults(a, task, std::move(*results), cpu_ns, wall_ns);
+}
+
+void JobManager::ReleaseLeases(const std::string& worker_id,
+                               const std::vector<std::string>& lease_ids) {
+  std::lock_guard<std::mutex> lock(mu_);
+  for (const std::string& id : lease_ids) {
+    auto it = leases_.find(id);
+    if (it != leases_.end() && it->second.worker_id == worker_id) EndLeaseLocked(it);
+  }
+}
+
+void JobManager::EndLeaseLocked(std::map<std::string, Lease>::iterator it) {
+  const std::shared_ptr<Active> a = it->second.job;
+  const Task task = it->second.task;
+  ended_leases_.insert(leases_.extract(it));
+  if (a->settled.count({task.algorithm, task.first}) > 0) return;
+  if (a->stop.load()) {
+    GiveUpTask(*a, task);
+    return;
+  }
+  queue_->Push({task});
+  if (executor_ != nullptr) executor_->Notify(1);
+}
+
+void JobManager::ExpireLeasesLocked() {
+  const int64_t now = SteadyMs();
+  for (auto it = leases_.begin(); it != leases_.end();) {
+    auto next = std::next(it);
+    if (it->second.deadline < now) EndLeaseLocked(it);
+    it = next;
+  }
+}
+
+void JobManager::EraseLeasesLocked(const std::string& job_id) {
+  for (std::map<std::string, Lease>* m : {&leases_, &ended_leases_}) {
+    for (auto it = m->begin(); it != m->end();) {
+      it = it->second.task.job_id == job_id ? m->erase(it) : std::next(it);
+    }
+  }
+}
+
+absl::StatusOr<std::string> JobManager::SpecBytesByHash(uint64_t spec_hash) {
+  std::lock_guard<std::mutex> lock(mu_);
+  for (const auto& [id, a] : active_) {
+    (void)id;
+    if (a->spec_hash == spec_hash) return a->spec_bytes;
+  }
+  return WithField(absl::NotFoundError(absl::StrFormat(
+                       "spec_hash: no queued or running job has the spec %016x", spec_hash)),
+                   "spec_hash");
+}
+
+int64_t JobManager::LiveLeasesForTesting() {
+  std::lock_guard<std::mutex> lock(mu_);
+  return static_cast<int64_t>(leases_.size());
 }
 
 void JobManager::KeepResults(Active& job, std::vector<TrialResult>* stored) {
@@ -795,7 +1043,10 @@ std::shared_ptr<const std::vector<TrialResult>> JobManager::FinishedResults(
 void JobManager::FinisherLoop() {
   std::unique_lock<std::mutex> lock(mu_);
   for (;;) {
-    changed_.wait(lock, [this] { return !to_finish_.empty() || stopped_.load(); });
+    // Woken at least every kLeaseCheck: a dead worker's lease expires (and its task is queued
+    // again) even when no call comes in.
+    changed_.wait_for(lock, kLeaseCheck, [this] { return !to_finish_.empty() || stopped_.load(); });
+    if (!leases_.empty()) ExpireLeasesLocked();
     if (to_finish_.empty()) {
       if (stopped_.load()) return;
       continue;
@@ -842,6 +1093,7 @@ void JobManager::Finish(const std::string& id) {
       // Interrupted by the shutdown: stays RUNNING in the store and resumes at the next start.
       kept_bytes_ -= it->second->kept_bytes;
       active_.erase(it);
+      EraseLeasesLocked(id);
       Touch();
       return;
     } else {
@@ -873,6 +1125,7 @@ void JobManager::Finish(const std::string& id) {
   experiments_.Put(id, a->exp);
   kept_bytes_ -= a->kept_bytes;
   active_.erase(id);
+  EraseLeasesLocked(id);
   Touch();
 }
 
@@ -983,7 +1236,7 @@ void JobManager::BeginShutdown() {
 void JobManager::Shutdown() {
   if (stopped_.load()) return;
   BeginShutdown();
-  executor_->Stop();
+  if (executor_ != nullptr) executor_->Stop();
   // The running tasks have handed their results to the store: wait until they are durable
   // (their callbacks update the jobs), then let the finisher drain and stop.
   (void)store_->Flush();

@@ -3,9 +3,11 @@
 //   CreateJob: Experiment::Create (the one validation) -> limits -> the job row with its
 //   canonical spec bytes, hash and code version (durable) -> tasks (block b of every algorithm,
 //   then block b+1, ...) on the task queue -> returns QUEUED.
-//   A task runs RunBlock on the executor; its results, and its CPU and wall time
-//   (Store::TaskTime), go to the store's writer thread; the job's progress counts DURABLE
-//   trials only, so what a watcher sees as done is queryable.
+//   A task runs RunBlock on the executor, or on a remote worker that leased it (LeaseTasks,
+//   docs/scale-out.md); either way its results, and its CPU and wall time (Store::TaskTime),
+//   arrive in one function (TaskResults) and go to the store's writer thread; a task is counted
+//   once, whichever copy of it arrives first. The job's progress counts DURABLE trials only, so
+//   what a watcher sees as done is queryable.
 //   The job ends SUCCEEDED when every (algorithm, trial) is stored, CANCELLED after a cancel
 //   once its running tasks have returned (their finished trials are kept), FAILED on a store
 //   error.
@@ -28,6 +30,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 #include <thread>
 #include <utility>
@@ -50,6 +53,24 @@ namespace alicebench {
 
 // The build that creates and runs jobs (stored with every job).
 const char* CodeVersion();
+
+// The label (CreateJob's labels, "key=value") by which a job lets remote workers of another
+// code version run its tasks: their digests may differ from its own build's (Job's
+// allow_version_skew shows it).
+inline constexpr char kAllowVersionSkewLabel[] = "allow_version_skew=true";
+bool AllowsVersionSkew(const JobRecord& rec);
+
+// A worker renews its leases this many times per lease: three heartbeats may be lost before a
+// lease expires under a live worker.
+inline constexpr int64_t kHeartbeatsPerLease = 4;
+
+// A task leased to a remote worker.
+struct LeasedTaskInfo {
+  std::string lease_id;
+  Task task;
+  uint64_t spec_hash = 0;
+  int64_t deadline_ms = 0;  // Unix ms
+};
 
 // A CreateJob request as the API edge checked and parsed it (server/job_api.h).
 struct JobSubmission {
@@ -144,6 +165,36 @@ class JobManager {
   void BeginShutdown();
   void Shutdown();
 
+  // ---- Remote workers (docs/scale-out.md). Leases live in memory only: a restarted server
+  // rebuilds its queue from the stored trials, and old lease ids are unknown to it.
+
+  // Up to `capacity` pending tasks, oldest first, each under a lease of config.lease_ms,
+  // skipping jobs of another code version (unless AllowsVersionSkew) and tasks whose results
+  // this worker sent damaged before. Unavailable after BeginShutdown.
+  absl::StatusOr<std::vector<LeasedTaskInfo>> LeaseTasks(const std::string& worker_id, int capacity,
+                                                         const std::string& code_version);
+  // Extends the worker's live leases by config.lease_ms and returns their new deadline (Unix
+  // ms); `lost` receives the ids it no longer holds (expired, ended, or of a stopped job).
+  int64_t RenewLeases(const std::string& worker_id, const std::vector<std::string>& lease_ids,
+                      std::vector<std::string>* lost);
+  // Checks a remote task's results (`verify` decodes them and checks them against the task)
+  // and hands them to the job like the executor's. The lease may have expired: its results
+  // still count when its task's have not arrived yet; otherwise they are stored idempotently
+  // (a different digest marks the job nondeterministic) and not counted. Returns whether they
+  // counted. `verify`'s error is returned, the worker is not given the task again, and a live
+  // lease's task is queued again. NotFound for an unknown lease (its job ended, or the server
+  // restarted); FailedPrecondition naming worker_id for another worker's lease.
+  using VerifyFn =
+      std::function<absl::StatusOr<std::vector<TrialResult>>(const Task&, const Experiment&)>;
+  absl::StatusOr<bool> CompleteLease(const std::string& worker_id, const std::string& lease_id,
+                                     const VerifyFn& verify, int64_t cpu_ns, int64_t wall_ns);
+  // Ends the worker's named leases; their tasks are queued again at once.
+  void ReleaseLeases(const std::string& worker_id, const std::vector<std::string>& lease_ids);
+  // The canonical spec bytes of an active job with that spec hash; NotFound otherwise.
+  absl::StatusOr<std::string> SpecBytesByHash(uint64_t spec_hash);
+  int64_t heartbeat_interval_ms() const { return config_.lease_ms / kHeartbeatsPerLease; }
+  int64_t LiveLeasesForTesting();
+
   // Testing only (fault injection): called with the job id by the task that is about to store
   // a job's RUNNING state, at the point where a concurrent CancelJob used to be lost. Null (the
   // default) disables it.
@@ -162,6 +213,13 @@ class JobManager {
 
  private:
   struct Active;
+  // A remote worker's hold on a task until deadline (steady-clock ms).
+  struct Lease {
+    Task task;
+    std::string worker_id;
+    int64_t deadline = 0;
+    std::shared_ptr<Active> job;
+  };
 
   JobManager(Store* store, const ServerConfig& config);
   absl::Status Resume();
@@ -170,8 +228,23 @@ class JobManager {
                         const std::vector<std::vector<int64_t>>& done, bool resumed)
       ABSL_LOCKS_EXCLUDED(mu_);
   void RunTask(const Task& task);
-  void TaskFinished(const std::shared_ptr<Active>& job, int64_t n)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The bookkeeping before a task runs, here or remotely (the job RUNNING, in the store too);
+  // null when the task is not to run (its job is gone or stopped, or a copy of it arrived).
+  std::shared_ptr<Active> BeginTask(const Task& task) ABSL_LOCKS_EXCLUDED(mu_);
+  // The one place a task's results arrive, from the executor or a remote worker: stored, and
+  // counted (progress, completion) unless a copy of the task arrived before. Returns whether
+  // they counted.
+  bool TaskResults(const std::shared_ptr<Active>& a, const Task& task,
+                   std::vector<TrialResult> results, int64_t cpu_ns, int64_t wall_ns)
+      ABSL_LOCKS_EXCLUDED(mu_);
+  // The task ends without results (stopped job, nothing run): counted as finished once.
+  void GiveUpTask(Active& a, const Task& task) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // A lease ends without results (expired, released, refused): its task is queued again, or
+  // given up when its job is stopping.
+  void EndLeaseLocked(std::map<std::string, Lease>::iterator it) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void ExpireLeasesLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void EraseLeasesLocked(const std::string& job_id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void TaskFinished(Active& job, int64_t n) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void KeepResults(Active& job, std::vector<TrialResult>* stored)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void FinisherLoop();
@@ -194,6 +267,12 @@ class JobManager {
   // Active::kept_bytes of every active job.
   int64_t kept_bytes_ ABSL_GUARDED_BY(mu_) = 0;
   std::deque<std::string> to_finish_ ABSL_GUARDED_BY(mu_);  // jobs whose last task is done
+  // Remote workers' live leases, by lease id, and the ended ones of active jobs (a late
+  // Complete of one is still checked and stored); both lose a job's entries when it ends.
+  std::map<std::string, Lease> leases_ ABSL_GUARDED_BY(mu_);
+  std::map<std::string, Lease> ended_leases_ ABSL_GUARDED_BY(mu_);
+  const uint64_t lease_nonce_;  // makes this process's lease ids unlike a previous one's
+  uint64_t next_lease_ ABSL_GUARDED_BY(mu_) = 0;
 
   // Experiments of finished jobs for the result queries.
   ExperimentCache experiments_;

@@ -27,7 +27,7 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_file, "TOML config file (deploy/server.example.toml)");
   app.add_option("--listen", listen, "host:port to bind (default 127.0.0.1:0, a free port)");
   app.add_option("--db", db, "SQLite database file (default alicebench.db)");
-  app.add_option("--threads", threads, "trial threads (default: every core but one)")
+  app.add_option("--threads", threads, "trial threads (default every core but one; 0: none)")
       ->check(CLI::Range(0, 1024));
   bool version = false;
   app.add_flag("--version", version, "print the code version and exit");

@@ -25,6 +25,7 @@
 #include "server/results.h"
 #include "server/results_api.h"
 #include "server/retention.h"
+#include "server/workers_service.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
@@ -417,11 +418,13 @@ class ServiceImpls {
       : jobs(jobs),
         results(store, jobs),
         admin(store, jobs, db),
-        regress(regress_api::MakeService(store, jobs)) {}
+        regress(regress_api::MakeService(store, jobs)),
+        workers(MakeWorkersService(jobs)) {}
   JobsImpl jobs;
   ResultsImpl results;
   AdminImpl admin;
   std::unique_ptr<grpc::Service> regress;
+  std::unique_ptr<grpc::Service> workers;
 };
 
 absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const ServerConfig& config) {
@@ -456,6 +459,7 @@ absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const Server
   builder.RegisterService(&srv->services_->results);
   builder.RegisterService(&srv->services_->admin);
   builder.RegisterService(srv->services_->regress.get());
+  builder.RegisterService(srv->services_->workers.get());
   srv->server_ = builder.BuildAndStart();
   if (srv->server_ == nullptr || port == 0) {
     srv->jobs_->Shutdown();

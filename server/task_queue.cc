@@ -18,12 +18,29 @@ std::optional<Task> InMemoryTaskQueue::TryPop() {
   return t;
 }
 
-int64_t InMemoryTaskQueue::DropJob(const std::string& job_id) {
+std::optional<Task> InMemoryTaskQueue::TryPopIf(const std::function<bool(const Task&)>& accept) {
   std::lock_guard<std::mutex> lock(mu_);
-  const auto it = std::remove_if(tasks_.begin(), tasks_.end(),
-                                 [&](const Task& t) { return t.job_id == job_id; });
-  const int64_t dropped = tasks_.end() - it;
-  tasks_.erase(it, tasks_.end());
+  for (auto it = tasks_.begin(); it != tasks_.end(); ++it) {
+    if (!accept(*it)) continue;
+    Task t = std::move(*it);
+    tasks_.erase(it);
+    return t;
+  }
+  return std::nullopt;
+}
+
+std::vector<Task> InMemoryTaskQueue::DropJob(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<Task> dropped;
+  std::deque<Task> kept;
+  for (Task& t : tasks_) {
+    if (t.job_id == job_id) {
+      dropped.push_back(std::move(t));
+    } else {
+      kept.push_back(std::move(t));
+    }
+  }
+  tasks_.swap(kept);
   return dropped;
 }
 

@@ -1,7 +1,7 @@
 // Tasks and where they wait. A task is (job, algorithm, block of consecutive trial indices); the
-// queue hands them out oldest first. The in-process executor below pulls from it; remote
-// workers (a later issue) will lease from the same interface through an RPC front, so the job
-// manager never knows who ran a task.
+// queue hands them out oldest first. The in-process executor below pulls from it, and so do
+// remote workers through JobManager's leases (server/workers_service.h, docs/scale-out.md):
+// both end in the same JobManager function once a task's results arrive.
 #ifndef ALICEBENCH_SERVER_TASK_QUEUE_H_
 #define ALICEBENCH_SERVER_TASK_QUEUE_H_
 
@@ -36,18 +36,24 @@ class TaskQueue {
   virtual void Push(std::vector<Task> tasks) = 0;
   // The oldest pending task, removed from the queue; nullopt when none is pending.
   virtual std::optional<Task> TryPop() = 0;
-  // Removes every pending task of the job (cancel); returns how many were removed.
-  virtual int64_t DropJob(const std::string& job_id) = 0;
+  // The oldest pending task that `accept` takes, removed from the queue; nullopt when none is.
+  // `accept` runs under the queue's lock: it must not call the queue or take a lock held while
+  // the queue is called.
+  virtual std::optional<Task> TryPopIf(const std::function<bool(const Task&)>& accept) = 0;
+  // Removes every pending task of the job (cancel) and returns them.
+  virtual std::vector<Task> DropJob(const std::string& job_id) = 0;
   virtual int64_t Pending() const = 0;
 };
 
-// FIFO in memory. Leases are not needed in-process (a task popped by the executor either runs
-// to its end or the process dies, and a restarted server recomputes what is not stored).
+// FIFO in memory. The in-process executor needs no lease (a task popped by it either runs to
+// its end or the process dies, and a restarted server recomputes what is not stored); remote
+// workers' leases live in JobManager, which pushes an expired lease's task back.
 class InMemoryTaskQueue : public TaskQueue {
  public:
   void Push(std::vector<Task> tasks) override;
   std::optional<Task> TryPop() override;
-  int64_t DropJob(const std::string& job_id) override;
+  std::optional<Task> TryPopIf(const std::function<bool(const Task&)>& accept) override;
+  std::vector<Task> DropJob(const std::string& job_id) override;
   int64_t Pending() const override;
 
  private:

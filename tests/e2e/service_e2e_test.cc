@@ -69,7 +69,7 @@ class ServiceTest : public ::testing::Test {
   void Start(ServerConfig c = {}) {
     c.listen = "127.0.0.1:0";
     c.db = dir_.File("e2e.db");
-    if (c.threads == 0) c.threads = 2;
+    if (c.threads == ServerConfig::kAutoThreads) c.threads = 2;
     if (c.watch_interval_ms == ServerConfig{}.watch_interval_ms) c.watch_interval_ms = 20;
     config_ = c;
     absl::StatusOr<std::unique_ptr<ServiceServer>> s = ServiceServer::Start(c);

@@ -1,6 +1,7 @@
 // Unit tests of the service's small parts: the ListJobs filter, the error mapping to
 // grpc::Status details (decoded as a googleapis client would), the config file, the task
 // queue's block order.
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <string>
@@ -200,6 +201,7 @@ db = "/tmp/x.db"
 backup_dir = "/tmp/x-backups"
 threads = 3
 block_size = 8
+lease_ms = 2500
 shutdown_grace_ms = 1500
 [limits]
 max_trial_steps_per_job = 1000000
@@ -218,6 +220,7 @@ results_cache_mb = 64
   EXPECT_EQ(c->listen, "127.0.0.1:7340");
   EXPECT_EQ(c->db, "/tmp/x.db");
   EXPECT_EQ(c->threads, 3);
+  EXPECT_EQ(c->lease_ms, 2500);
   EXPECT_EQ(c->block_size, 8);
   EXPECT_EQ(c->shutdown_grace_ms, 1500);
   EXPECT_EQ(c->max_trial_steps_per_job, 1000000);
@@ -235,23 +238,21 @@ results_cache_mb = 64
     const char* text;
     const char* mentions;
   };
-  for (const Bad& b : {Bad{"[server]\nthreads = \"two\"\n", "server.threads"},
-                       Bad{"[server]\nport = 1\n", "server.port"},
-                       Bad{"[serve]\n", "serve"},
-                       Bad{"[server]\nthreads = -1\n", "server.threads"},
-                       Bad{"[limits]\nmax_queued_jobs = 0\n", "limits.max_queued_jobs"},
-                       Bad{"[store]\nsync_results = 1\n", "store.sync_results"},
-                       Bad{"[limits]\nmax_request_bytes = 100\n", "limits.max_request_bytes"},
-                       Bad{"[limits]\nmax_request_bytes = 4294967296\n",
-                           "limits.max_request_bytes"},
-                       Bad{"[limits]\nmax_spec_text_bytes = 0\n", "limits.max_spec_text_bytes"},
-                       Bad{"[limits]\nmax_spec_text_bytes = 8388608\n",
-                           "limits.max_spec_text_bytes"},
-                       Bad{"[server]\nbackup_dir = 3\n", "server.backup_dir"},
-                       Bad{"[store]\nresults_cache_mb = -1\n", "store.results_cache_mb"},
-                       Bad{"[store]\nresults_cache_mb = 1099511627776\n", "store.results_cache_mb"},
-                       Bad{"[server\nthreads = 1\n", "test.toml"},
-                       Bad{"threads = 1\n", "threads"}}) {
+  for (const Bad& b :
+       {Bad{"[server]\nthreads = \"two\"\n", "server.threads"},
+        Bad{"[server]\nport = 1\n", "server.port"}, Bad{"[serve]\n", "serve"},
+        Bad{"[server]\nthreads = -1\n", "server.threads"},
+        Bad{"[server]\nlease_ms = 10\n", "server.lease_ms"},
+        Bad{"[limits]\nmax_queued_jobs = 0\n", "limits.max_queued_jobs"},
+        Bad{"[store]\nsync_results = 1\n", "store.sync_results"},
+        Bad{"[limits]\nmax_request_bytes = 100\n", "limits.max_request_bytes"},
+        Bad{"[limits]\nmax_request_bytes = 4294967296\n", "limits.max_request_bytes"},
+        Bad{"[limits]\nmax_spec_text_bytes = 0\n", "limits.max_spec_text_bytes"},
+        Bad{"[limits]\nmax_spec_text_bytes = 8388608\n", "limits.max_spec_text_bytes"},
+        Bad{"[server]\nbackup_dir = 3\n", "server.backup_dir"},
+        Bad{"[store]\nresults_cache_mb = -1\n", "store.results_cache_mb"},
+        Bad{"[store]\nresults_cache_mb = 1099511627776\n", "store.results_cache_mb"},
+        Bad{"[server\nthreads = 1\n", "test.toml"}, Bad{"threads = 1\n", "threads"}}) {
     absl::StatusOr<ServerConfig> r = ParseServerConfig(b.text, "test.toml");
     ASSERT_FALSE(r.ok()) << b.text;
     EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
@@ -269,11 +270,23 @@ results_cache_mb = 64
   EXPECT_TRUE(ValidateServerConfig(d).ok());
 }
 
+TEST(ConfigTest, ThreadsZeroIsLeaseOnlyAndAbsentIsEveryCoreButOne) {
+  absl::StatusOr<ServerConfig> zero = ParseServerConfig("[server]\nthreads = 0\n", "test.toml");
+  ASSERT_TRUE(zero.ok()) << zero.status();
+  EXPECT_EQ(zero->EffectiveThreads(), 0);
+  EXPECT_TRUE(ValidateServerConfig(*zero).ok());
+  absl::StatusOr<ServerConfig> absent = ParseServerConfig("[server]\n", "test.toml");
+  ASSERT_TRUE(absent.ok()) << absent.status();
+  EXPECT_EQ(absent->threads, ServerConfig::kAutoThreads);
+  EXPECT_EQ(absent->EffectiveThreads(),
+            std::max(1, static_cast<int>(std::thread::hardware_concurrency()) - 1));
+}
+
 TEST(TaskQueueTest, FifoAndDropJob) {
   InMemoryTaskQueue q;
   q.Push({{"a", 0, 0, 4}, {"b", 0, 0, 4}, {"a", 1, 0, 4}, {"a", 0, 4, 4}});
   EXPECT_EQ(q.Pending(), 4);
-  EXPECT_EQ(q.DropJob("a"), 3);
+  EXPECT_EQ(q.DropJob("a").size(), 3u);
   EXPECT_EQ(q.Pending(), 1);
   q.Push({{"c", 0, 0, 1}});
   auto t = q.TryPop();
@@ -283,6 +296,25 @@ TEST(TaskQueueTest, FifoAndDropJob) {
   ASSERT_TRUE(t.has_value());
   EXPECT_EQ(t->job_id, "c");
   EXPECT_FALSE(q.TryPop().has_value());
+}
+
+TEST(TaskQueueTest, TryPopIfTakesTheOldestAcceptedTaskAndKeepsTheOthersInOrder) {
+  InMemoryTaskQueue q;
+  q.Push({{"a", 0, 0, 4}, {"b", 0, 0, 4}, {"b", 1, 0, 4}, {"a", 0, 4, 4}});
+  auto t = q.TryPopIf([](const Task& x) { return x.job_id == "b"; });
+  ASSERT_TRUE(t.has_value());
+  EXPECT_EQ(t->job_id, "b");
+  EXPECT_EQ(t->algorithm, 0);
+  EXPECT_FALSE(q.TryPopIf([](const Task& x) { return x.job_id == "c"; }).has_value());
+  EXPECT_EQ(q.Pending(), 3);
+  const std::vector<Task> dropped = q.DropJob("a");
+  ASSERT_EQ(dropped.size(), 2u);
+  EXPECT_EQ(dropped[0].first, 0);
+  EXPECT_EQ(dropped[1].first, 4);
+  t = q.TryPop();
+  ASSERT_TRUE(t.has_value());
+  EXPECT_EQ(t->job_id, "b");
+  EXPECT_EQ(t->algorithm, 1);
 }
 
 TEST(TaskQueueTest, ExecutorRunsEveryTaskOnAtMostItsThreads) {
