@@ -65,3 +65,9 @@ target_compile_options(alicebench-server PRIVATE ${ALICEBENCH_WARNINGS})
 install(TARGETS alicebench-server RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 target_compile_options(alicebench_service PRIVATE ${ALICEBENCH_WARNINGS})
 set_target_properties(alicebench_service PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# alicebench-worker: a remote worker that leases tasks from a server (docs/scale-out.md).
+add_executable(alicebench-worker workers_main.cc workers_agent.cc)
+target_link_libraries(alicebench-worker PRIVATE alicebench_service CLI11::CLI11)
+target_compile_options(alicebench-worker PRIVATE ${ALICEBENCH_WARNINGS})
+install(TARGETS alicebench-worker RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
