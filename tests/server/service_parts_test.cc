@@ -238,21 +238,24 @@ results_cache_mb = 64
     const char* text;
     const char* mentions;
   };
-  for (const Bad& b :
-       {Bad{"[server]\nthreads = \"two\"\n", "server.threads"},
-        Bad{"[server]\nport = 1\n", "server.port"}, Bad{"[serve]\n", "serve"},
-        Bad{"[server]\nthreads = -1\n", "server.threads"},
-        Bad{"[server]\nlease_ms = 10\n", "server.lease_ms"},
-        Bad{"[limits]\nmax_queued_jobs = 0\n", "limits.max_queued_jobs"},
-        Bad{"[store]\nsync_results = 1\n", "store.sync_results"},
-        Bad{"[limits]\nmax_request_bytes = 100\n", "limits.max_request_bytes"},
-        Bad{"[limits]\nmax_request_bytes = 4294967296\n", "limits.max_request_bytes"},
-        Bad{"[limits]\nmax_spec_text_bytes = 0\n", "limits.max_spec_text_bytes"},
-        Bad{"[limits]\nmax_spec_text_bytes = 8388608\n", "limits.max_spec_text_bytes"},
-        Bad{"[server]\nbackup_dir = 3\n", "server.backup_dir"},
-        Bad{"[store]\nresults_cache_mb = -1\n", "store.results_cache_mb"},
-        Bad{"[store]\nresults_cache_mb = 1099511627776\n", "store.results_cache_mb"},
-        Bad{"[server\nthreads = 1\n", "test.toml"}, Bad{"threads = 1\n", "threads"}}) {
+  for (const Bad& b : {Bad{"[server]\nthreads = \"two\"\n", "server.threads"},
+                       Bad{"[server]\nport = 1\n", "server.port"},
+                       Bad{"[serve]\n", "serve"},
+                       Bad{"[server]\nthreads = -1\n", "server.threads"},
+                       Bad{"[server]\nlease_ms = 10\n", "server.lease_ms"},
+                       Bad{"[limits]\nmax_queued_jobs = 0\n", "limits.max_queued_jobs"},
+                       Bad{"[store]\nsync_results = 1\n", "store.sync_results"},
+                       Bad{"[limits]\nmax_request_bytes = 100\n", "limits.max_request_bytes"},
+                       Bad{"[limits]\nmax_request_bytes = 4294967296\n",
+                           "limits.max_request_bytes"},
+                       Bad{"[limits]\nmax_spec_text_bytes = 0\n", "limits.max_spec_text_bytes"},
+                       Bad{"[limits]\nmax_spec_text_bytes = 8388608\n",
+                           "limits.max_spec_text_bytes"},
+                       Bad{"[server]\nbackup_dir = 3\n", "server.backup_dir"},
+                       Bad{"[store]\nresults_cache_mb = -1\n", "store.results_cache_mb"},
+                       Bad{"[store]\nresults_cache_mb = 1099511627776\n", "store.results_cache_mb"},
+                       Bad{"[server\nthreads = 1\n", "test.toml"},
+                       Bad{"threads = 1\n", "threads"}}) {
     absl::StatusOr<ServerConfig> r = ParseServerConfig(b.text, "test.toml");
     ASSERT_FALSE(r.ok()) << b.text;
     EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
