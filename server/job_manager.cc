@@ -165,8 +165,8 @@ JobManager::JobManager(Store* store, const ServerConfig& config)
     : store_(store),
       config_(config),
       queue_(std::make_unique<InMemoryTaskQueue>()),
-      finished_(config.results_cache_mb << 20),
-      lease_nonce_(std::random_device{}() ^ (static_cast<uint64_t>(NowMs()) << 20)) {}
+      lease_nonce_(std::random_device{}() ^ (static_cast<uint64_t>(NowMs()) << 20)),
+      finished_(config.results_cache_mb << 20) {}
 
 absl::StatusOr<std::unique_ptr<JobManager>> JobManager::Create(Store* store,
                                                                const ServerConfig& config) {
