@@ -28,6 +28,7 @@ add_library(alicebench_service STATIC
   server.cc
   task_queue.cc
   watch_hub.cc
+  workers_service.cc
 )
 target_include_directories(alicebench_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_service
@@ -64,3 +65,9 @@ target_compile_options(alicebench-server PRIVATE ${ALICEBENCH_WARNINGS})
 install(TARGETS alicebench-server RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 target_compile_options(alicebench_service PRIVATE ${ALICEBENCH_WARNINGS})
 set_target_properties(alicebench_service PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# alicebench-worker: a remote worker that leases tasks from a server (docs/scale-out.md).
+add_executable(alicebench-worker workers_main.cc workers_agent.cc)
+target_link_libraries(alicebench-worker PRIVATE alicebench_service CLI11::CLI11)
+target_compile_options(alicebench-worker PRIVATE ${ALICEBENCH_WARNINGS})
+install(TARGETS alicebench-worker RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
