@@ -29,15 +29,37 @@ std::string ErrorField(const absl::Status& s);
 // "INVALID_ARGUMENT (INVALID_SPEC) spec.system.A: expected 3x3, got 3x2" for the CLI.
 std::string DescribeRpcError(const absl::Status& s);
 
+// How a client reaches the service (docs/security.md): all empty is a plaintext channel, as to a
+// loopback development server. The CLI's flags fill it (client/command_common.h); the worker
+// binary builds its channel with the same MakeChannel.
+struct ChannelOptions {
+  std::string ca_file;      // --ca: PEM CA of the server's certificate; TLS when set
+  std::string token_file;   // --token-file (ALICEBENCH_TOKEN_FILE): the bearer token, alone
+  std::string client_cert;  // --client-cert: PEM certificate for mTLS (TLS even without --ca)
+  std::string client_key;   // --client-key: its private key
+};
+
+// A channel to host:port with TLS when ca_file or client_cert is set (server name checked
+// against the certificate), and "authorization: Bearer TOKEN" on every call when token_file is
+// set. A file that cannot be read, a token file that is empty, holds more than one word or is
+// readable by others, or a client certificate without its key is InvalidArgument naming the
+// flag.
+absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& address,
+                                                           const ChannelOptions& options);
+
 class ServiceClient {
  public:
   // `deadline` bounds every unary call; WaitJob adds its own timeout; a WatchJob stream is
   // reopened every `watch_deadline` (so no call is ever unbounded, whatever the job's length).
   ServiceClient(std::shared_ptr<grpc::Channel> channel, absl::Duration deadline,
                 absl::Duration watch_deadline = absl::Minutes(10));
-  // An insecure channel to host:port.
+  // A plaintext channel to host:port (tests, and `alicebench run`'s own loopback server).
   static std::unique_ptr<ServiceClient> Connect(const std::string& address,
                                                 absl::Duration deadline);
+  // A channel made by MakeChannel.
+  static absl::StatusOr<std::unique_ptr<ServiceClient>> Connect(const std::string& address,
+                                                                absl::Duration deadline,
+                                                                const ChannelOptions& options);
 
   absl::StatusOr<v1::Job> CreateJob(const v1::CreateJobRequest& req);
   absl::StatusOr<v1::Job> GetJob(const std::string& name, v1::JobView view = v1::BASIC);

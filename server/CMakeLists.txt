@@ -2,8 +2,10 @@
 # alicebench-server binary links it. One source per line (several people edit this list).
 find_package(SQLite3 REQUIRED)
 find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
+find_package(OpenSSL REQUIRED)  # libcrypto: SHA-256 of the bearer tokens (auth.cc)
 
 add_library(alicebench_service STATIC
+  auth.cc
   page_token.cc
   regress_api.cc
   regress_compare.cc
@@ -37,7 +39,7 @@ target_link_libraries(alicebench_service
 target_link_libraries(alicebench_service
   PUBLIC alicebench_proto_grpc gRPC::grpc++ absl::time TBB::tbb
   PRIVATE gRPC::grpc++_reflection tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json
-          absl::str_format)
+          absl::str_format OpenSSL::Crypto)
 # The code version stored with every job: the project version and, when built from a git
 # checkout, the commit (read at configure time; re-run cmake to refresh it).
 execute_process(COMMAND git -C ${PROJECT_SOURCE_DIR} rev-parse --short=12 HEAD

@@ -79,7 +79,13 @@ const std::map<std::string, std::map<std::string, Setter>>& Keys() {
         {"backup_dir", StringSetter(&ServerConfig::backup_dir)},
         {"threads", IntSetter(&ServerConfig::threads)},
         {"block_size", IntSetter(&ServerConfig::block_size)},
-        {"shutdown_grace_ms", IntSetter(&ServerConfig::shutdown_grace_ms)}}},
+        {"shutdown_grace_ms", IntSetter(&ServerConfig::shutdown_grace_ms)},
+        {"insecure_allow_remote", BoolSetter(&ServerConfig::insecure_allow_remote)}}},
+      {"server.tls",
+       {{"cert", StringSetter(&ServerConfig::tls_cert)},
+        {"key", StringSetter(&ServerConfig::tls_key)},
+        {"client_ca", StringSetter(&ServerConfig::tls_client_ca)}}},
+      {"server.auth", {{"tokens_file", StringSetter(&ServerConfig::tokens_file)}}},
       {"limits",
        {{"max_trial_steps_per_job", IntSetter(&ServerConfig::max_trial_steps_per_job)},
         {"max_queued_jobs", IntSetter(&ServerConfig::max_queued_jobs)},
@@ -121,6 +127,16 @@ absl::Status ValidateServerConfig(const ServerConfig& c) {
   if (c.block_size < 1 || c.block_size > kMaxBlockSize) {
     return absl::InvalidArgumentError(
         absl::StrCat("server.block_size: ", c.block_size, " is outside [1, ", kMaxBlockSize, "]"));
+  }
+  if (c.tls_cert.empty() != c.tls_key.empty()) {
+    return absl::InvalidArgumentError(
+        c.tls_cert.empty() ? "server.tls.cert: empty, but server.tls.key is set (both or neither)"
+                           : "server.tls.key: empty, but server.tls.cert is set (both or neither)");
+  }
+  if (!c.tls_client_ca.empty() && c.tls_cert.empty()) {
+    return absl::InvalidArgumentError(
+        "server.tls.client_ca: client certificates need TLS: set server.tls.cert and "
+        "server.tls.key too");
   }
   if (c.shutdown_grace_ms < 0) {
     return absl::InvalidArgumentError("server.shutdown_grace_ms: negative");
@@ -178,8 +194,9 @@ absl::StatusOr<ServerConfig> ParseServerConfig(const std::string& text, const st
     return absl::InvalidArgumentError(msg.str());
   }
   ServerConfig c = std::move(base);
-  for (const auto& [section_key, section_node] : doc) {
-    const std::string section(section_key.str());
+  // A section's keys; a key whose value is a table is a subsection ("server.tls").
+  std::function<absl::Status(const std::string&, const toml::node&)> read_section =
+      [&](const std::string& section, const toml::node& section_node) -> absl::Status {
     auto sit = Keys().find(section);
     if (sit == Keys().end()) {
       return absl::InvalidArgumentError(absl::StrCat(origin, ": ", section, ": unknown section"));
@@ -190,6 +207,10 @@ absl::StatusOr<ServerConfig> ParseServerConfig(const std::string& text, const st
     }
     for (const auto& [key_key, node] : *table) {
       const std::string key = absl::StrCat(section, ".", std::string(key_key.str()));
+      if (node.is_table() && Keys().count(key) != 0) {
+        if (absl::Status s = read_section(key, node); !s.ok()) return s;
+        continue;
+      }
       auto kit = sit->second.find(std::string(key_key.str()));
       if (kit == sit->second.end()) {
         return absl::InvalidArgumentError(absl::StrCat(origin, ": ", key, ": unknown key"));
@@ -197,6 +218,15 @@ absl::StatusOr<ServerConfig> ParseServerConfig(const std::string& text, const st
       absl::Status s = kit->second(node, key, &c);
       if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat(origin, ": ", s.message()));
     }
+    return absl::OkStatus();
+  };
+  for (const auto& [section_key, section_node] : doc) {
+    const std::string section(section_key.str());
+    // Subsections are read with their section only.
+    if (section.find('.') != std::string::npos) {
+      return absl::InvalidArgumentError(absl::StrCat(origin, ": ", section, ": unknown section"));
+    }
+    if (absl::Status s = read_section(section, section_node); !s.ok()) return s;
   }
   absl::Status s = ValidateServerConfig(c);
   if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat(origin, ": ", s.message()));

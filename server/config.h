@@ -12,12 +12,24 @@
 namespace alicebench {
 
 struct ServerConfig {
-  // host:port to bind; port 0 picks a free one (printed at start-up). Loopback by default: the
-  // service has no authentication, so exposing it is an explicit decision.
+  // host:port to bind; port 0 picks a free one (printed at start-up). Loopback by default; any
+  // other address needs TLS and a token file, or insecure_allow_remote (CheckListenPolicy in
+  // server/auth.h, docs/security.md).
   std::string listen = "127.0.0.1:0";
+  // [server.tls]: PEM files. cert and key together turn TLS on; client_ca (needs them) makes
+  // client certificates required, checked against that CA (mTLS).
+  std::string tls_cert;
+  std::string tls_key;
+  std::string tls_client_ca;
+  // [server.auth]: the bearer tokens and their roles, one "ROLES TOKEN" a line (server/auth.h).
+  // Empty: every call is open, as on a loopback development server.
+  std::string tokens_file;
+  // Lets a listen address other than loopback start without TLS or tokens: whoever reaches
+  // the port can then do everything (an authenticating proxy in front, a closed network).
+  bool insecure_allow_remote = false;
   std::string db = "alicebench.db";
-  // Admin.Backup writes only here (a plain file name in the request, no path): the service has
-  // no authentication, so a client must not pick where on the host a file is written. Empty:
+  // Admin.Backup writes only here (a plain file name in the request, no path): a client, even an
+  // admin one, must not pick where on the host a file is written. Empty:
   // "backups" next to the database (BackupDir()). Created (mode 0700) by the first backup.
   std::string backup_dir;
   // Trials run on a TBB arena of this many threads; 0 = every core but one (at least one), so

@@ -5,12 +5,12 @@
 #include <cstdio>
 #include <filesystem>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <system_error>
 #include <utility>
 
 #include "absl/status/status.h"
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
@@ -18,6 +18,7 @@
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
+#include "server/auth.h"
 #include "server/errors.h"
 #include "server/job_api.h"
 #include "server/regress_api.h"
@@ -426,6 +427,14 @@ class ServiceImpls {
 
 absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const ServerConfig& config) {
   AB_RETURN_IF_ERROR(ValidateServerConfig(config));
+  // Security (server/auth.h): refused before the store is opened, so nothing has started yet.
+  AB_RETURN_IF_ERROR(CheckListenPolicy(config));
+  std::optional<TokenTable> tokens;
+  if (!config.tokens_file.empty()) {
+    AB_ASSIGN_OR_RETURN(tokens, LoadTokenFile(config.tokens_file));
+  }
+  AB_ASSIGN_OR_RETURN(std::shared_ptr<grpc::ServerCredentials> credentials,
+                      ServerCredentialsFor(config, std::move(tokens)));
   std::unique_ptr<ServiceServer> srv(new ServiceServer());
   srv->config_ = config;
   StoreOptions opts;
@@ -444,7 +453,7 @@ absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const Server
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(config.listen, credentials, &port);
   // gRPC sets SO_REUSEPORT by default: another socket may then bind the same port and serve
   // (an ephemeral 127.0.0.1:0 listener got a second, unannounced port serving the API). Only
   // the socket announced here may serve.
@@ -459,17 +468,23 @@ absl::StatusOr<std::unique_ptr<ServiceServer>> ServiceServer::Start(const Server
   srv->server_ = builder.BuildAndStart();
   if (srv->server_ == nullptr || port == 0) {
     srv->jobs_->Shutdown();
-    return absl::UnavailableError(
-        absl::StrCat("server.listen: cannot listen on \"", config.listen, "\""));
+    return absl::UnavailableError(absl::StrCat(
+        "server.listen: cannot listen on \"", config.listen, "\"",
+        config.tls_cert.empty() ? ""
+                                : " (or server.tls.cert and server.tls.key are not a PEM "
+                                  "certificate chain and its private key)"));
   }
   srv->port_ = port;
   srv->address_ = BoundAddress(config.listen, port);
-  if (!IsLoopbackListen(config.listen)) {
+  if (!IsLoopbackListen(config.listen) && (config.tls_cert.empty() || config.tokens_file.empty())) {
+    // Allowed by server.insecure_allow_remote only (CheckListenPolicy).
     std::fprintf(stderr,
-                 "alicebench-server: warning: listening on %s, which is not a loopback address: "
-                 "the service has no authentication, so whoever reaches it can submit, delete "
-                 "and back up jobs (bind 127.0.0.1, or put an authenticating proxy in front)\n",
-                 srv->address_.c_str());
+                 "alicebench-server: warning: listening on %s, which is not a loopback address, "
+                 "without %s (--insecure-allow-remote): whoever reaches it can %s\n",
+                 srv->address_.c_str(), config.tls_cert.empty() ? "TLS" : "bearer tokens",
+                 config.tls_cert.empty() ? "read and forge its traffic, and submit, delete and "
+                                           "back up jobs"
+                                         : "submit, delete and back up jobs");
   }
   srv->server_->GetHealthCheckService()->SetServingStatus(true);
   return srv;
@@ -497,16 +512,6 @@ std::string BoundAddress(const std::string& listen, int port) {
   // ":PORT" binds every interface, as "[::]" does (IPv4 too, on a dual-stack host).
   if (host.empty()) host = "[::]";
   return absl::StrCat(host, ":", port);
-}
-
-bool IsLoopbackListen(const std::string& listen) {
-  const size_t colon = listen.rfind(':');
-  std::string host = colon == std::string::npos ? listen : listen.substr(0, colon);
-  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
-    host = host.substr(1, host.size() - 2);
-  }
-  return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.") ||
-         absl::StartsWith(listen, "unix:");
 }
 
 ServiceServer::~ServiceServer() {

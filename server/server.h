@@ -26,8 +26,10 @@ class ServiceImpls;  // the gRPC service objects (server.cc)
 
 class ServiceServer {
  public:
-  // Opens the store (migrating it; refuses a newer schema or a corrupt file), resumes the
-  // unfinished jobs and starts serving on config.listen. Health is SERVING once this returns.
+  // Refuses a listen address CheckListenPolicy (server/auth.h) refuses and a bad token file,
+  // opens the store (migrating it; refuses a newer schema or a corrupt file), resumes the
+  // unfinished jobs and starts serving on config.listen, with TLS and bearer tokens when the
+  // config has them. Health is SERVING once this returns.
   static absl::StatusOr<std::unique_ptr<ServiceServer>> Start(const ServerConfig& config);
   ~ServiceServer();  // Shutdown(config.shutdown_grace_ms)
 
@@ -63,10 +65,6 @@ class ServiceServer {
 // "host:port" as bound: the host of `listen` ("0.0.0.0", "[::]", a name) with the port gRPC
 // chose; ":PORT" (every interface) gives "[::]:PORT".
 std::string BoundAddress(const std::string& listen, int port);
-// Whether `listen` binds loopback only (127.0.0.0/8, ::1, localhost, a unix socket): anything
-// else exposes an unauthenticated service, and Start() warns about it on stderr.
-bool IsLoopbackListen(const std::string& listen);
-
 }  // namespace alicebench
 
 #endif  // ALICEBENCH_SERVER_SERVER_H_

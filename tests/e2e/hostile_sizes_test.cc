@@ -29,6 +29,7 @@
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
+#include "server/auth.h"
 #include "server/server.h"
 #include "tests/e2e/e2e_util.h"
 
