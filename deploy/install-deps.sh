@@ -24,6 +24,8 @@ packages=(
   # check of the Kubernetes manifests; libopenblas0 is a runtime dependency of the package (the
   # binaries link libopenblas.so.0) that the -dev packages above do not pull in
   dpkg-dev systemd python3-yaml libopenblas0
+  # the certificates of tests/e2e/security_test.cc, made at test time
+  openssl
   # independent references used by tests (Debian's python3, not any other on PATH)
   python3 python3-scipy python3-numpy python3-cvxopt python3-grpcio python3-protobuf
   python3-grpc-tools
