@@ -9,6 +9,7 @@
 #include "alicebench/v1/rpc_status.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/support/client_interceptor.h"
+#include "worker/common/loopback.h"
 #include "worker/common/secret_file.h"
 #include "worker/common/status_macros.h"
 
@@ -169,7 +170,8 @@ absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& ad
                                           : "--client-cert: needs --client-key (both or neither)");
   }
   std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-  if (!options.ca_file.empty() || !options.client_cert.empty()) {
+  const bool tls = !options.ca_file.empty() || !options.client_cert.empty();
+  if (tls) {
     grpc::SslCredentialsOptions ssl;  // an empty CA: the system's roots
     if (!options.ca_file.empty()) {
       AB_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPublicFile(options.ca_file, "--ca"));
@@ -181,6 +183,12 @@ absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& ad
     creds = grpc::SslCredentials(ssl);
   }
   if (options.token_file.empty()) return grpc::CreateCustomChannel(address, creds, args);
+  if (!tls && !IsLoopbackListen(address)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--token-file: ", address,
+        " is not a loopback address, and without --ca the token would "
+        "cross the network in clear text; give the server's CA with --ca (docs/security.md)"));
+  }
   AB_ASSIGN_OR_RETURN(std::string token, ReadToken(options.token_file));
   std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(std::make_unique<BearerInterceptorFactory>(token));

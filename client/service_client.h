@@ -42,7 +42,8 @@ struct ChannelOptions {
 // A channel to host:port with TLS when ca_file or client_cert is set (server name checked
 // against the certificate), and "authorization: Bearer TOKEN" on every call when token_file is
 // set. A file that cannot be read, a token file that is empty, holds more than one word or is
-// readable by others, or a client certificate without its key is InvalidArgument naming the
+// readable by others, a token for an address other than loopback without TLS (it would cross the
+// network in clear text), or a client certificate without its key is InvalidArgument naming the
 // flag.
 absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& address,
                                                            const ChannelOptions& options);

@@ -14,6 +14,7 @@
 #include "grpcpp/security/auth_metadata_processor.h"
 #include "grpcpp/security/server_credentials.h"
 #include "worker/common/field_error.h"
+#include "worker/common/loopback.h"
 #include "worker/common/secret_file.h"
 #include "worker/common/status_macros.h"
 
@@ -257,16 +258,6 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentialsFor(
   }
   if (tokens.has_value()) creds->SetAuthMetadataProcessor(MakeAuthProcessor(std::move(*tokens)));
   return creds;
-}
-
-bool IsLoopbackListen(const std::string& listen) {
-  const size_t colon = listen.rfind(':');
-  std::string host = colon == std::string::npos ? listen : listen.substr(0, colon);
-  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
-    host = host.substr(1, host.size() - 2);
-  }
-  return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.") ||
-         absl::StartsWith(listen, "unix:");
 }
 
 absl::Status CheckListenPolicy(const ServerConfig& config) {

@@ -105,13 +105,11 @@ std::shared_ptr<grpc::AuthMetadataProcessor> MakeAuthProcessor(TokenTable tokens
 absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> ServerCredentialsFor(
     const ServerConfig& config, std::optional<TokenTable> tokens);
 
-// Whether `listen` binds loopback only (127.0.0.0/8, ::1, localhost, a unix socket).
-bool IsLoopbackListen(const std::string& listen);
-
-// The start-up rule for the listen address (docs/security.md, "Exposure"): loopback is always
-// allowed; any other address needs TLS and a token file, or server.insecure_allow_remote
-// (--insecure-allow-remote). A token file without TLS is refused off loopback even then: its
-// tokens would cross the network in clear text. FailedPrecondition naming the keys and the flag.
+// The start-up rule for the listen address (docs/security.md, "The start-up rule"): loopback
+// (IsLoopbackListen, worker/common/loopback.h) is always allowed; any other address needs TLS and
+// a token file, or server.insecure_allow_remote (--insecure-allow-remote). A token file without TLS
+// is refused off loopback even then: its tokens would cross the network in clear text.
+// FailedPrecondition naming the keys and the flag.
 absl::Status CheckListenPolicy(const ServerConfig& config);
 
 }  // namespace alicebench

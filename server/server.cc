@@ -26,6 +26,7 @@
 #include "server/results.h"
 #include "server/results_api.h"
 #include "server/retention.h"
+#include "worker/common/loopback.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {

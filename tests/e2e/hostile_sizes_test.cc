@@ -29,9 +29,9 @@
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
-#include "server/auth.h"
 #include "server/server.h"
 #include "tests/e2e/e2e_util.h"
+#include "worker/common/loopback.h"
 
 namespace alicebench {
 namespace {

@@ -23,6 +23,7 @@
 #include "server/server.h"
 #include "tests/e2e/e2e_util.h"
 #include "worker/common/field_error.h"
+#include "worker/common/loopback.h"
 
 namespace alicebench {
 namespace {
@@ -614,6 +615,13 @@ TEST_F(SecureServerTest, BadFilesAreRefusedNamingTheKeyOrFlag) {
   WriteFile(o.token_file, absl::StrCat("submit ", kSubmitToken, "\n"), 0600);
   EXPECT_TRUE(absl::StrContains(client_error(o), "the bearer token alone")) << client_error(o);
   EXPECT_FALSE(absl::StrContains(client_error(o), kSubmitToken)) << client_error(o);
+  // A token in clear text goes to loopback only.
+  WriteFile(o.token_file, kSubmitToken, 0600);
+  EXPECT_EQ(client_error(o), "(ok)");
+  const absl::StatusOr<std::shared_ptr<grpc::Channel>> remote = MakeChannel("192.0.2.1:7340", o);
+  ASSERT_FALSE(remote.ok());
+  EXPECT_TRUE(absl::StartsWith(remote.status().message(), "--token-file: ")) << remote.status();
+  EXPECT_TRUE(absl::StrContains(remote.status().message(), "--ca")) << remote.status();
   o = ChannelOptions();
   o.client_cert = Certs::Get().File("client.pem");
   EXPECT_TRUE(absl::StartsWith(client_error(o), "--client-cert: needs --client-key"))
