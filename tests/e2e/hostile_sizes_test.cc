@@ -31,6 +31,7 @@
 #include "gtest/gtest.h"
 #include "server/server.h"
 #include "tests/e2e/e2e_util.h"
+#include "worker/common/loopback.h"
 
 namespace alicebench {
 namespace {
