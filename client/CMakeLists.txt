@@ -1,3 +1,12 @@
+# alicebench_channel: how a client reaches the service (TLS, the bearer token, the flags): the
+# CLI's and the remote worker's (server/alicebench-worker) one way to make a channel.
+add_library(alicebench_channel STATIC channel.cc)
+target_include_directories(alicebench_channel PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(alicebench_channel
+  PUBLIC gRPC::grpc++ CLI11::CLI11 absl::status absl::statusor
+  PRIVATE alicebench_common absl::strings)
+target_compile_options(alicebench_channel PRIVATE ${ALICEBENCH_WARNINGS})
+
 # alicebench_cli: the CLI's library (report writers, figure, service commands). Protos and gRPC
 # only: what it prints comes from the API (GetJob view REPORT, GetCurves), never the engine.
 find_package(gRPC CONFIG REQUIRED)  # imported targets are per directory
@@ -16,7 +25,7 @@ add_library(alicebench_cli STATIC
 )
 target_include_directories(alicebench_cli PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(alicebench_cli
-  PUBLIC alicebench_proto_grpc gRPC::grpc++ CLI11::CLI11 absl::status absl::statusor
+  PUBLIC alicebench_channel alicebench_proto_grpc gRPC::grpc++ CLI11::CLI11 absl::status absl::statusor
          absl::strings absl::time
   PRIVATE nlohmann_json::nlohmann_json absl::str_format tomlplusplus::tomlplusplus)
 target_compile_options(alicebench_cli PRIVATE ${ALICEBENCH_WARNINGS})

@@ -13,13 +13,7 @@ void AddCommon(CLI::App* cmd, Common* c) {
   cmd->add_option("--deadline", c->deadline, "Deadline of each call, seconds")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  cmd->add_option("--ca", c->channel.ca_file, "PEM CA of the server's certificate: use TLS")
-      ->envname("ALICEBENCH_CA");
-  cmd->add_option("--token-file", c->channel.token_file,
-                  "File holding the bearer token (the token itself is never a flag)")
-      ->envname("ALICEBENCH_TOKEN_FILE");
-  cmd->add_option("--client-cert", c->channel.client_cert, "PEM client certificate (mTLS)");
-  cmd->add_option("--client-key", c->channel.client_key, "PEM private key of --client-cert");
+  AddChannelFlags(cmd, &c->channel);
 }
 
 absl::StatusOr<std::unique_ptr<ServiceClient>> Connect(const Common& c) {

@@ -3,14 +3,10 @@
 #include <chrono>
 #include <utility>
 
-#include "absl/strings/ascii.h"
 #include "absl/strings/cord.h"
 #include "absl/strings/str_cat.h"
 #include "alicebench/v1/rpc_status.pb.h"
 #include "grpcpp/grpcpp.h"
-#include "grpcpp/support/client_interceptor.h"
-#include "worker/common/loopback.h"
-#include "worker/common/secret_file.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
@@ -18,64 +14,9 @@ namespace {
 
 constexpr char kErrorInfoUrl[] = "type.googleapis.com/google.rpc.ErrorInfo";
 constexpr char kBadRequestUrl[] = "type.googleapis.com/google.rpc.BadRequest";
-// Large results (GetTrial of a long trial, GetCurves of many checkpoints) exceed gRPC's 4 MB
-// default; the server sends up to this much.
-constexpr int kMaxMessageBytes = 256 << 20;
 // WaitJob's own timeout plus this margin is the call's deadline (the server answers just
 // before the deadline with the job as it is).
 constexpr absl::Duration kWaitMargin = absl::Seconds(5);
-
-// Adds "authorization: Bearer TOKEN" to each call's initial metadata, so every stub on the
-// channel (the CLI's, the worker's) sends it without touching its ClientContexts.
-class BearerInterceptor final : public grpc::experimental::Interceptor {
- public:
-  explicit BearerInterceptor(std::string value) : value_(std::move(value)) {}
-  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
-    if (methods->QueryInterceptionHookPoint(
-            grpc::experimental::InterceptionHookPoints::PRE_SEND_INITIAL_METADATA)) {
-      methods->GetSendInitialMetadata()->emplace("authorization", value_);
-    }
-    methods->Proceed();
-  }
-
- private:
-  const std::string value_;
-};
-
-class BearerInterceptorFactory final
-    : public grpc::experimental::ClientInterceptorFactoryInterface {
- public:
-  explicit BearerInterceptorFactory(const std::string& token)
-      : value_(absl::StrCat("Bearer ", token)) {}
-  grpc::experimental::Interceptor* CreateClientInterceptor(
-      grpc::experimental::ClientRpcInfo*) override {
-    return new BearerInterceptor(value_);
-  }
-
- private:
-  const std::string value_;
-};
-
-// The token of a --token-file: the file's one word (a trailing newline is fine).
-absl::StatusOr<std::string> ReadToken(const std::string& path) {
-  constexpr char kFlag[] = "--token-file";
-  AB_ASSIGN_OR_RETURN(std::string text, ReadSecretFile(path, kFlag));
-  const std::string token(absl::StripAsciiWhitespace(text));
-  if (token.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(kFlag, ": ", path,
-                                                   ": empty; the file holds "
-                                                   "the bearer token alone"));
-  }
-  for (char c : token) {
-    if (c < 0x21 || c > 0x7e) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(kFlag, ": ", path,
-                       ": the file holds the bearer token alone, one word of visible ASCII "
-                       "(not the server's \"ROLES TOKEN\" lines)"));
-    }
-  }
-  return token;
-}
 
 void SetDeadline(grpc::ClientContext* ctx, absl::Duration d) {
   ctx->set_deadline(std::chrono::system_clock::now() + absl::ToChronoMilliseconds(d));
@@ -159,50 +100,9 @@ ServiceClient::ServiceClient(std::shared_ptr<grpc::Channel> channel, absl::Durat
       deadline_(deadline),
       watch_deadline_(watch_deadline) {}
 
-absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& address,
-                                                           const ChannelOptions& options) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  args.SetMaxSendMessageSize(kMaxMessageBytes);
-  if (options.client_cert.empty() != options.client_key.empty()) {
-    return absl::InvalidArgumentError(options.client_cert.empty()
-                                          ? "--client-key: needs --client-cert (both or neither)"
-                                          : "--client-cert: needs --client-key (both or neither)");
-  }
-  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-  const bool tls = !options.ca_file.empty() || !options.client_cert.empty();
-  if (tls) {
-    grpc::SslCredentialsOptions ssl;  // an empty CA: the system's roots
-    if (!options.ca_file.empty()) {
-      AB_ASSIGN_OR_RETURN(ssl.pem_root_certs, ReadPublicFile(options.ca_file, "--ca"));
-    }
-    if (!options.client_cert.empty()) {
-      AB_ASSIGN_OR_RETURN(ssl.pem_cert_chain, ReadPublicFile(options.client_cert, "--client-cert"));
-      AB_ASSIGN_OR_RETURN(ssl.pem_private_key, ReadSecretFile(options.client_key, "--client-key"));
-    }
-    creds = grpc::SslCredentials(ssl);
-  }
-  if (options.token_file.empty()) return grpc::CreateCustomChannel(address, creds, args);
-  if (!tls && !IsLoopbackListen(address)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--token-file: ", address,
-        " is not a loopback address, and without --ca the token would "
-        "cross the network in clear text; give the server's CA with --ca (docs/security.md)"));
-  }
-  AB_ASSIGN_OR_RETURN(std::string token, ReadToken(options.token_file));
-  std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
-  interceptors.push_back(std::make_unique<BearerInterceptorFactory>(token));
-  return grpc::experimental::CreateCustomChannelWithInterceptors(address, creds, args,
-                                                                 std::move(interceptors));
-}
-
 std::unique_ptr<ServiceClient> ServiceClient::Connect(const std::string& address,
                                                       absl::Duration deadline) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  args.SetMaxSendMessageSize(kMaxMessageBytes);
-  return std::make_unique<ServiceClient>(
-      grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args), deadline);
+  return std::make_unique<ServiceClient>(MakePlaintextChannel(address), deadline);
 }
 
 absl::StatusOr<std::unique_ptr<ServiceClient>> ServiceClient::Connect(

@@ -13,6 +13,7 @@
 #include "absl/time/time.h"
 #include "alicebench/v1/regress.grpc.pb.h"
 #include "alicebench/v1/service.grpc.pb.h"
+#include "client/channel.h"
 
 namespace grpc {
 class Channel;
@@ -28,25 +29,6 @@ std::string ErrorReason(const absl::Status& s);
 std::string ErrorField(const absl::Status& s);
 // "INVALID_ARGUMENT (INVALID_SPEC) spec.system.A: expected 3x3, got 3x2" for the CLI.
 std::string DescribeRpcError(const absl::Status& s);
-
-// How a client reaches the service (docs/security.md): all empty is a plaintext channel, as to a
-// loopback development server. The CLI's flags fill it (client/command_common.h); the worker
-// binary builds its channel with the same MakeChannel.
-struct ChannelOptions {
-  std::string ca_file;      // --ca: PEM CA of the server's certificate; TLS when set
-  std::string token_file;   // --token-file (ALICEBENCH_TOKEN_FILE): the bearer token, alone
-  std::string client_cert;  // --client-cert: PEM certificate for mTLS (TLS even without --ca)
-  std::string client_key;   // --client-key: its private key
-};
-
-// A channel to host:port with TLS when ca_file or client_cert is set (server name checked
-// against the certificate), and "authorization: Bearer TOKEN" on every call when token_file is
-// set. A file that cannot be read, a token file that is empty, holds more than one word or is
-// readable by others, a token for an address other than loopback without TLS (it would cross the
-// network in clear text), or a client certificate without its key is InvalidArgument naming the
-// flag.
-absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& address,
-                                                           const ChannelOptions& options);
 
 class ServiceClient {
  public:

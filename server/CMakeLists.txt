@@ -70,6 +70,6 @@ set_target_properties(alicebench_service PROPERTIES POSITION_INDEPENDENT_CODE ON
 
 # alicebench-worker: a remote worker that leases tasks from a server (docs/scale-out.md).
 add_executable(alicebench-worker workers_main.cc workers_agent.cc)
-target_link_libraries(alicebench-worker PRIVATE alicebench_service CLI11::CLI11)
+target_link_libraries(alicebench-worker PRIVATE alicebench_service alicebench_channel CLI11::CLI11)
 target_compile_options(alicebench-worker PRIVATE ${ALICEBENCH_WARNINGS})
 install(TARGETS alicebench-worker RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

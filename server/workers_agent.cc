@@ -48,8 +48,6 @@ constexpr milliseconds kRpcDeadline(10'000);
 // A Complete the server did not receive is retried this many times (with the backoff) before
 // the task is given up (its lease then expires and the task runs again elsewhere).
 constexpr int kCompleteAttempts = 8;
-// The largest message either way: a task's results at most (as the service's own cap).
-constexpr int kMaxMessageBytes = 256 << 20;
 
 class Backoff {
  public:
@@ -85,10 +83,11 @@ struct SpecEntry {
 
 class Worker {
  public:
-  Worker(const WorkerOptions& o, const std::atomic<bool>* stop)
+  Worker(const WorkerOptions& o, std::shared_ptr<grpc::Channel> channel,
+         const std::atomic<bool>* stop)
       : o_(o),
         stop_(stop),
-        stub_(v1::Workers::NewStub(MakeWorkerChannel(o.server))),
+        stub_(v1::Workers::NewStub(std::move(channel))),
         global_control_(tbb::global_control::max_allowed_parallelism,
                         static_cast<size_t>(o.threads) + 1),
         arena_(o.threads, /*reserved_for_masters=*/0) {
@@ -369,14 +368,6 @@ int Worker::Run() {
 
 }  // namespace
 
-std::shared_ptr<grpc::Channel> MakeWorkerChannel(const std::string& address) {
-  grpc::ChannelArguments args;
-  args.SetMaxReceiveMessageSize(kMaxMessageBytes);
-  args.SetMaxSendMessageSize(kMaxMessageBytes);
-  // MERGE: the shared credentials (TLS, token) replace these.
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
-}
-
 int RunWorker(const WorkerOptions& options, const std::atomic<bool>* stop) {
   WorkerOptions o = options;
   if (o.threads < 1) o.threads = 1;
@@ -385,7 +376,13 @@ int RunWorker(const WorkerOptions& options, const std::atomic<bool>* stop) {
     if (gethostname(host, sizeof host - 1) != 0) host[0] = '\0';
     o.worker_id = absl::StrCat(host, ":", getpid());
   }
-  Worker w(o, stop);
+  // The channel's message limit (kMaxChannelMessageBytes) holds a task's results.
+  absl::StatusOr<std::shared_ptr<grpc::Channel>> channel = MakeChannel(o.server, o.channel);
+  if (!channel.ok()) {
+    std::fprintf(stderr, "alicebench-worker: %s\n", std::string(channel.status().message()).c_str());
+    return 1;
+  }
+  Worker w(o, *std::move(channel), stop);
   return w.Run();
 }
 

@@ -13,12 +13,14 @@
 #include <memory>
 #include <string>
 
+#include "client/channel.h"
 #include "grpcpp/grpcpp.h"
 
 namespace alicebench {
 
 struct WorkerOptions {
   std::string server;  // host:port of the server
+  ChannelOptions channel;  // TLS and the `work` token, as the CLI's (client/channel.h)
   int threads = 1;     // tasks run at once, one TBB thread each
   // Exit once this long without a task (0: never), for batch allocations.
   double exit_when_idle_seconds = 0;
@@ -28,13 +30,9 @@ struct WorkerOptions {
   bool damage_results_for_testing = false;
 };
 
-// The one place the worker's channel to the server is made.
-// MERGE: the lead switches this to the shared channel credentials (TLS and tokens) of
-// client/service_client.h once that branch lands; until then it is insecure, loopback use.
-std::shared_ptr<grpc::Channel> MakeWorkerChannel(const std::string& address);
-
 // Runs until *stop becomes true (then interrupts and releases its tasks) or it has been idle
-// for options.exit_when_idle_seconds. Returns the process exit code: 0 after a clean stop.
+// for options.exit_when_idle_seconds. Returns the process exit code: 0 after a clean stop, 1
+// when options.channel is unusable (the message, naming the flag, on stderr).
 int RunWorker(const WorkerOptions& options, const std::atomic<bool>* stop);
 
 }  // namespace alicebench

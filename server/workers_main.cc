@@ -1,6 +1,8 @@
 // alicebench-worker: runs tasks leased from an alicebench server (docs/scale-out.md).
 //   alicebench-worker --server HOST:PORT [--threads N] [--exit-when-idle SECONDS]
-//                     [--worker-id ID]
+//                     [--worker-id ID] [--ca FILE] [--token-file FILE] [--client-cert FILE
+//                     --client-key FILE]
+// The channel flags are the CLI's (client/channel.h): the token comes from a file, never a flag.
 // SIGTERM or SIGINT: the running tasks stop between trials, their leases are released, exit 0.
 #include <atomic>
 #include <csignal>
@@ -24,7 +26,10 @@ int main(int argc, char** argv) {
   alicebench::LimitBlasToOneThread();  // before any thread starts (worker/solvers/sdp.h)
   CLI::App app{"alicebench-worker: runs the tasks an alicebench server leases to it"};
   alicebench::WorkerOptions o;
-  app.add_option("--server", o.server, "host:port of the alicebench server")->required();
+  app.add_option("--server", o.server, "host:port of the alicebench server")
+      ->envname("ALICEBENCH_SERVER")
+      ->required();
+  alicebench::AddChannelFlags(&app, &o.channel);  // --ca, --token-file, --client-cert/-key
   app.add_option("--threads", o.threads, "tasks run at once (a TBB arena of this many threads)")
       ->check(CLI::Range(1, 1024));
   app.add_option("--exit-when-idle", o.exit_when_idle_seconds,
