@@ -4,8 +4,11 @@
 //   encode  EncodeTrialSeries of every result (what PutResults does on its caller's thread);
 //   digest  ComputeDigest of every result (PutResults' verify_digests check);
 // and on a fresh store file, the job's results put as JobManager::RunTask puts them (one
-// PutResultsAsync per task: 16 trials of one algorithm), then Flush:
-//   caller  the calling thread's CPU inside those calls (encode, digest, validation);
+// PutResultsAsync per task: 16 trials of one algorithm), then Flush, twice per repetition in
+// alternating order: with DigestCheck::kVerify (results from elsewhere) and kTrusted (what
+// RunTask passes, its RunBlock having computed the digests):
+//   caller  the calling thread's CPU inside those calls (encode, digest, validation, and the
+//           page faults of the fresh memory the queued blobs take);
 //   writer  the rest of the process's CPU over the same window: the writer thread's SQLite
 //           inserts and commits, the checkpointer and the completion thread.
 // Medians over the repetitions; every figure of a line comes from the same repetitions, so
@@ -22,6 +25,7 @@
 #include <future>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -29,6 +33,7 @@
 #include "server/store.h"
 #include "server/trial_codec.h"
 #include "worker/common/clock.h"
+#include "worker/common/status_macros.h"
 #include "worker/experiment/experiment.h"
 #include "worker/model/spec_io.h"
 #include "worker/runner/runner.h"
@@ -109,8 +114,47 @@ int main(int argc, char** argv) {
 
   std::string tmpl = (fs::path(dir) / "storage_cost_bench.XXXXXX").string();
   if (mkdtemp(tmpl.data()) == nullptr) return Fail("mkdtemp");
-  std::vector<double> encode_ms, digest_ms, caller_ms, writer_ms;
+  // Task order: block b of every algorithm side by side, as the job manager queues them. The
+  // blocks are sliced once, outside the windows (RunTask hands over its own vector).
+  std::vector<std::vector<TrialResult>> blocks;
+  for (int64_t first = 0; first < e.trials(); first += kTaskTrials) {
+    for (int a = 0; a < algorithms; ++a) {
+      const auto begin = results.begin() + a * e.trials() + first;
+      blocks.emplace_back(begin, begin + std::min(kTaskTrials, e.trials() - first));
+    }
+  }
+  struct Window {
+    std::vector<double> caller_ms, writer_ms;
+  };
   int64_t stored_bytes = 0;
+  // One store phase on a fresh file: every block put, then Flush.
+  auto store_phase = [&](DigestCheck check, const std::string& path, Window* w) -> absl::Status {
+    AB_ASSIGN_OR_RETURN(std::unique_ptr<Store> store, Store::Open(path));
+    JobRecord job;
+    job.name = "storage_cost_bench";
+    AB_ASSIGN_OR_RETURN(const JobRecord created, store->CreateJob(job));
+    std::vector<std::future<absl::Status>> pending;
+    const int64_t p0 = ProcessCpuNs();
+    const int64_t c0 = ThreadCpuNs();
+    for (const std::vector<TrialResult>& block : blocks) {
+      auto done = std::make_shared<std::promise<absl::Status>>();
+      pending.push_back(done->get_future());
+      store->PutResultsAsync(
+          created.id, block, [done](absl::Status s) { done->set_value(std::move(s)); }, check);
+    }
+    const int64_t caller_ns = ThreadCpuNs() - c0;
+    for (auto& f : pending) AB_RETURN_IF_ERROR(f.get());
+    AB_RETURN_IF_ERROR(store->Flush());
+    const int64_t process_ns = ProcessCpuNs() - p0;
+    w->caller_ms.push_back(1e-6 * static_cast<double>(caller_ns));
+    w->writer_ms.push_back(1e-6 * static_cast<double>(process_ns - (ThreadCpuNs() - c0)));
+    AB_ASSIGN_OR_RETURN(stored_bytes, store->JobBytes(created.id));
+    store.reset();
+    fs::remove(path);
+    return absl::OkStatus();
+  };
+  std::vector<double> encode_ms, digest_ms;
+  Window verified, trusted;
   for (int rep = 0; rep < reps; ++rep) {
     int64_t t0 = ThreadCpuNs();
     size_t blob_bytes = 0;
@@ -125,45 +169,15 @@ int main(int argc, char** argv) {
     for (const TrialResult& r : results) mismatches += ComputeDigest(r) != r.digest ? 1 : 0;
     digest_ms.push_back(1e-6 * static_cast<double>(ThreadCpuNs() - t0));
     if (mismatches != 0 || blob_bytes == 0) return Fail("engine results do not verify");
-
-    const std::string path = (fs::path(tmpl) / absl::StrCat("rep", rep, ".db")).string();
-    absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(path);
-    if (!store.ok()) return Fail(std::string(store.status().message()));
-    JobRecord job;
-    job.name = "storage_cost_bench";
-    absl::StatusOr<JobRecord> created = (*store)->CreateJob(job);
-    if (!created.ok()) return Fail(std::string(created.status().message()));
-    std::vector<std::future<absl::Status>> pending;
-    // Task order: block b of every algorithm side by side, as the job manager queues them. The
-    // blocks are sliced before the window (RunTask hands over its own vector).
-    std::vector<std::vector<TrialResult>> blocks;
-    for (int64_t first = 0; first < e.trials(); first += kTaskTrials) {
-      for (int a = 0; a < algorithms; ++a) {
-        const auto begin = results.begin() + a * e.trials() + first;
-        blocks.emplace_back(begin, begin + std::min(kTaskTrials, e.trials() - first));
-      }
+    // The two store phases alternate which goes first.
+    for (int k = 0; k < 2; ++k) {
+      const bool verify = (k + rep) % 2 == 0;
+      const std::string path =
+          (fs::path(tmpl) / absl::StrCat("rep", rep, verify ? "v" : "t", ".db")).string();
+      absl::Status s = store_phase(verify ? DigestCheck::kVerify : DigestCheck::kTrusted, path,
+                                   verify ? &verified : &trusted);
+      if (!s.ok()) return Fail(std::string(s.message()));
     }
-    const int64_t p0 = ProcessCpuNs();
-    const int64_t c0 = ThreadCpuNs();
-    for (const std::vector<TrialResult>& block : blocks) {
-      auto done = std::make_shared<std::promise<absl::Status>>();
-      pending.push_back(done->get_future());
-      (*store)->PutResultsAsync(created->id, block,
-                                [done](absl::Status s) { done->set_value(std::move(s)); });
-    }
-    const int64_t caller_ns = ThreadCpuNs() - c0;
-    for (auto& f : pending) {
-      if (absl::Status s = f.get(); !s.ok()) return Fail(std::string(s.message()));
-    }
-    if (absl::Status s = (*store)->Flush(); !s.ok()) return Fail(std::string(s.message()));
-    const int64_t process_ns = ProcessCpuNs() - p0;
-    caller_ms.push_back(1e-6 * static_cast<double>(caller_ns));
-    writer_ms.push_back(1e-6 * static_cast<double>(process_ns - (ThreadCpuNs() - c0)));
-    absl::StatusOr<int64_t> bytes = (*store)->JobBytes(created->id);
-    if (!bytes.ok()) return Fail(std::string(bytes.status().message()));
-    stored_bytes = *bytes;
-    store->reset();
-    fs::remove(path);
   }
   fs::remove_all(tmpl);
 
@@ -173,15 +187,18 @@ int main(int argc, char** argv) {
   std::printf("stored: %.2f MB for %zu results (JobBytes: blobs and rows)\n", mb, results.size());
   auto line = [&](const char* what, const std::vector<double>& ms) {
     const double m = Median(ms);
-    std::printf("  %-34s %8.1f ms CPU  %6.2f ms/MB  %6.1f us/result  %6.1f us/trial\n", what, m,
+    std::printf("  %-40s %7.1f ms CPU  %5.2f ms/MB  %6.1f us/result  %6.1f us/trial\n", what, m,
                 m / mb, 1e3 * m / n_results, 1e3 * m / n_trials);
   };
   line("encode (codec alone)", encode_ms);
   line("digest verify (ComputeDigest)", digest_ms);
-  line("PutResults, caller thread", caller_ms);
-  line("SQLite insert + commit (writer...)", writer_ms);
-  std::vector<double> total(caller_ms.size());
-  for (size_t i = 0; i < total.size(); ++i) total[i] = caller_ms[i] + writer_ms[i];
-  line("storage total (caller + writer)", total);
+  for (const auto& [name, w] :
+       {std::pair<const char*, const Window*>{"verified", &verified}, {"trusted", &trusted}}) {
+    std::vector<double> total(w->caller_ms.size());
+    for (size_t i = 0; i < total.size(); ++i) total[i] = w->caller_ms[i] + w->writer_ms[i];
+    line(absl::StrCat(name, ": PutResults, caller thread").c_str(), w->caller_ms);
+    line(absl::StrCat(name, ": SQLite insert + commit, writer").c_str(), w->writer_ms);
+    line(absl::StrCat(name, ": storage total").c_str(), total);
+  }
   return 0;
 }

@@ -757,7 +757,8 @@ void JobManager::RunTask(const Task& task) {
                             }
                             TaskFinished(a, 1);
                             Touch();
-                          });
+                          },
+                          DigestCheck::kTrusted);  // RunBlock computed each digest
 }
 
 void JobManager::TaskFinished(const std::shared_ptr<Active>& a, int64_t n) {

@@ -324,7 +324,7 @@ class Store::Impl {
 
   // Validates and encodes `results` on the caller's thread, then queues them for the writer.
   void Submit(const std::string& job_id, const std::vector<TrialResult>& results,
-              std::function<void(absl::Status)> done, bool deferred);
+              std::function<void(absl::Status)> done, bool deferred, DigestCheck check);
 
   // A read-only connection of the pool, for the duration of one query.
   class Lease {
@@ -781,7 +781,8 @@ absl::StatusOr<std::vector<JobRecord>> Store::ListUnfinishedJobs() {
 // ---- Results
 
 void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResult>& results,
-                         std::function<void(absl::Status)> done, bool deferred) {
+                         std::function<void(absl::Status)> done, bool deferred, DigestCheck check) {
+  const bool verify = opts_.verify_digests && check == DigestCheck::kVerify;
   WriteOp op;
   op.job_id = job_id;
   op.done = std::move(done);
@@ -796,7 +797,7 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
       bad = Invalid(absl::StrCat(field, ".algorithm"), absl::StrCat(r.algorithm, " is negative"));
     } else if (r.trial < 0) {
       bad = Invalid(absl::StrCat(field, ".trial"), absl::StrCat(r.trial, " is negative"));
-    } else if (opts_.verify_digests && ComputeDigest(r) != r.digest) {
+    } else if (verify && ComputeDigest(r) != r.digest) {
       bad = Invalid(absl::StrCat(field, ".digest"),
                     absl::StrCat("does not match the series (algorithm ", r.algorithm, ", trial ",
                                  r.trial, ")"));
@@ -834,16 +835,17 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
 }
 
 void Store::PutResultsAsync(const std::string& job_id, const std::vector<TrialResult>& results,
-                            std::function<void(absl::Status)> done) {
-  impl_->Submit(job_id, results, std::move(done), /*deferred=*/true);
+                            std::function<void(absl::Status)> done, DigestCheck check) {
+  impl_->Submit(job_id, results, std::move(done), /*deferred=*/true, check);
 }
 
 std::future<absl::Status> Store::PutResults(const std::string& job_id,
                                             std::vector<TrialResult> results) {
   auto p = std::make_shared<std::promise<absl::Status>>();
   std::future<absl::Status> f = p->get_future();
-  impl_->Submit(job_id, std::move(results),
-                [p](absl::Status s) { p->set_value(std::move(s)); }, /*deferred=*/false);
+  impl_->Submit(
+      job_id, std::move(results), [p](absl::Status s) { p->set_value(std::move(s)); },
+      /*deferred=*/false, DigestCheck::kVerify);
   return f;
 }
 

@@ -146,6 +146,14 @@ struct ResultsCheck {
 // file damaged throughout must still give an answer that fits one RPC and one terminal.
 inline constexpr int64_t kMaxReportedDamage = 10000;
 
+// Whether PutResults recomputes each result's digest (StoreOptions::verify_digests).
+enum class DigestCheck {
+  kVerify,  // results from anywhere (a remote worker, a file): recomputed and compared
+  // Results whose digest this process computed from the very structs passed (RunBlock's, in
+  // JobManager::RunTask): recomputing it would repeat the same arithmetic on the same bits.
+  kTrusted,
+};
+
 struct StoreOptions {
   // Read-only connections for queries (each query holds one for its duration).
   int read_connections = 4;
@@ -162,6 +170,7 @@ struct StoreOptions {
   bool sync_results = false;
   // Check each TrialResult's digest against ComputeDigest() in PutResults (InvalidArgument
   // "results[i].digest: ..." when it differs), so a corrupted series is never stored as valid.
+  // Calls with DigestCheck::kTrusted skip it.
   bool verify_digests = true;
   // PutResults blocks its caller while more than this many encoded bytes wait for the writer
   // (backpressure: producers cannot outrun the disk without bound). One call is always admitted
@@ -278,8 +287,10 @@ class Store {
   // waits for that thread). A slow callback delays later callbacks, not commits. `results` are
   // only read, and only during the call (they are encoded before it returns): the caller keeps
   // them.
+  // `check`: kTrusted skips the digest check (DigestCheck); PutResults always verifies.
   void PutResultsAsync(const std::string& job_id, const std::vector<TrialResult>& results,
-                       std::function<void(absl::Status)> done);
+                       std::function<void(absl::Status)> done,
+                       DigestCheck check = DigestCheck::kVerify);
   // Waits until everything queued before this call is committed (or failed) and every
   // PutResultsAsync callback for it has returned.
   absl::Status Flush();

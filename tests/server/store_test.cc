@@ -520,6 +520,32 @@ TEST_F(StoreTest, AsyncCallbackAndFlush) {
   EXPECT_EQ(rejected.load(), 1);
 }
 
+// DigestCheck::kTrusted (the in-process runner, whose RunBlock computed each digest) skips the
+// recomputation; every other call still verifies, so a corrupted series is refused there.
+TEST_F(StoreTest, OnlyTrustedCallsSkipTheDigestCheck) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("trusted"))->id;
+  std::vector<TrialResult> corrupted = Trials(0, 0, 2);
+  corrupted[1].cum_cost[7] += 1.0;  // its digest no longer matches
+  auto put = [&](DigestCheck check) {
+    std::promise<absl::Status> p;
+    store->PutResultsAsync(
+        job, corrupted, [&p](absl::Status s) { p.set_value(std::move(s)); }, check);
+    return p.get_future().get();
+  };
+  absl::Status verified = put(DigestCheck::kVerify);
+  EXPECT_EQ(verified.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(verified.message()), HasSubstr("results[1].digest"));
+  EXPECT_EQ(store->PutResults(job, corrupted).get().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(store->CountResults(job)->empty());
+  // Trusted: stored as given (the digest the caller computed), not recomputed.
+  ASSERT_TRUE(put(DigestCheck::kTrusted).ok());
+  absl::StatusOr<TrialResult> back = store->GetTrial(job, 0, 1);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->digest, corrupted[1].digest);
+  EXPECT_NE(ComputeDigest(*back), back->digest);
+}
+
 // A callback that takes a lock whose holder is waiting for a store write, and writes to the
 // store itself: with callbacks on the writer thread this deadlocks (the test then times out).
 TEST_F(StoreTest, CallbacksMayTakeLocksAndCallTheStore) {
