@@ -1,7 +1,8 @@
 // The CPU the store spends on a job's results, per stored MB and per trial, split by phase, on
 // the real series of a preset (the engine runs it once; the store phases are then repeated on
 // those results). Each repetition, on the calling thread (ThreadCpuNs, worker/common/clock.h):
-//   encode  EncodeTrialSeries of every result (what PutResults does on its caller's thread);
+//   encode  EncodeTrialSeries of every result, its comparator apart (what PutResults does on
+//           its caller's thread);
 //   digest  ComputeDigest of every result (PutResults' verify_digests check);
 // and on a fresh store file, the job's results put as JobManager::RunTask puts them (one
 // PutResultsAsync per task: 16 trials of one algorithm), then Flush, twice per repetition in
@@ -158,8 +159,9 @@ int main(int argc, char** argv) {
   for (int rep = 0; rep < reps; ++rep) {
     int64_t t0 = ThreadCpuNs();
     size_t blob_bytes = 0;
+    std::string comparator;
     for (const TrialResult& r : results) {
-      absl::StatusOr<std::string> blob = EncodeTrialSeries(r);
+      absl::StatusOr<std::string> blob = EncodeTrialSeries(r, &comparator);
       if (!blob.ok()) return Fail(std::string(blob.status().message()));
       blob_bytes += blob->size();
     }

@@ -249,6 +249,21 @@ CREATE TABLE compacted_cells (
   PRIMARY KEY (job_seq, algorithm, step)
 );
 )sql",
+    // 4 -> 5: the comparator series stored once per trial (and distinct comparator), not in
+    // each arm's blob (docs/storage.md, Comparators). A results row whose blob (format 3)
+    // refers to one names it in `comparator`; rows written before keep theirs in the blob
+    // (NULL). Keyed by the comparator blob's checksum, so arms with different comparators (an
+    // algorithm with its own `system`) each find theirs.
+    R"sql(
+CREATE TABLE comparators (
+  job_seq INTEGER NOT NULL REFERENCES jobs (seq) ON DELETE CASCADE,
+  trial INTEGER NOT NULL,
+  comparator INTEGER NOT NULL,  -- ComparatorKey of the blob (server/trial_codec.h), uint64 bits
+  series BLOB NOT NULL,         -- EncodeComparatorSeries
+  PRIMARY KEY (job_seq, trial, comparator)
+);
+ALTER TABLE results ADD COLUMN comparator INTEGER;  -- NULL: the blob holds its comparator
+)sql",
 };
 constexpr int kSchemaVersion = static_cast<int>(std::size(kMigrations));
 
@@ -260,6 +275,10 @@ constexpr int kNewFilePageSize = 16384;
 // The WAL is truncated back to this size after a checkpoint, so one large batch does not leave a
 // large file behind.
 constexpr int64_t kJournalSizeLimit = int64_t{64} << 20;
+// Each results row `r` with the comparators row `c` its blob refers to (none: c.series NULL).
+#define COMPARATOR_JOIN                                                         \
+  "LEFT JOIN comparators c ON c.job_seq = r.job_seq AND c.trial = r.trial AND " \
+  "c.comparator = r.comparator"
 constexpr char kJobColumns[] =
     "id, request_id, name, labels, spec, spec_hash, code_version, state, error, "
     "create_time_ms, update_time_ms, trials_total, nondeterministic";
@@ -793,6 +812,7 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
     const std::string field = absl::StrCat("results[", i, "]");
     absl::Status bad;
     absl::StatusOr<std::string> blob;
+    std::string comparator;
     if (r.algorithm < 0) {
       bad = Invalid(absl::StrCat(field, ".algorithm"), absl::StrCat(r.algorithm, " is negative"));
     } else if (r.trial < 0) {
@@ -801,7 +821,7 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
       bad = Invalid(absl::StrCat(field, ".digest"),
                     absl::StrCat("does not match the series (algorithm ", r.algorithm, ", trial ",
                                  r.trial, ")"));
-    } else if (blob = EncodeTrialSeries(r); !blob.ok()) {
+    } else if (blob = EncodeTrialSeries(r, &comparator); !blob.ok()) {
       // The codec names the series ("cum_cost"); the result's index goes in front.
       const std::optional<FieldErrorInfo> f = GetFieldError(blob.status());
       bad = f ? Invalid(absl::StrCat(field, ".", f->path), f->description) : blob.status();
@@ -822,7 +842,9 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
     e.final_x_norm2 = r.x_norm2.empty() ? nan : r.x_norm2.back();
     e.digest = r.digest;
     e.blob = *std::move(blob);
-    op.bytes += static_cast<int64_t>(e.blob.size());
+    e.comparator_key = ComparatorKey(comparator);
+    e.comparator = std::move(comparator);
+    op.bytes += static_cast<int64_t>(e.blob.size() + e.comparator.size());
     op.results.push_back(std::move(e));
   }
   if (op.results.empty()) {  // nothing to store, but the job must exist
@@ -928,8 +950,9 @@ absl::StatusOr<std::vector<TaskTime>> Store::LoadTaskTimes(const std::string& jo
 
 namespace {
 
-// Rows (algorithm, trial, series): decoded into *out. A blob that does not decode fails the
-// whole load with DataLoss naming the trial, or, with `damaged`, is listed there and skipped.
+// Rows (algorithm, trial, series, the series of its comparators row or NULL): decoded into
+// *out. A blob that does not decode (its comparator included) fails the whole load with
+// DataLoss naming the trial, or, with `damaged`, is listed there and skipped.
 absl::Status LoadInto(Stmt& st, std::vector<TrialResult>* out, const std::string& job_id,
                       uint32_t fields = kAllTrialFields,
                       std::vector<DamagedTrial>* damaged = nullptr) {
@@ -939,7 +962,7 @@ absl::Status LoadInto(Stmt& st, std::vector<TrialResult>* out, const std::string
     TrialResult r;
     r.algorithm = static_cast<int>(st.Int(0));
     r.trial = st.Int(1);
-    absl::Status s = DecodeTrialSeries(st.Blob(2), &r, fields);
+    absl::Status s = DecodeTrialSeries(st.Blob(2), &r, fields, st.Blob(3));
     if (!s.ok() && damaged != nullptr) {
       damaged->push_back({job_id, r.algorithm, r.trial, std::string(s.message())});
       continue;
@@ -955,13 +978,22 @@ absl::Status LoadInto(Stmt& st, std::vector<TrialResult>* out, const std::string
 
 // Empty when the stored row is sound; otherwise what is wrong with it. The blob is checked as
 // a decode checks it (length, checksum, then structure; a decode that fills nothing allocates
-// nothing), and the row's own columns against the blob's header: ListTrials shows those
-// columns, so a damaged digest or outcome there is damage too.
+// nothing), with the comparator blob it refers to (`comparator_blob`, the series of the
+// comparators row that the row's `comparator` column names), and the row's own columns against
+// the blob's header: ListTrials shows those columns, so a damaged digest or outcome there is
+// damage too.
 std::string RowProblem(std::string_view blob, int64_t outcome, int64_t failure_step,
-                       int64_t checkpoints, uint64_t digest) {
+                       int64_t checkpoints, uint64_t digest, uint64_t comparator_column,
+                       std::string_view comparator_blob) {
   TrialResult header;
-  if (absl::Status s = DecodeTrialSeries(blob, &header, /*fields=*/0); !s.ok()) {
+  if (absl::Status s = DecodeTrialSeries(blob, &header, /*fields=*/0, comparator_blob); !s.ok()) {
     return std::string(s.message());
+  }
+  absl::StatusOr<std::optional<uint64_t>> key = PeekTrialComparator(blob);
+  const uint64_t blob_key = key.ok() && key->has_value() ? **key : 0;
+  if (blob_key != comparator_column) {
+    return absl::StrFormat("row comparator %016x differs from the blob's %016x", comparator_column,
+                           blob_key);
   }
   absl::StatusOr<int64_t> n = PeekTrialCheckpoints(blob);
   if (header.digest != digest) {
@@ -1023,11 +1055,11 @@ absl::StatusOr<std::vector<TrialResult>> Store::LoadResults(const std::string& j
                                                             int algorithm, uint32_t fields,
                                                             std::vector<DamagedTrial>* damaged) {
   static constexpr char kAll[] =
-      "SELECT algorithm, trial, series FROM results WHERE job_seq = ?1 "
-      "ORDER BY algorithm, trial";
+      "SELECT r.algorithm, r.trial, r.series, c.series FROM results r " COMPARATOR_JOIN
+      " WHERE r.job_seq = ?1 ORDER BY r.algorithm, r.trial";
   static constexpr char kOne[] =
-      "SELECT algorithm, trial, series FROM results WHERE job_seq = ?1 AND algorithm = ?2 "
-      "ORDER BY trial";
+      "SELECT r.algorithm, r.trial, r.series, c.series FROM results r " COMPARATOR_JOIN
+      " WHERE r.job_seq = ?1 AND r.algorithm = ?2 ORDER BY r.trial";
   static constexpr char kCount[] =
       "SELECT count(*) FROM results WHERE job_seq = ?1 AND (?2 < 0 OR algorithm = ?2)";
   Impl::Lease lease(impl_.get());
@@ -1093,10 +1125,11 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
     AB_RETURN_IF_ERROR(DecodePageToken(page_token, 'T', filter, &cursor));
   }
   static constexpr char kSql[] =
-      "SELECT algorithm, trial, outcome, failure_step, checkpoints, final_cost, "
-      "final_comparator_cost, final_x_norm2, digest, series FROM results "
-      "WHERE job_seq = ?1 AND (?2 < 0 OR algorithm = ?2) AND (algorithm, trial) > (?3, ?4) "
-      "ORDER BY algorithm, trial LIMIT ?5";
+      "SELECT r.algorithm, r.trial, r.outcome, r.failure_step, r.checkpoints, r.final_cost, "
+      "r.final_comparator_cost, r.final_x_norm2, r.digest, r.series, "
+      "ifnull(r.comparator, 0), c.series FROM results r " COMPARATOR_JOIN
+      " WHERE r.job_seq = ?1 AND (?2 < 0 OR r.algorithm = ?2) "
+      "AND (r.algorithm, r.trial) > (?3, ?4) ORDER BY r.algorithm, r.trial LIMIT ?5";
   Impl::Lease lease(impl_.get());
   AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
   // A compacted job's rows have no blob to verify them against (Retention above).
@@ -1127,9 +1160,11 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
     t.final_x_norm2 = st.Real(7);
     t.digest = st.U64(8);
     const std::string_view blob = st.Blob(9);
-    verified_bytes += static_cast<int64_t>(blob.size());
+    const std::string_view comparator = st.Blob(11);
+    verified_bytes += static_cast<int64_t>(blob.size() + comparator.size());
     if (!compacted) {
-      t.problem = RowProblem(blob, st.Int(2), t.failure_step, t.checkpoints, t.digest);
+      t.problem = RowProblem(blob, st.Int(2), t.failure_step, t.checkpoints, t.digest, st.U64(10),
+                             comparator);
     }
     page.trials.push_back(std::move(t));
   }
@@ -1139,8 +1174,8 @@ absl::StatusOr<TrialPage> Store::ListTrials(const std::string& job_id, int algor
 absl::StatusOr<TrialResult> Store::GetTrial(const std::string& job_id, int algorithm,
                                             int64_t trial) {
   static constexpr char kSql[] =
-      "SELECT algorithm, trial, series FROM results "
-      "WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
+      "SELECT r.algorithm, r.trial, r.series, c.series FROM results r " COMPARATOR_JOIN
+      " WHERE r.job_seq = ?1 AND r.algorithm = ?2 AND r.trial = ?3";
   Impl::Lease lease(impl_.get());
   AB_ASSIGN_OR_RETURN(const int64_t seq, JobSeq(lease.conn(), job_id));
   AB_RETURN_IF_ERROR(RefuseCompacted(lease.conn(), seq, job_id, "a trial's series"));
@@ -1276,14 +1311,16 @@ absl::StatusOr<ResultsCheck> Store::VerifyResults(
   // cursor nor read twice.
   static constexpr char kAll[] =
       "SELECT r.job_seq, j.id, r.algorithm, r.trial, r.outcome, r.failure_step, r.checkpoints, "
-      "r.digest, r.series FROM results r JOIN jobs j ON j.seq = r.job_seq "
-      "WHERE (r.job_seq, r.algorithm, r.trial) > (?1, ?2, ?3) "
+      "r.digest, r.series, ifnull(r.comparator, 0), c.series FROM results r "
+      "JOIN jobs j ON j.seq = r.job_seq " COMPARATOR_JOIN
+      " WHERE (r.job_seq, r.algorithm, r.trial) > (?1, ?2, ?3) "
       "AND r.job_seq NOT IN (SELECT job_seq FROM compacted_jobs) "
       "ORDER BY r.job_seq, r.algorithm, r.trial LIMIT ?4";
   static constexpr char kOne[] =
       "SELECT r.job_seq, j.id, r.algorithm, r.trial, r.outcome, r.failure_step, r.checkpoints, "
-      "r.digest, r.series FROM results r JOIN jobs j ON j.seq = r.job_seq "
-      "WHERE r.job_seq = ?1 AND (r.algorithm, r.trial) > (?2, ?3) "
+      "r.digest, r.series, ifnull(r.comparator, 0), c.series FROM results r "
+      "JOIN jobs j ON j.seq = r.job_seq " COMPARATOR_JOIN
+      " WHERE r.job_seq = ?1 AND (r.algorithm, r.trial) > (?2, ?3) "
       "AND r.job_seq NOT IN (SELECT job_seq FROM compacted_jobs) "
       "ORDER BY r.algorithm, r.trial LIMIT ?4";
   int64_t seq = -1;
@@ -1320,9 +1357,11 @@ absl::StatusOr<ResultsCheck> Store::VerifyResults(
         cursor_alg = st.Int(2);
         cursor_trial = st.Int(3);
         const std::string_view blob = st.Blob(8);
+        const std::string_view comparator = st.Blob(10);
         ++out.blobs;
-        out.bytes += static_cast<int64_t>(blob.size());
-        std::string problem = RowProblem(blob, st.Int(4), st.Int(5), st.Int(6), st.U64(7));
+        out.bytes += static_cast<int64_t>(blob.size() + comparator.size());
+        std::string problem =
+            RowProblem(blob, st.Int(4), st.Int(5), st.Int(6), st.U64(7), st.U64(9), comparator);
         if (problem.empty()) continue;
         ++out.damaged_total;
         if (static_cast<int64_t>(out.damaged.size()) < kMaxReportedDamage) {
@@ -1359,6 +1398,12 @@ absl::StatusOr<int64_t> Store::ReopenForRepair(
   absl::Status s = impl_->writer_->RunWrite([&](Conn& c) -> absl::Status {
     static constexpr char kDelete[] =
         "DELETE FROM results WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
+    // A comparator no row of its trial refers to any more (all its arms were damaged, which is
+    // what a damaged comparator makes them) goes too: the recomputed arms store it afresh.
+    static constexpr char kOrphans[] =
+        "DELETE FROM comparators WHERE job_seq = ?1 AND trial = ?2 AND comparator NOT IN "
+        "(SELECT comparator FROM results WHERE job_seq = ?1 AND trial = ?2 "
+        "AND comparator IS NOT NULL)";
     static constexpr char kState[] =
         "UPDATE jobs SET state = 'RUNNING', error = '', update_time_ms = ?2 WHERE seq = ?1";
     deleted = 0;
@@ -1370,6 +1415,9 @@ absl::StatusOr<int64_t> Store::ReopenForRepair(
       st.Bind(1, seq).Bind(2, int64_t{algorithm}).Bind(3, trial);
       AB_RETURN_IF_ERROR(st.Run());
       deleted += sqlite3_changes(c.db());
+      AB_ASSIGN_OR_RETURN(Stmt orphans, c.Prepare(kOrphans));
+      orphans.Bind(1, seq).Bind(2, trial);
+      AB_RETURN_IF_ERROR(orphans.Run());
     }
     AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kState));
     st.Bind(1, seq).Bind(2, NowMs());
@@ -1389,6 +1437,7 @@ absl::StatusOr<int64_t> BytesOf(Conn& c, int64_t seq) {
   static constexpr char kSql[] =
       "SELECT (SELECT coalesce(sum(length(series)), 0) + count(*) * ?2 FROM results "
       "WHERE job_seq = ?1) + "
+      "(SELECT coalesce(sum(length(series)), 0) FROM comparators WHERE job_seq = ?1) + "
       "(SELECT coalesce(sum(length(curve)), 0) FROM compacted_curves WHERE job_seq = ?1) + "
       "(SELECT coalesce(sum(length(trial_values)), 0) FROM compacted_cells WHERE job_seq = ?1)";
   AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kSql));
@@ -1456,6 +1505,7 @@ absl::StatusOr<Store::CompactionInfo> Store::CompactJob(const std::string& job_i
         "final_comparator_cost, final_x_norm2, digest FROM results WHERE job_seq = ?1 "
         "ORDER BY algorithm, trial";
     static constexpr char kDelete[] = "DELETE FROM results WHERE job_seq = ?1";
+    static constexpr char kDeleteComparators[] = "DELETE FROM comparators WHERE job_seq = ?1";
     static constexpr char kInsert[] =
         "INSERT INTO results (job_seq, algorithm, trial, outcome, failure_step, checkpoints, "
         "final_cost, final_comparator_cost, final_x_norm2, digest, series) "
@@ -1511,8 +1561,8 @@ absl::StatusOr<Store::CompactionInfo> Store::CompactJob(const std::string& job_i
         t.digest = st.U64(8);
       }
     }
-    {
-      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kDelete));
+    for (const char* sql : {kDelete, kDeleteComparators}) {
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(sql));
       st.Bind(1, seq);
       AB_RETURN_IF_ERROR(st.Run());
     }

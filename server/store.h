@@ -278,7 +278,10 @@ class Store {
   // atomic: all of its results are stored or none. Rows are keyed (job, algorithm, trial) and
   // written idempotently: a result already present is skipped; if its digest differs from the
   // stored one, the stored row is kept, the job is marked nondeterministic and the conflict is
-  // recorded (the future is still OK).
+  // recorded (the future is still OK). Each arm's comparator series is stored once per
+  // (job, trial) and distinct comparator (docs/storage.md, Comparators): a comparators row the
+  // trial already has with the same key but other bytes (damage in the store) fails the call
+  // with DataLoss naming the trial, and nothing of it is stored.
   std::future<absl::Status> PutResults(const std::string& job_id,
                                        std::vector<TrialResult> results);
   // Same, calling `done` instead of fulfilling a future. `done` always runs on the store's
@@ -353,7 +356,8 @@ class Store {
   //
   // A compacted job keeps its jobs row, every results row's columns (ListTrials' summaries and
   // the digests) and what `JobCompaction` holds; its series blobs are emptied (zero bytes).
-  // LoadResults and GetTrial of a compacted job are FailedPrecondition (it says the job is
+  // Its comparators rows go with the series. LoadResults and GetTrial of a compacted job are
+  // FailedPrecondition (it says the job is
   // compacted); ListTrials lists its rows without verifying a blob (there is none), and
   // VerifyResults leaves its rows out (their compacted blobs carry checksums of their own,
   // checked on every decode).
@@ -379,7 +383,8 @@ class Store {
     int64_t bytes_after = 0;   // and just after it
   };
   // The bytes a job's rows hold: each results row's series blob plus kResultRowBytes for its
-  // other columns, and the blobs of its compaction. NotFound for an unknown job.
+  // other columns, its comparators' blobs, and the blobs of its compaction. NotFound for an
+  // unknown job.
   absl::StatusOr<int64_t> JobBytes(const std::string& job_id);
   // How the job was compacted, or nullopt when it is whole. NotFound for an unknown job.
   absl::StatusOr<std::optional<CompactionInfo>> GetCompaction(const std::string& job_id);

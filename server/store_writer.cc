@@ -6,6 +6,7 @@
 #include <future>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "worker/common/clock.h"
 #include "worker/common/status_macros.h"
 
@@ -280,9 +281,15 @@ absl::StatusOr<int64_t> StoreWriter::WriterJobSeq(Conn& c, const std::string& jo
 absl::Status StoreWriter::ApplyResults(Conn& c, const WriteOp& op) {
   static constexpr char kInsert[] =
       "INSERT INTO results (job_seq, algorithm, trial, outcome, failure_step, checkpoints, "
-      "final_cost, final_comparator_cost, final_x_norm2, digest, series) "
-      "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11) "
+      "final_cost, final_comparator_cost, final_x_norm2, digest, series, comparator) "
+      "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12) "
       "ON CONFLICT (job_seq, algorithm, trial) DO NOTHING";
+  // Once per (job, trial, comparator): the first arm stores it, the others find it.
+  static constexpr char kComparator[] =
+      "INSERT INTO comparators (job_seq, trial, comparator, series) VALUES (?1, ?2, ?3, ?4) "
+      "ON CONFLICT (job_seq, trial, comparator) DO NOTHING";
+  static constexpr char kStoredComparator[] =
+      "SELECT series FROM comparators WHERE job_seq = ?1 AND trial = ?2 AND comparator = ?3";
   static constexpr char kStored[] =
       "SELECT digest FROM results WHERE job_seq = ?1 AND algorithm = ?2 AND trial = ?3";
   static constexpr char kConflict[] =
@@ -298,9 +305,36 @@ absl::Status StoreWriter::ApplyResults(Conn& c, const WriteOp& op) {
       st.Bind(5, e.failure_step).Bind(6, e.checkpoints);
       st.Bind(7, e.final_cost).Bind(8, e.final_comparator_cost).Bind(9, e.final_x_norm2);
       st.BindU64(10, e.digest).BindBlobStatic(11, e.blob);
+      if (e.comparator.empty()) {
+        st.BindNull(12);
+      } else {
+        st.BindU64(12, e.comparator_key);
+      }
       AB_RETURN_IF_ERROR(st.Run());
     }
-    if (sqlite3_changes(c.db()) > 0) continue;
+    if (sqlite3_changes(c.db()) > 0) {
+      if (e.comparator.empty()) continue;
+      {
+        AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kComparator));
+        st.Bind(1, seq).Bind(2, e.trial).BindU64(3, e.comparator_key);
+        st.BindBlobStatic(4, e.comparator);
+        AB_RETURN_IF_ERROR(st.Run());
+      }
+      if (sqlite3_changes(c.db()) > 0) continue;
+      // Stored already (by another arm, another task, before a restart): the encoding is
+      // deterministic, so the same series has the same bytes. Other bytes under the same key
+      // (its checksum) are damage in the stored row: refused, never stored beside it.
+      AB_ASSIGN_OR_RETURN(Stmt st, c.Prepare(kStoredComparator));
+      st.Bind(1, seq).Bind(2, e.trial).BindU64(3, e.comparator_key);
+      AB_ASSIGN_OR_RETURN(const bool row, st.Step());
+      if (!row || st.Blob(0) != e.comparator) {
+        return absl::DataLossError(absl::StrFormat(
+            "store: job %s trial %d: the stored comparator %016x differs from the one of "
+            "algorithm %d (a damaged store: admin check, then admin repair)",
+            op.job_id, e.trial, e.comparator_key, e.algorithm));
+      }
+      continue;
+    }
     // Re-delivered: the first stored result stands; a different digest is recorded.
     uint64_t stored = 0;
     {

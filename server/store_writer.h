@@ -36,6 +36,10 @@ struct EncodedResult {
   double final_cost = 0.0, final_comparator_cost = 0.0, final_x_norm2 = 0.0;
   uint64_t digest = 0;
   std::string blob;
+  // The comparator blob stored apart (EncodeTrialSeries) and its key; empty when the blob
+  // holds its comparator.
+  std::string comparator;
+  uint64_t comparator_key = 0;
 };
 
 // One unit of work for the writer thread: a job write (`fn`), a results batch, or a barrier

@@ -5,28 +5,35 @@
 #include <bit>
 #include <cstring>
 #include <limits>
+#include <optional>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "worker/common/field_error.h"
 #include "worker/common/status_macros.h"
 
 namespace alicebench {
 namespace {
 
-// Format (little-endian; docs/storage.md). Version 2 is written; versions 1 and 2 are read.
-//   header, kHeaderSize bytes:
+// Format (little-endian; docs/storage.md). Version 3 is written; versions 1 to 3 are read.
+//   header, kHeaderSize bytes (kHeaderSizeV3 in version 3):
 //     0  u32 magic kMagic ("ABTS")      4  u8 version      5  u8 outcome
 //     6  u8 series count (5)            7  u8 counter columns (6)
-//     8  u32 checkpoints n             12  u32 reserved (0)
+//     8  u32 checkpoints n             12  u32 flags (0 before version 3)
 //    16  u64 total length of the blob  24  i64 failure_step   32  u64 digest
+//    40  u64 comparator key (version 3 only; 0 unless flags has kFlagSharedComparator)
 //   per series, in TrialResult order (cum_cost, cum_comparator_cost, x_norm2, x_norminf,
-//   u_norm2), in version 2 a mode byte first (version 1 has none and is always kModeRaw):
+//   u_norm2), from version 2 a mode byte first (version 1 has none and is always kModeRaw):
 //     kModeRaw:  varint m (0 <= m <= n, the prefix), m raw doubles, then (m < n) one double that
 //                repeats for the remaining n - m checkpoints;
-//     kModeSame: u8 j: the series is bit-identical to the earlier series j, which is not itself
-//                kModeSame (the comparator of `optimal` is its own cost);
+//     kModeSame: u8 j: the series is bit-identical to the earlier series j, which is neither
+//                kModeSame nor kModeShared;
+//     kModeShared (version 3, with kFlagSharedComparator): no bytes: the series is bit-identical
+//                to the comparator stored apart, the comparator blob whose key (its checksum)
+//                the header holds (the comparator of every arm of a trial, and the cost of
+//                `optimal`, which is the comparator itself);
 //     kModeXor:  varint m (as kModeRaw), ceil(m / 2) control bytes, the payload (sum of the c_i
 //                bytes), then (m < n) the tail double. Value i is the bit pattern of value i - 1
 //                (0 before the first) XOR d_i; d_i's low c_i bytes are in the payload, in order,
@@ -39,14 +46,25 @@ namespace {
 //   delta): the column's deltas from the previous checkpoint (from 0 for the first), wrapping
 //   64-bit arithmetic so every int64 round-trips; run lengths sum to n;
 //   trailer: u64 TrialBlobChecksum of every byte before it.
-constexpr uint32_t kMagic = 0x53544241;  // bytes "ABTS"
+//
+// A comparator blob (one series stored apart, EncodeComparatorSeries):
+//     0  u32 magic kComparatorMagic ("ABTC")   4  u8 version (1)   5..7 zero
+//     8  u32 checkpoints n   12  u32 zero   16  u64 total length of the blob
+//   the series as above (a mode byte, kModeRaw or kModeXor, and its body), then the trailer:
+//   u64 TrialBlobChecksum of every byte before it, which is also the blob's key.
+constexpr uint32_t kMagic = 0x53544241;            // bytes "ABTS"
+constexpr uint32_t kComparatorMagic = 0x43544241;  // bytes "ABTC"
+constexpr uint8_t kComparatorVersion = 1;
 constexpr size_t kHeaderSize = 40;
+constexpr size_t kHeaderSizeV3 = 48;
+constexpr size_t kComparatorHeaderSize = 24;
+constexpr uint32_t kFlagSharedComparator = 1;
 constexpr size_t kTrailerSize = 8;
 constexpr int kSeriesCount = 5;
 constexpr int kCounterColumns = 6;
 constexpr size_t kMaxVarintBytes = 10;  // ceil(64 / 7)
 constexpr uint8_t kFirstReadableVersion = 1;
-enum SeriesMode : uint8_t { kModeRaw = 0, kModeSame = 1, kModeXor = 2 };
+enum SeriesMode : uint8_t { kModeRaw = 0, kModeSame = 1, kModeXor = 2, kModeShared = 3 };
 // A constant tail shorter than this is stored raw: the tail form costs one double, so a tail of
 // one value saves nothing.
 constexpr size_t kMinTail = 2;
@@ -293,10 +311,13 @@ absl::Status ParseSeries(Reader& in, uint8_t mode, uint64_t n, int s,
 
 // The body after the header: the series, then the counter columns. kFill = false only
 // validates (no allocation, nothing written to *r) and fills *layout; kFill = true reads it.
+// `shared`: the blob may hold kModeShared series; `comparator` is then the comparator blob,
+// already checked by the caller (its key and checkpoint count match the header).
 template <bool kFill>
 absl::Status ParseBody(Reader in, uint8_t version, uint64_t n, uint32_t fields,
-                       const unsigned char* hard_end,
+                       const unsigned char* hard_end, bool shared, std::string_view comparator,
                        std::array<SeriesLayout, kSeriesCount>* layout, TrialResult* r) {
+  int decoded_shared = -1;  // kFill: a series already filled from the comparator
   // A series is decoded if it is selected or a selected kModeSame series repeats it.
   uint32_t decode = fields;
   if (kFill) {
@@ -313,7 +334,8 @@ absl::Status ParseBody(Reader in, uint8_t version, uint64_t n, uint32_t fields,
     }
     if (mode == kModeSame) {
       uint8_t j = 0;
-      if (!in.Byte(&j) || j >= s || (*layout)[j].mode == kModeSame) {
+      if (!in.Byte(&j) || j >= s || (*layout)[j].mode == kModeSame ||
+          (*layout)[j].mode == kModeShared) {
         return Corrupt(absl::StrCat(kSeriesNames[s], ": bad reference to an earlier series"));
       }
       if (!kFill) {
@@ -322,6 +344,23 @@ absl::Status ParseBody(Reader in, uint8_t version, uint64_t n, uint32_t fields,
         r->*kSeries[s] = r->*kSeries[j];
       } else {
         (r->*kSeries[s]).clear();
+      }
+      continue;
+    }
+    if (mode == kModeShared) {
+      if (!shared) {
+        return Corrupt(
+            absl::StrCat(kSeriesNames[s], ": a shared comparator, but the header announces none"));
+      }
+      if (!kFill) {
+        (*layout)[s] = {kModeShared, 0, 0};
+      } else if ((decode & (1u << s)) == 0) {
+        (r->*kSeries[s]).clear();
+      } else if (decoded_shared >= 0) {
+        r->*kSeries[s] = r->*kSeries[decoded_shared];
+      } else {
+        AB_RETURN_IF_ERROR(DecodeComparatorSeries(comparator, &(r->*kSeries[s])));
+        decoded_shared = s;
       }
       continue;
     }
@@ -407,7 +446,167 @@ uint64_t TrialBlobChecksum(std::string_view bytes) {
   return Avalanche(h);
 }
 
-absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
+namespace {
+
+// Writes one series of n values (its mode byte, kModeXor or kModeRaw, and its body) at w and
+// returns the end. REQUIRES room for SeriesBound(n) bytes at w.
+char* PutSeries(const std::vector<double>& v, size_t n, char* w) {
+  auto put64 = [&w](uint64_t x) {
+    for (int i = 0; i < 8; ++i) *w++ = static_cast<char>((x >> (8 * i)) & 0xffU);
+  };
+  auto put_varint = [&w](uint64_t x) {
+    while (x >= 0x80) {
+      *w++ = static_cast<char>((x & 0x7f) | 0x80);
+      x >>= 7;
+    }
+    *w++ = static_cast<char>(x);
+  };
+  // Longest bit-identical tail (compare bit patterns: NaN != NaN and -0.0 == 0.0 as doubles).
+  size_t m = n;
+  if (n > 0) {
+    const uint64_t last = std::bit_cast<uint64_t>(v[n - 1]);
+    size_t k = n - 1;
+    while (k > 0 && std::bit_cast<uint64_t>(v[k - 1]) == last) --k;
+    if (n - k >= kMinTail) m = k;
+  }
+  // The XOR form, written at once; the raw form replaces it when that is not larger.
+  *w++ = static_cast<char>(kModeXor);
+  put_varint(m);
+  char* const series_start = w;
+  char* ctl = w;
+  char* data = w + (m + 1) / 2;
+  uint64_t prev = 0;
+  size_t i = 0;
+  for (; i + 2 <= m; i += 2) {
+    const uint64_t b0 = std::bit_cast<uint64_t>(v[i]);
+    const uint64_t b1 = std::bit_cast<uint64_t>(v[i + 1]);
+    const uint64_t d0 = b0 ^ prev, d1 = b1 ^ b0;
+    prev = b1;
+    const unsigned c0 = SignificantBytes(d0), c1 = SignificantBytes(d1);
+    *ctl++ = static_cast<char>(c0 | (c1 << 4));
+    StoreU64(data, d0);  // 8 bytes written, c0 kept (the slack covers the last ones)
+    data += c0;
+    StoreU64(data, d1);
+    data += c1;
+  }
+  if (i < m) {
+    const uint64_t d = std::bit_cast<uint64_t>(v[i]) ^ prev;
+    const unsigned c = SignificantBytes(d);
+    *ctl++ = static_cast<char>(c);
+    StoreU64(data, d);
+    data += c;
+  }
+  w = data;
+  if (static_cast<size_t>(data - series_start) >= m * sizeof(double)) {
+    series_start[-1 - static_cast<std::ptrdiff_t>(VarintSize(m))] = static_cast<char>(kModeRaw);
+    w = series_start;
+    if (m > 0) {
+      if constexpr (kLittleHost) {
+        std::memcpy(w, v.data(), m * sizeof(double));
+        w += m * sizeof(double);
+      } else {
+        for (size_t k = 0; k < m; ++k) put64(std::bit_cast<uint64_t>(v[k]));
+      }
+    }
+  }
+  if (m < n) put64(std::bit_cast<uint64_t>(v[n - 1]));
+  return w;
+}
+
+// The most bytes PutSeries writes for n values: mode, a varint, control bytes, n doubles, a
+// tail.
+size_t SeriesBound(size_t n) { return 1 + kMaxVarintBytes + (n + 1) / 2 + (n + 1) * 8; }
+
+void PatchU64(std::string* out, size_t at, uint64_t v) {
+  for (int i = 0; i < 8; ++i) (*out)[at + i] = static_cast<char>((v >> (8 * i)) & 0xffU);
+}
+
+// Header and checksum of a comparator blob (the structure of its series is not looked at):
+// the checkpoint count it declares.
+absl::StatusOr<uint64_t> CheckComparatorEnvelope(std::string_view blob) {
+  const auto* p = reinterpret_cast<const unsigned char*>(blob.data());
+  const size_t size = blob.size();
+  if (size < kComparatorHeaderSize + kTrailerSize) {
+    return Corrupt(absl::StrCat("comparator: ", size, " bytes, shorter than the header"));
+  }
+  if (GetU32(p) != kComparatorMagic) return Corrupt("comparator: bad magic");
+  if (p[4] != kComparatorVersion) {
+    return Corrupt(absl::StrCat("comparator: format version ", int{p[4]}, ", this binary reads ",
+                                int{kComparatorVersion}));
+  }
+  if (GetU64(p + 16) != size) {
+    return Corrupt(
+        absl::StrCat("comparator: header says ", GetU64(p + 16), " bytes, blob has ", size));
+  }
+  if (GetU64(p + size - kTrailerSize) != TrialBlobChecksum(blob.substr(0, size - kTrailerSize))) {
+    return Corrupt("comparator: checksum mismatch");
+  }
+  if (p[5] != 0 || p[6] != 0 || p[7] != 0 || GetU32(p + 12) != 0) {
+    return Corrupt("comparator: reserved header field is not 0");
+  }
+  const uint64_t n = GetU32(p + 8);
+  if (n > static_cast<uint64_t>(kMaxTrialCheckpoints)) {
+    return Corrupt(
+        absl::StrCat("comparator: ", n, " checkpoints, more than ", kMaxTrialCheckpoints));
+  }
+  return n;
+}
+
+}  // namespace
+
+std::string EncodeComparatorSeries(const std::vector<double>& v) {
+  std::string out;
+  EncodeComparatorSeriesInto(v, &out);
+  return out;
+}
+
+void EncodeComparatorSeriesInto(const std::vector<double>& v, std::string* blob) {
+  const size_t n = v.size();
+  std::string& out = *blob;
+  out.assign(kComparatorHeaderSize + SeriesBound(n) + 8, '\0');  // 8: StoreU64's slack
+  for (int i = 0; i < 4; ++i) out[i] = static_cast<char>((kComparatorMagic >> (8 * i)) & 0xffU);
+  out[4] = static_cast<char>(kComparatorVersion);
+  for (int i = 0; i < 4; ++i) out[8 + i] = static_cast<char>((n >> (8 * i)) & 0xffU);
+  char* const end = PutSeries(v, n, out.data() + kComparatorHeaderSize);
+  out.resize(static_cast<size_t>(end - out.data()));
+  PatchU64(&out, 16, out.size() + kTrailerSize);
+  PutU64(&out, TrialBlobChecksum(out));
+}
+
+uint64_t ComparatorKey(std::string_view comparator_blob) {
+  if (comparator_blob.size() < kTrailerSize) return 0;
+  return GetU64(reinterpret_cast<const unsigned char*>(comparator_blob.data()) +
+                comparator_blob.size() - kTrailerSize);
+}
+
+absl::Status DecodeComparatorSeries(std::string_view blob, std::vector<double>* out) {
+  AB_ASSIGN_OR_RETURN(const uint64_t n, CheckComparatorEnvelope(blob));
+  const auto* p = reinterpret_cast<const unsigned char*>(blob.data());
+  Reader in(p + kComparatorHeaderSize, blob.size() - kComparatorHeaderSize - kTrailerSize);
+  const unsigned char* hard_end = p + blob.size();
+  uint8_t mode = 0;
+  if (!in.Byte(&mode) || (mode != kModeRaw && mode != kModeXor)) {
+    return Corrupt("comparator: bad series mode");
+  }
+  SeriesLayout layout{mode, 0, 0};
+  Reader check = in;
+  AB_RETURN_IF_ERROR((ParseSeries<false>(check, mode, n, 1, hard_end, &layout, nullptr)));
+  if (check.remaining() != 0) {
+    return Corrupt(absl::StrCat("comparator: ", check.remaining(), " unexpected bytes"));
+  }
+  if (out == nullptr) return absl::OkStatus();
+  out->resize(n);
+  return ParseSeries<true>(in, mode, n, 1, hard_end, &layout, out->data());
+}
+
+absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r, std::string* comparator) {
+  std::string out;
+  AB_RETURN_IF_ERROR(EncodeTrialSeriesInto(r, &out, comparator));
+  return out;
+}
+
+absl::Status EncodeTrialSeriesInto(const TrialResult& r, std::string* blob,
+                                   std::string* comparator) {
   const size_t n = r.cum_cost.size();
   if (static_cast<uint64_t>(n) > static_cast<uint64_t>(kMaxTrialCheckpoints)) {
     return FieldError(absl::StatusCode::kInvalidArgument, "cum_cost",
@@ -429,13 +628,16 @@ absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
     return FieldError(absl::StatusCode::kInvalidArgument, "outcome",
                       absl::StrCat("unknown value ", outcome));
   }
+  // The comparator goes apart only when it has values (an empty series costs nothing here).
+  const bool shared = comparator != nullptr && n > 0;
+  if (comparator != nullptr) comparator->clear();
+  if (shared) EncodeComparatorSeriesInto(r.cum_comparator_cost, comparator);
 
-  // Worst case of the header and series (each: mode, a varint, control bytes, n doubles, a
-  // tail) plus 8 bytes of slack for StoreU64's whole-word writes; cut to size before the
-  // counters.
-  const size_t series_bound =
-      kHeaderSize + kSeriesCount * (1 + kMaxVarintBytes + (n + 1) / 2 + (n + 1) * 8) + 8;
-  std::string out(series_bound, '\0');
+  // Worst case of the header and series plus 8 bytes of slack for StoreU64's whole-word
+  // writes; cut to size before the counters.
+  const size_t series_bound = kHeaderSizeV3 + kSeriesCount * SeriesBound(n) + 8;
+  std::string& out = *blob;
+  out.assign(series_bound, '\0');
   char* const base = out.data();
   char* w = base;
   auto put32 = [&w](uint32_t v) {
@@ -444,34 +646,32 @@ absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
   auto put64 = [&w](uint64_t v) {
     for (int i = 0; i < 8; ++i) *w++ = static_cast<char>((v >> (8 * i)) & 0xffU);
   };
-  auto put_varint = [&w](uint64_t v) {
-    while (v >= 0x80) {
-      *w++ = static_cast<char>((v & 0x7f) | 0x80);
-      v >>= 7;
-    }
-    *w++ = static_cast<char>(v);
-  };
   put32(kMagic);
   *w++ = static_cast<char>(kTrialCodecVersion);
   *w++ = static_cast<char>(outcome);
   *w++ = static_cast<char>(kSeriesCount);
   *w++ = static_cast<char>(kCounterColumns);
   put32(static_cast<uint32_t>(n));
-  put32(0);
+  put32(shared ? kFlagSharedComparator : 0);
   put64(0);  // total length, patched below
   put64(static_cast<uint64_t>(r.failure_step));
   put64(r.digest);
+  put64(shared ? ComparatorKey(*comparator) : 0);
 
-  std::array<bool, kSeriesCount> copy{};  // series stored as kModeSame
+  const size_t bytes = n * sizeof(double);
+  std::array<bool, kSeriesCount> copy{};  // series stored as kModeSame or kModeShared
   for (int s = 0; s < kSeriesCount; ++s) {
     const std::vector<double>& v = r.*kSeries[s];
-    // Bit-identical to an earlier stored series (memcmp compares bit patterns).
+    // Bit-identical to the comparator stored apart (memcmp compares bit patterns).
+    if (shared && (s == 1 || std::memcmp(v.data(), r.cum_comparator_cost.data(), bytes) == 0)) {
+      copy[s] = true;
+      *w++ = static_cast<char>(kModeShared);
+      continue;
+    }
+    // Bit-identical to an earlier stored series.
     int same = -1;
     for (int j = 0; j < s && same < 0 && n > 0; ++j) {
-      if (!copy[j] &&
-          std::memcmp(v.data(), (r.*kSeries[j]).data(), n * sizeof(double)) == 0) {
-        same = j;
-      }
+      if (!copy[j] && std::memcmp(v.data(), (r.*kSeries[j]).data(), bytes) == 0) same = j;
     }
     if (same >= 0) {
       copy[s] = true;
@@ -479,55 +679,7 @@ absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
       *w++ = static_cast<char>(same);
       continue;
     }
-    // Longest bit-identical tail (compare bit patterns: NaN != NaN and -0.0 == 0.0 as doubles).
-    size_t m = n;
-    if (n > 0) {
-      const uint64_t last = std::bit_cast<uint64_t>(v[n - 1]);
-      size_t k = n - 1;
-      while (k > 0 && std::bit_cast<uint64_t>(v[k - 1]) == last) --k;
-      if (n - k >= kMinTail) m = k;
-    }
-    // The XOR form, written at once; the raw form replaces it when that is not larger.
-    *w++ = static_cast<char>(kModeXor);
-    put_varint(m);
-    char* const series_start = w;
-    char* ctl = w;
-    char* data = w + (m + 1) / 2;
-    uint64_t prev = 0;
-    size_t i = 0;
-    for (; i + 2 <= m; i += 2) {
-      const uint64_t b0 = std::bit_cast<uint64_t>(v[i]);
-      const uint64_t b1 = std::bit_cast<uint64_t>(v[i + 1]);
-      const uint64_t d0 = b0 ^ prev, d1 = b1 ^ b0;
-      prev = b1;
-      const unsigned c0 = SignificantBytes(d0), c1 = SignificantBytes(d1);
-      *ctl++ = static_cast<char>(c0 | (c1 << 4));
-      StoreU64(data, d0);  // 8 bytes written, c0 kept (the slack covers the last ones)
-      data += c0;
-      StoreU64(data, d1);
-      data += c1;
-    }
-    if (i < m) {
-      const uint64_t d = std::bit_cast<uint64_t>(v[i]) ^ prev;
-      const unsigned c = SignificantBytes(d);
-      *ctl++ = static_cast<char>(c);
-      StoreU64(data, d);
-      data += c;
-    }
-    w = data;
-    if (static_cast<size_t>(data - series_start) >= m * sizeof(double)) {
-      series_start[-1 - static_cast<std::ptrdiff_t>(VarintSize(m))] = static_cast<char>(kModeRaw);
-      w = series_start;
-      if (m > 0) {
-        if constexpr (kLittleHost) {
-          std::memcpy(w, v.data(), m * sizeof(double));
-          w += m * sizeof(double);
-        } else {
-          for (size_t k = 0; k < m; ++k) put64(std::bit_cast<uint64_t>(v[k]));
-        }
-      }
-    }
-    if (m < n) put64(std::bit_cast<uint64_t>(v[n - 1]));
+    w = PutSeries(v, n, w);
   }
   out.resize(static_cast<size_t>(w - base));
 
@@ -564,10 +716,9 @@ absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r) {
     out.append(col.bytes);
   }
 
-  const uint64_t total = out.size() + kTrailerSize;
-  for (int i = 0; i < 8; ++i) out[16 + i] = static_cast<char>((total >> (8 * i)) & 0xffU);
+  PatchU64(&out, 16, out.size() + kTrailerSize);
   PutU64(&out, TrialBlobChecksum(out));
-  return out;
+  return absl::OkStatus();
 }
 
 absl::StatusOr<int64_t> PeekTrialCheckpoints(std::string_view blob) {
@@ -579,7 +730,21 @@ absl::StatusOr<int64_t> PeekTrialCheckpoints(std::string_view blob) {
   return static_cast<int64_t>(GetU32(p + 8));
 }
 
-absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t fields) {
+absl::StatusOr<std::optional<uint64_t>> PeekTrialComparator(std::string_view blob) {
+  const auto* p = reinterpret_cast<const unsigned char*>(blob.data());
+  if (blob.size() < kHeaderSize + kTrailerSize) {
+    return Corrupt(absl::StrCat(blob.size(), " bytes, shorter than the header"));
+  }
+  if (GetU32(p) != kMagic) return Corrupt("bad magic");
+  if (p[4] < 3 || (GetU32(p + 12) & kFlagSharedComparator) == 0) return std::nullopt;
+  if (blob.size() < kHeaderSizeV3 + kTrailerSize) {
+    return Corrupt(absl::StrCat(blob.size(), " bytes, shorter than the header"));
+  }
+  return GetU64(p + 40);
+}
+
+absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t fields,
+                               std::string_view comparator) {
   const auto* p = reinterpret_cast<const unsigned char*>(blob.data());
   const size_t size = blob.size();
   if (size < kHeaderSize + kTrailerSize) {
@@ -590,6 +755,10 @@ absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t f
   if (version < kFirstReadableVersion || version > kTrialCodecVersion) {
     return Corrupt(absl::StrCat("format version ", int{version}, ", this binary reads versions ",
                                 int{kFirstReadableVersion}, " to ", int{kTrialCodecVersion}));
+  }
+  const size_t header = version >= 3 ? kHeaderSizeV3 : kHeaderSize;
+  if (size < header + kTrailerSize) {
+    return Corrupt(absl::StrCat(size, " bytes, shorter than the header"));
   }
   const uint64_t total = GetU64(p + 16);
   if (total != size) {
@@ -613,7 +782,28 @@ absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t f
   if (n > static_cast<uint64_t>(kMaxTrialCheckpoints)) {
     return Corrupt(absl::StrCat(n, " checkpoints, more than ", kMaxTrialCheckpoints));
   }
-  if (GetU32(p + 12) != 0) return Corrupt("reserved header field is not 0");
+  const uint32_t flags = GetU32(p + 12);
+  const uint32_t known_flags = version >= 3 ? kFlagSharedComparator : 0;
+  if ((flags & ~known_flags) != 0) return Corrupt("reserved header field is not 0");
+  const bool shared = (flags & kFlagSharedComparator) != 0;
+  if (version >= 3 && !shared && GetU64(p + 40) != 0) {
+    return Corrupt("comparator key without a shared comparator");
+  }
+  if (shared) {  // the comparator stored apart: present, the one the header names, sound
+    const uint64_t key = GetU64(p + 40);
+    if (comparator.empty()) {
+      return Corrupt(absl::StrFormat("the trial's comparator %016x is missing", key));
+    }
+    absl::StatusOr<uint64_t> cn = CheckComparatorEnvelope(comparator);
+    if (!cn.ok()) return cn.status();
+    if (ComparatorKey(comparator) != key) {
+      return Corrupt(absl::StrFormat("the comparator given is %016x, the blob's is %016x",
+                                     ComparatorKey(comparator), key));
+    }
+    if (*cn != n) {
+      return Corrupt(absl::StrCat("the comparator has ", *cn, " checkpoints, the blob ", n));
+    }
+  }
   r->outcome = static_cast<Outcome>(p[5]);
   r->failure_step = static_cast<int64_t>(GetU64(p + 24));
   r->digest = GetU64(p + 32);
@@ -621,13 +811,14 @@ absl::Status DecodeTrialSeries(std::string_view blob, TrialResult* r, uint32_t f
   // Two passes over the body: the first checks the whole structure without allocating (so a
   // damaged checkpoint count cannot make us size gigabytes of series for a blob that would be
   // rejected anyway), the second fills *r.
-  const unsigned char* body = p + kHeaderSize;
-  const size_t body_size = size - kHeaderSize - kTrailerSize;
+  const unsigned char* body = p + header;
+  const size_t body_size = size - header - kTrailerSize;
   const unsigned char* hard_end = p + size;  // the trailer may be over-read, never past it
   std::array<SeriesLayout, kSeriesCount> layout;
-  AB_RETURN_IF_ERROR((ParseBody<false>(Reader(body, body_size), version, n, fields,
-                                                hard_end, &layout, r)));
-  return ParseBody<true>(Reader(body, body_size), version, n, fields, hard_end, &layout, r);
+  AB_RETURN_IF_ERROR((ParseBody<false>(Reader(body, body_size), version, n, fields, hard_end,
+                                       shared, comparator, &layout, r)));
+  return ParseBody<true>(Reader(body, body_size), version, n, fields, hard_end, shared, comparator,
+                         &layout, r);
 }
 
 }  // namespace alicebench

@@ -16,6 +16,7 @@
 #include "gtest/gtest.h"
 #include "server/fingerprint.h"
 #include "server/store.h"
+#include "tests/server/store_testing.h"
 #include "worker/common/field_error.h"
 
 namespace alicebench {
@@ -236,17 +237,14 @@ TEST_F(RegressStoreTest, AVersion1DatabaseIsMigrated) {
   Reopen();
   regress_.reset();
   store_.reset();
+  ASSERT_TRUE(testing::RewriteAsVersion4(
+      path_,
+      "DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
+      "DROP TABLE compacted_jobs; DROP TABLE task_times; "
+      "DROP TABLE blessings; DROP TABLE run_jobs; DROP TABLE runs; "
+      "DROP TABLE suite_cells; DROP TABLE suite_specs; DROP TABLE suites; "
+      "PRAGMA user_version = 1;"));
   sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db,
-                         "DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
-                         "DROP TABLE compacted_jobs; DROP TABLE task_times; "
-                         "DROP TABLE blessings; DROP TABLE run_jobs; DROP TABLE runs; "
-                         "DROP TABLE suite_cells; DROP TABLE suite_specs; DROP TABLE suites; "
-                         "PRAGMA user_version = 1;",
-                         nullptr, nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(db);
   Open();
   ASSERT_TRUE(regress_->CreateSuite(Suite("paper")).ok());
   EXPECT_TRUE(regress_->CreateRun(Run("paper", "daily")).ok());

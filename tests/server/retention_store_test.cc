@@ -20,6 +20,7 @@
 #include "gtest/gtest.h"
 #include "server/compacted.h"
 #include "server/store.h"
+#include "tests/server/store_testing.h"
 #include "tests/server/trial_testing.h"
 
 namespace alicebench {
@@ -168,17 +169,10 @@ TEST_F(RetentionStoreTest, ADatabaseBeforeRetentionIsMigrated) {
   store_.reset();
   // The schema before retention, in a file made without a free-page map (as every file before
   // retention was): its tables dropped, the version one lower, auto_vacuum off.
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
-  ASSERT_EQ(sqlite3_exec(db,
-                         absl::StrCat("DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
-                                      "DROP TABLE compacted_jobs; PRAGMA auto_vacuum = NONE; "
-                                      "VACUUM; PRAGMA user_version = ",
-                                      Store::SchemaVersion() - 1, ";")
-                             .c_str(),
-                         nullptr, nullptr, nullptr),
-            SQLITE_OK);
-  sqlite3_close(db);
+  ASSERT_TRUE(testing::RewriteAsVersion4(
+      path_,
+      "DROP TABLE compacted_cells; DROP TABLE compacted_curves; DROP TABLE compacted_jobs; "
+      "PRAGMA auto_vacuum = NONE; VACUUM; PRAGMA user_version = 3;"));
   Open();
   EXPECT_FALSE(store_->GetCompaction(id)->has_value());
   EXPECT_TRUE(store_->LoadResults(id).ok());

@@ -6,9 +6,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <future>
@@ -25,17 +28,22 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/trial_codec.h"
+#include "tests/server/store_testing.h"
 #include "tests/server/trial_testing.h"
 #include "worker/common/field_error.h"
+#include "worker/experiment/experiment.h"
+#include "worker/model/spec_io.h"
+#include "worker/runner/runner.h"
 
 namespace alicebench {
 namespace {
 
 namespace fs = std::filesystem;
-using ::testing::HasSubstr;
 using testing::BitDiff;
+using ::testing::HasSubstr;
 using testing::MakeDivergedTrial;
 using testing::MakeTrial;
+using testing::RewriteAsVersion4;
 
 constexpr int kCheckpoints = 50;  // small series keep the suite fast; the codec test covers 1000
 
@@ -1497,18 +1505,12 @@ TEST_F(StoreTest, AVersion2DatabaseIsMigratedKeepingEverything) {
     ASSERT_TRUE(store->PutResults(job, Trials(1, 0, 12)).get().ok());
     ASSERT_TRUE(store->SetJobState(job, JobState::kSucceeded).ok());
   }
-  // The file as version 2 left it: without the task_times table (nor retention's, version 4).
-  {
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(path_.c_str(), &db), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(db,
-                           "DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
-                           "DROP TABLE compacted_jobs; DROP TABLE task_times; "
-                           "PRAGMA user_version = 2;",
-                           nullptr, nullptr, nullptr),
-              SQLITE_OK);
-    sqlite3_close(db);
-  }
+  // The file as version 2 left it: without the task_times table (nor retention's, version 4,
+  // nor the comparators stored apart, version 5).
+  ASSERT_TRUE(RewriteAsVersion4(path_,
+                                "DROP TABLE compacted_cells; DROP TABLE compacted_curves; "
+                                "DROP TABLE compacted_jobs; DROP TABLE task_times; "
+                                "PRAGMA user_version = 2;"));
   EXPECT_EQ(CountRows(path_, "task_times"), -1);  // no such table
   {
     auto store = OpenOrDie(path_);
@@ -1542,6 +1544,244 @@ TEST_F(StoreTest, AVersion2DatabaseIsMigratedKeepingEverything) {
   sqlite3_finalize(st);
   sqlite3_close(db);
   EXPECT_EQ(CountRows(path_, "task_times"), 1);
+}
+
+// ---- The comparator stored once per trial (docs/storage.md, Comparators)
+
+// Arms of one trial as the engine gives them: the same comparator (same x_0, w and K*) in every
+// arm; `optimal`'s cost is the comparator itself; `own` (an algorithm with its own `system`)
+// has a comparator of its own.
+std::vector<TrialResult> ArmsOfTrial(int64_t trial, int arms, int own = -1) {
+  std::vector<TrialResult> out;
+  const TrialResult base = MakeTrial(0, trial, kCheckpoints);
+  for (int a = 0; a < arms; ++a) {
+    TrialResult r = MakeTrial(a, trial, kCheckpoints);
+    if (a != own) r.cum_comparator_cost = base.cum_comparator_cost;
+    if (a == 1) r.cum_cost = r.cum_comparator_cost;  // optimal
+    r.digest = ComputeDigest(r);
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+// Every reader of the job gives `want` (ordered by algorithm, trial) bit for bit.
+void ExpectAnswers(Store& store, const std::string& job, const std::vector<TrialResult>& want) {
+  absl::StatusOr<std::vector<TrialResult>> all = store.LoadResults(job);
+  ASSERT_TRUE(all.ok()) << all.status();
+  ASSERT_EQ(all->size(), want.size());
+  for (size_t i = 0; i < want.size(); ++i) {
+    EXPECT_EQ(BitDiff((*all)[i], want[i]), "") << i;
+    EXPECT_EQ((*all)[i].digest, ComputeDigest(want[i]));
+  }
+  // Each mask alone: only its series, exact, even where the blob stores it as the comparator.
+  for (uint32_t field : {kFieldCumCost, kFieldCumComparatorCost, kFieldXNorm2}) {
+    absl::StatusOr<std::vector<TrialResult>> part = store.LoadResults(job, -1, field);
+    ASSERT_TRUE(part.ok()) << part.status();
+    ASSERT_EQ(part->size(), want.size());
+    for (size_t i = 0; i < want.size(); ++i) {
+      const TrialResult& p = (*part)[i];
+      EXPECT_EQ(p.cum_cost.size(), field == kFieldCumCost ? want[i].cum_cost.size() : 0u);
+      EXPECT_EQ(p.cum_comparator_cost.size(),
+                field == kFieldCumComparatorCost ? want[i].cum_comparator_cost.size() : 0u);
+      const std::vector<double>& got = field == kFieldCumCost             ? p.cum_cost
+                                       : field == kFieldCumComparatorCost ? p.cum_comparator_cost
+                                                                          : p.x_norm2;
+      const std::vector<double>& exp = field == kFieldCumCost ? want[i].cum_cost
+                                       : field == kFieldCumComparatorCost
+                                           ? want[i].cum_comparator_cost
+                                           : want[i].x_norm2;
+      ASSERT_EQ(got.size(), exp.size());
+      EXPECT_EQ(std::memcmp(got.data(), exp.data(), exp.size() * sizeof(double)), 0) << i;
+    }
+  }
+  for (const TrialResult& w : want) {
+    absl::StatusOr<TrialResult> one = store.GetTrial(job, w.algorithm, w.trial);
+    ASSERT_TRUE(one.ok()) << one.status();
+    EXPECT_EQ(BitDiff(*one, w), "");
+  }
+  absl::StatusOr<TrialPage> page = store.ListTrials(job, -1, Store::kMaxPageSize, "");
+  ASSERT_TRUE(page.ok()) << page.status();
+  ASSERT_EQ(page->trials.size(), want.size());
+  for (size_t i = 0; i < want.size(); ++i) {
+    const TrialSummary& t = page->trials[i];
+    EXPECT_EQ(t.problem, "") << i;
+    EXPECT_EQ(t.digest, want[i].digest);
+    EXPECT_EQ(std::bit_cast<uint64_t>(t.final_comparator_cost),
+              std::bit_cast<uint64_t>(want[i].cum_comparator_cost.back()));
+  }
+  EXPECT_EQ(*store.Check(), "ok");
+}
+
+// The claim the sharing rests on, checked on the engine: every arm of a trial has the same
+// comparator series bit for bit when the arms share dynamics (alice_exp1's LQR gain, and
+// alice_exp3's tracking oracle of a drifting schedule), and an arm with its own `system` has
+// another one, so the store cannot key the comparator by the trial alone.
+TEST(ComparatorClaimTest, ArmsOfATrialShareTheirComparatorUnlessTheirSystemDiffers) {
+  for (const char* file : {"alice_exp1.toml", "alice_exp3.toml"}) {
+    absl::StatusOr<v1::ExperimentSpec> spec =
+        ParseSpecFile(absl::StrCat(ALICEBENCH_SOURCE_DIR, "/experiments/", file));
+    ASSERT_TRUE(spec.ok()) << spec.status();
+    spec->set_trials(3);
+    spec->set_horizon(60);
+    // Two more arms: a copy of the first under another label (its own random stream, the same
+    // dynamics) and one with a system of its own (A scaled by 0.9, constant).
+    const v1::AlgorithmSpec first_arm = spec->algorithms(0);
+    v1::AlgorithmSpec* copy = spec->add_algorithms();
+    *copy = first_arm;
+    copy->set_label("same_dynamics");
+    v1::AlgorithmSpec* own_arm = spec->add_algorithms();
+    *own_arm = first_arm;
+    own_arm->set_label("own_system");
+    v1::System own = spec->system();
+    own.clear_schedule();
+    for (double& a : *own.mutable_a()->mutable_data()) a *= 0.9;
+    *own_arm->mutable_system() = own;
+    const int arms = spec->algorithms_size();
+    absl::StatusOr<std::shared_ptr<const Experiment>> e = Experiment::Create(*spec);
+    ASSERT_TRUE(e.ok()) << file << ": " << e.status();
+    RunOptions run;
+    run.threads = 2;
+    const std::vector<TrialResult> rs = RunExperiment(**e, run);
+    ASSERT_EQ(rs.size(), static_cast<size_t>(3 * arms));
+    for (int64_t t = 0; t < 3; ++t) {
+      const std::vector<double>& first = rs[static_cast<size_t>(t)].cum_comparator_cost;
+      for (int a = 1; a < arms; ++a) {
+        const std::vector<double>& c = rs[static_cast<size_t>(a * 3 + t)].cum_comparator_cost;
+        ASSERT_EQ(c.size(), first.size());
+        const bool same = std::memcmp(c.data(), first.data(), c.size() * sizeof(double)) == 0;
+        EXPECT_EQ(same, a != arms - 1) << file << " trial " << t << " arm " << a;
+      }
+    }
+  }
+}
+
+TEST_F(StoreTest, ArmsOfATrialStoreTheirComparatorOnceAcrossCallsAndRestarts) {
+  constexpr int kArms = 4, kOwn = 3, kTrialsN = 5;
+  std::vector<std::vector<TrialResult>> arms(kArms);
+  for (int64_t t = 0; t < kTrialsN; ++t) {
+    std::vector<TrialResult> trial = ArmsOfTrial(t, kArms, kOwn);
+    for (int a = 0; a < kArms; ++a) arms[a].push_back(trial[a]);
+  }
+  std::string job;
+  {
+    auto store = OpenOrDie(path_);
+    job = store->CreateJob(NewJob("shared"))->id;
+    // Each algorithm in its own call (its own task), the third one after a restart.
+    ASSERT_TRUE(store->PutResults(job, arms[0]).get().ok());
+    ASSERT_TRUE(store->PutResults(job, arms[1]).get().ok());
+  }
+  auto store = OpenOrDie(path_);
+  ASSERT_TRUE(store->PutResults(job, arms[2]).get().ok());
+  ASSERT_TRUE(store->PutResults(job, arms[3]).get().ok());
+  // A re-delivery stores nothing new.
+  ASSERT_TRUE(store->PutResults(job, arms[1]).get().ok());
+  ASSERT_TRUE(store->Flush().ok());
+  // One comparator per trial, and one more for the arm with its own.
+  EXPECT_EQ(CountRows(path_, "comparators"), 2 * kTrialsN);
+  std::vector<TrialResult> want;
+  for (const auto& a : arms) want.insert(want.end(), a.begin(), a.end());
+  ExpectAnswers(*store, job, want);
+  EXPECT_TRUE(store->ListDigestConflicts(job)->empty());
+
+  // Deleting the job deletes its comparators.
+  ASSERT_TRUE(store->SetJobState(job, JobState::kSucceeded).ok());
+  ASSERT_TRUE(store->DeleteJob(job).ok());
+  EXPECT_EQ(CountRows(path_, "comparators"), 0);
+}
+
+TEST_F(StoreTest, ADamagedStoredComparatorDamagesItsArmsAndIsRepaired) {
+  auto store = OpenOrDie(path_);
+  const std::string job = store->CreateJob(NewJob("damaged comparator"))->id;
+  std::vector<TrialResult> want;
+  for (int64_t t = 0; t < 3; ++t) {
+    std::vector<TrialResult> arms = ArmsOfTrial(t, 2);
+    ASSERT_TRUE(store->PutResults(job, {arms[0]}).get().ok());
+    want.insert(want.end(), arms.begin(), arms.end());
+  }
+  std::sort(want.begin(), want.end(), [](const TrialResult& a, const TrialResult& b) {
+    return std::pair(a.algorithm, a.trial) < std::pair(b.algorithm, b.trial);
+  });
+  // Damage trial 1's comparator: one byte of its series, past the header.
+  store.reset();
+  RawExec(path_,
+          "UPDATE comparators SET series = substr(series, 1, 30) || "
+          "(CASE WHEN substr(series, 31, 1) = X'00' THEN X'01' ELSE X'00' END) || "
+          "substr(series, 32) WHERE trial = 1");
+  store = OpenOrDie(path_);
+  // The arm not yet stored meets the damaged comparator: refused, naming the trial.
+  std::vector<TrialResult> second;
+  for (const TrialResult& r : want) {
+    if (r.algorithm == 1) second.push_back(r);
+  }
+  absl::Status s = store->PutResults(job, second).get();
+  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss) << s;
+  EXPECT_THAT(std::string(s.message()), HasSubstr("trial 1: the stored comparator"));
+  EXPECT_EQ(store->CountResults(job)->count(1), 0u);  // the call stored nothing
+  ASSERT_TRUE(store->PutResults(job, {second[0], second[2]}).get().ok());
+  // Every reader sees the stored arm of trial 1 as damaged, and only it.
+  absl::StatusOr<ResultsCheck> check = store->VerifyResults(job);
+  ASSERT_TRUE(check.ok()) << check.status();
+  ASSERT_EQ(check->damaged_total, 1);
+  EXPECT_EQ(check->damaged[0].trial, 1);
+  EXPECT_THAT(check->damaged[0].problem, HasSubstr("comparator: checksum mismatch"));
+  std::vector<DamagedTrial> damaged;
+  absl::StatusOr<std::vector<TrialResult>> rest =
+      store->LoadResults(job, -1, kAllTrialFields, &damaged);
+  ASSERT_TRUE(rest.ok()) << rest.status();
+  EXPECT_EQ(rest->size(), 4u);
+  ASSERT_EQ(damaged.size(), 1u);
+  EXPECT_EQ(store->GetTrial(job, 0, 1).status().code(), absl::StatusCode::kDataLoss);
+  // Repair: the damaged arm goes, and with it the comparator no arm refers to any more.
+  ASSERT_EQ(*store->ReopenForRepair(job, {{0, 1}}), 1);
+  ASSERT_TRUE(store->PutResults(job, {want[1], want[4]}).get().ok());  // (0, 1) and (1, 1)
+  ExpectAnswers(*store, job, want);
+  EXPECT_EQ(CountRows(path_, "comparators"), 3);
+}
+
+// A file of schema version 4 (every blob in format 2, holding its comparator) opens at
+// version 5 and answers exactly as before; new arms of its trials then store the comparator
+// apart, beside the old arms that keep theirs.
+TEST_F(StoreTest, AVersion4StoreWithDataAnswersIdenticallyAfterTheMigration) {
+  std::vector<TrialResult> want;
+  for (int64_t t = 0; t < 4; ++t) {
+    std::vector<TrialResult> arms = ArmsOfTrial(t, 3);
+    want.insert(want.end(), arms.begin(), arms.end());
+  }
+  std::sort(want.begin(), want.end(), [](const TrialResult& a, const TrialResult& b) {
+    return std::pair(a.algorithm, a.trial) < std::pair(b.algorithm, b.trial);
+  });
+  std::vector<TrialResult> old(want.begin(), want.begin() + 8);  // algorithms 0 and 1
+  std::string job;
+  {
+    auto store = OpenOrDie(path_);
+    job = store->CreateJob(NewJob("v4"))->id;
+    ASSERT_TRUE(store->PutResults(job, old).get().ok());
+  }
+  ASSERT_TRUE(RewriteAsVersion4(path_));
+  EXPECT_EQ(CountRows(path_, "comparators"), -1);  // no such table
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open_v2(path_.c_str(), &db, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+    sqlite3_stmt* st = nullptr;
+    ASSERT_EQ(sqlite3_prepare_v2(db, "SELECT series FROM results", -1, &st, nullptr), SQLITE_OK);
+    int rows = 0;
+    while (sqlite3_step(st) == SQLITE_ROW) {
+      ++rows;
+      EXPECT_EQ(static_cast<const unsigned char*>(sqlite3_column_blob(st, 0))[4], 2);
+    }
+    EXPECT_EQ(rows, 8);
+    sqlite3_finalize(st);
+    sqlite3_close(db);
+  }
+  auto store = OpenOrDie(path_);
+  ASSERT_NE(store, nullptr);
+  ExpectAnswers(*store, job, old);
+  // The third arm of each trial: its comparator goes apart (format 3), the old arms unchanged.
+  ASSERT_TRUE(
+      store->PutResults(job, std::vector<TrialResult>(want.begin() + 8, want.end())).get().ok());
+  ASSERT_TRUE(store->Flush().ok());
+  EXPECT_EQ(CountRows(path_, "comparators"), 4);
+  ExpectAnswers(*store, job, want);
 }
 
 }  // namespace

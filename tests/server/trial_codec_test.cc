@@ -193,7 +193,7 @@ TEST(TrialCodecTest, ACopiedSeriesDecodesAloneAndItsSourceIsNotLeftBehind) {
 
 // Blobs the store wrote in format version 1 (tests/data/trial_blobs_v1.txt, from the build
 // before version 2) still decode, bit for bit: the decoded series give back the digest the
-// blob's header carries, and re-encoding them (version 2) decodes to the same bits.
+// blob's header carries, and re-encoding them (version 3) decodes to the same bits.
 TEST(TrialCodecTest, Version1BlobsFromEarlierDatabasesStillDecode) {
   std::ifstream in(std::string(ALICEBENCH_SOURCE_DIR) + "/tests/data/trial_blobs_v1.txt");
   ASSERT_TRUE(in) << "tests/data/trial_blobs_v1.txt";
@@ -214,12 +214,13 @@ TEST(TrialCodecTest, Version1BlobsFromEarlierDatabasesStillDecode) {
     ASSERT_TRUE(s.ok()) << s;
     EXPECT_EQ(r.cum_cost.size(), 12u);
     EXPECT_EQ(ComputeDigest(r), r.digest) << "algorithm " << algorithm << " trial " << trial;
-    const std::string v2 = *EncodeTrialSeries(r);
-    EXPECT_EQ(v2[4], 2);
+    const std::string v3 = *EncodeTrialSeries(r);
+    EXPECT_EQ(v3[4], 3);
     EXPECT_EQ(BitDiff(r, RoundTrip(r)), "");
-    // optimal (algorithm 1): its comparator is its own cost, stored once in version 2.
+    // optimal (algorithm 1): its comparator is its own cost, stored once since version 2 (the
+    // header of version 3 is 8 bytes longer).
     if (algorithm == 1) {
-      EXPECT_LT(v2.size() + 12 * sizeof(double) - 8, blob.size());
+      EXPECT_LT(v3.size() + 12 * sizeof(double) - 16, blob.size());
     }
     ++blobs;
   }
@@ -374,13 +375,13 @@ TrialResult AllSeriesEqual(const std::vector<double>& values) {
 
 // The structure behind a valid checksum, form by form: each damage is named, none is decoded.
 TEST(TrialCodecTest, RejectsMalformedSeriesFormsBehindAValidChecksum) {
-  // Layout from offset 40: mode 2, varint m = 4, control bytes 0x00 0x80 (three repeats, then 8
-  // bytes), the 8 payload bytes of 0.5, then four copies (mode 1, index 0).
+  // Layout from offset 48 (the header of version 3): mode 2, varint m = 4, control bytes 0x00 0x80
+  // (three repeats, then 8 bytes), the 8 payload bytes of 0.5, then four copies (mode 1, index 0).
   const TrialResult four = AllSeriesEqual({0.0, 0.0, 0.0, 0.5});
   EXPECT_EQ(BitDiff(four, RoundTrip(four)), "");
   const std::string even = *EncodeTrialSeries(four);
-  ASSERT_EQ(even.substr(40, 4), std::string("\x02\x04\x00\x80", 4));
-  ASSERT_EQ(even.substr(52, 8), std::string("\x01\x00\x01\x00\x01\x00\x01\x00", 8));
+  ASSERT_EQ(even.substr(48, 4), std::string("\x02\x04\x00\x80", 4));
+  ASSERT_EQ(even.substr(60, 8), std::string("\x01\x00\x01\x00\x01\x00\x01\x00", 8));
   const std::string body = even.substr(0, even.size() - 8);
   auto expect_loss = [](const std::string& blob, const std::string& what) {
     TrialResult out;
@@ -389,23 +390,27 @@ TEST(TrialCodecTest, RejectsMalformedSeriesFormsBehindAValidChecksum) {
     EXPECT_NE(s.message().find(what), std::string::npos) << s;
   };
   std::string bad = body;
-  bad[43] = static_cast<char>(0x90);  // a nibble of 9 bytes
+  bad[51] = static_cast<char>(0x90);  // a nibble of 9 bytes
   expect_loss(Reseal(bad), "cum_cost: bad control byte");
   bad = body;
-  bad[42] = 0x01;  // the nibbles claim a byte more than the payload holds
+  bad[50] = 0x01;  // the nibbles claim a byte more than the payload holds
   TrialResult out;
   EXPECT_EQ(DecodeTrialSeries(Reseal(bad), &out).code(), absl::StatusCode::kDataLoss);
   bad = body;
-  bad[40] = 3;
-  expect_loss(Reseal(bad), "cum_cost: unknown mode 3");
+  bad[48] = 4;
+  expect_loss(Reseal(bad), "cum_cost: unknown mode 4");
   bad = body;
-  bad[53] = 1;  // series 1 repeats itself
+  bad[60] = 3;  // series 1 stored apart, but the header names no comparator
+  bad.erase(61, 1);
+  expect_loss(Reseal(bad), "cum_comparator_cost: a shared comparator, but the header");
+  bad = body;
+  bad[61] = 1;  // series 1 repeats itself
   expect_loss(Reseal(bad), "cum_comparator_cost: bad reference");
   bad = body;
-  bad[55] = 1;  // series 2 repeats series 1, itself a copy
+  bad[63] = 1;  // series 2 repeats series 1, itself a copy
   expect_loss(Reseal(bad), "x_norm2: bad reference");
   bad = body;
-  bad[52] = 2;  // series 1 claims the XOR form where a copy was written
+  bad[60] = 2;  // series 1 claims the XOR form where a copy was written
   EXPECT_EQ(DecodeTrialSeries(Reseal(bad), &out).code(), absl::StatusCode::kDataLoss);
 
   // A raw prefix longer than the series (m = n + 1, with the extra double present): the rest of
@@ -418,18 +423,18 @@ TEST(TrialCodecTest, RejectsMalformedSeriesFormsBehindAValidChecksum) {
   }
   noise.counters.assign(2, Counters{});
   const std::string raw = *EncodeTrialSeries(noise);
-  // Five raw series of 18 bytes from offset 40: mode 0, m = 2, two doubles.
-  ASSERT_EQ(raw.substr(112, 2), std::string("\x00\x02", 2));
+  // Five raw series of 18 bytes from offset 48: mode 0, m = 2, two doubles.
+  ASSERT_EQ(raw.substr(120, 2), std::string("\x00\x02", 2));
   bad = raw.substr(0, raw.size() - 8);
-  bad[113] = 3;
-  bad.insert(130, 8, '\x7f');
+  bad[121] = 3;
+  bad.insert(138, 8, '\x7f');
   expect_loss(Reseal(bad), "u_norm2: bad prefix length");
 
   // Odd m: the unused high nibble of the last control byte must be 0.
   const std::string odd = *EncodeTrialSeries(AllSeriesEqual({0.0, 0.0, 0.5}));
-  ASSERT_EQ(odd.substr(40, 4), std::string("\x02\x03\x00\x08", 4));
+  ASSERT_EQ(odd.substr(48, 4), std::string("\x02\x03\x00\x08", 4));
   bad = odd.substr(0, odd.size() - 8);
-  bad[43] = 0x18;
+  bad[51] = 0x18;
   expect_loss(Reseal(bad), "cum_cost: bad control byte");
 }
 
@@ -448,7 +453,7 @@ TEST(TrialCodecTest, RejectsAWrongCheckpointCountBehindAValidChecksum) {
 TEST(TrialCodecTest, RejectsOtherVersionsAndForeignBytes) {
   std::string blob = *EncodeTrialSeries(MakeTrial(0, 0, 5));
   TrialResult out;
-  for (char version : {0, 3}) {
+  for (char version : {0, 4}) {
     std::string other = blob;
     other[4] = version;
     absl::Status s = DecodeTrialSeries(other, &out);
@@ -481,6 +486,96 @@ TEST(TrialCodecTest, ChecksumDetectsEverySingleWordChange) {
       ASSERT_NE(TrialBlobChecksum(bad), good) << "word " << w;
     }
   }
+}
+
+// ---- The comparator stored apart (format 3)
+
+// An `optimal`-like trial: its cost is its comparator.
+TrialResult OptimalLike(int64_t trial, int n) {
+  TrialResult r = MakeTrial(1, trial, n);
+  r.cum_cost = r.cum_comparator_cost;
+  r.digest = ComputeDigest(r);
+  return r;
+}
+
+TEST(TrialCodecTest, AComparatorStoredApartRoundTripsAndIsRequired) {
+  const TrialResult r = OptimalLike(3, 200);
+  std::string comparator;
+  const std::string blob = *EncodeTrialSeries(r, &comparator);
+  ASSERT_FALSE(comparator.empty());
+  EXPECT_EQ(blob[4], 3);
+  EXPECT_EQ(*PeekTrialComparator(blob), ComparatorKey(comparator));
+  EXPECT_EQ(*PeekTrialComparator(*EncodeTrialSeries(r)), std::nullopt);
+  // Both series equal to the comparator cost no bytes: the blob lost at least the one stored
+  // series of the comparator that the inline form had to keep.
+  EXPECT_LT(blob.size() + comparator.size() / 2, EncodeTrialSeries(r)->size());
+  EXPECT_EQ(EncodeComparatorSeries(r.cum_comparator_cost), comparator);  // deterministic
+  TrialResult back;
+  ASSERT_TRUE(DecodeTrialSeries(blob, &back, kAllTrialFields, comparator).ok());
+  back.algorithm = r.algorithm;
+  back.trial = r.trial;
+  EXPECT_EQ(BitDiff(back, r), "");
+  for (uint32_t field : {kFieldCumCost, kFieldCumComparatorCost, kFieldXNorm2}) {
+    TrialResult part;
+    ASSERT_TRUE(DecodeTrialSeries(blob, &part, field, comparator).ok());
+    EXPECT_EQ(part.cum_cost.size(), field == kFieldCumCost ? 200u : 0u);
+    EXPECT_EQ(part.cum_comparator_cost.size(), field == kFieldCumComparatorCost ? 200u : 0u);
+    EXPECT_EQ(part.x_norm2.size(), field == kFieldXNorm2 ? 200u : 0u);
+  }
+  TrialResult cost_only;
+  ASSERT_TRUE(DecodeTrialSeries(blob, &cost_only, kFieldCumCost, comparator).ok());
+  EXPECT_EQ(std::memcmp(cost_only.cum_cost.data(), r.cum_cost.data(), 200 * sizeof(double)), 0);
+
+  auto expect_loss = [&](std::string_view with, const std::string& what) {
+    TrialResult out;
+    for (uint32_t fields : {0u, uint32_t{kAllTrialFields}}) {  // checked whatever the mask
+      absl::Status s = DecodeTrialSeries(blob, &out, fields, with);
+      EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss) << what;
+      EXPECT_NE(s.message().find(what), std::string::npos) << s;
+    }
+  };
+  expect_loss({}, "comparator");
+  expect_loss({}, "is missing");
+  std::string other;
+  ASSERT_TRUE(EncodeTrialSeries(OptimalLike(4, 200), &other).ok());
+  expect_loss(other, "the comparator given is");
+  std::string shorter;
+  ASSERT_TRUE(EncodeTrialSeries(OptimalLike(3, 199), &shorter).ok());
+  expect_loss(shorter, "the comparator given is");
+  for (size_t i = 0; i < comparator.size(); i += 7) {  // damage anywhere in it
+    std::string damaged = comparator;
+    damaged[i] = static_cast<char>(damaged[i] ^ 0x10);
+    TrialResult out;
+    EXPECT_EQ(DecodeTrialSeries(blob, &out, 0, damaged).code(), absl::StatusCode::kDataLoss) << i;
+  }
+  for (size_t cut = 0; cut < comparator.size(); ++cut) {
+    EXPECT_EQ(DecodeComparatorSeries(comparator.substr(0, cut), nullptr).code(),
+              absl::StatusCode::kDataLoss)
+        << cut;
+  }
+}
+
+TEST(TrialCodecTest, ComparatorBlobsKeepEveryBitPattern) {
+  std::vector<double> v = SpecialDoubles();
+  for (int k = 0; k < 9; ++k) v.push_back(v.back());  // a constant tail
+  const std::string blob = EncodeComparatorSeries(v);
+  std::vector<double> back;
+  ASSERT_TRUE(DecodeComparatorSeries(blob, &back).ok());
+  ASSERT_EQ(back.size(), v.size());
+  EXPECT_EQ(std::memcmp(back.data(), v.data(), v.size() * sizeof(double)), 0);
+  ASSERT_TRUE(DecodeComparatorSeries(EncodeComparatorSeries({}), &back).ok());
+  EXPECT_TRUE(back.empty());
+}
+
+TEST(TrialCodecTest, ATrialWithoutCheckpointsKeepsNoComparatorApart) {
+  TrialResult empty;
+  empty.digest = ComputeDigest(empty);
+  std::string comparator = "stale";
+  const std::string blob = *EncodeTrialSeries(empty, &comparator);
+  EXPECT_TRUE(comparator.empty());
+  EXPECT_EQ(*PeekTrialComparator(blob), std::nullopt);
+  TrialResult out;
+  EXPECT_TRUE(DecodeTrialSeries(blob, &out).ok());
 }
 
 }  // namespace
