@@ -35,3 +35,8 @@ add_executable(storage_cost_bench storage_cost_bench.cc)
 target_link_libraries(storage_cost_bench PRIVATE alicebench_service)
 target_compile_options(storage_cost_bench PRIVATE ${ALICEBENCH_WARNINGS})
 target_compile_definitions(storage_cost_bench PRIVATE ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(regress_overhead_bench regress_overhead_bench.cc)
+target_link_libraries(regress_overhead_bench PRIVATE alicebench_cli alicebench_service)
+target_compile_options(regress_overhead_bench PRIVATE ${ALICEBENCH_WARNINGS})
+target_compile_definitions(regress_overhead_bench PRIVATE
+  ALICEBENCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

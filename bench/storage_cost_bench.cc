@@ -5,7 +5,9 @@
 //           its caller's thread);
 //   digest  ComputeDigest of every result (PutResults' verify_digests check);
 // and on a fresh store file, the job's results put as JobManager::RunTask puts them (one
-// PutResultsAsync per task: 16 trials of one algorithm), then Flush, twice per repetition in
+// PutResultsAsync per task: 16 trials of one algorithm; at most --in-flight (4) calls waiting
+// for their commit, as a few trial threads keep it; 0: every call at once, as the first version
+// of this bench did), then Flush, twice per repetition in
 // alternating order: with DigestCheck::kVerify (results from elsewhere) and kTrusted (what
 // RunTask passes, its RunBlock having computed the digests):
 //   caller  the calling thread's CPU inside those calls (encode, digest, validation, and the
@@ -16,7 +18,7 @@
 // compare within a run (the build machine is shared: other builds change its speed by 1.5x).
 //
 //   storage_cost_bench [--spec FILE] [--algorithms LABEL,LABEL] [--trials N] [--reps R]
-//                      [--threads N] [--dir DIR]
+//                      [--threads N] [--in-flight BLOCKS] [--dir DIR]
 #include <time.h>
 
 #include <algorithm>
@@ -73,7 +75,7 @@ int main(int argc, char** argv) {
   std::string keep = "alice,optimal";
   std::string dir = fs::temp_directory_path().string();
   int64_t trials = 0;
-  int reps = 7, threads = 0;
+  int reps = 7, threads = 0, in_flight = 4;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
     if (a == "--spec")
@@ -86,6 +88,8 @@ int main(int argc, char** argv) {
       reps = std::atoi(argv[i + 1]);
     else if (a == "--threads")
       threads = std::atoi(argv[i + 1]);
+    else if (a == "--in-flight")
+      in_flight = std::max(0, std::atoi(argv[i + 1]));
     else if (a == "--dir")
       dir = argv[i + 1];
     else
@@ -109,9 +113,9 @@ int main(int argc, char** argv) {
   run.threads = threads;
   const std::vector<TrialResult> results = RunExperiment(e, run);
   const int algorithms = static_cast<int>(e.algorithms().size());
-  std::printf("%s (%s): %lld trials x %d algorithms x %zu checkpoints, %d reps\n",
+  std::printf("%s (%s): %lld trials x %d algorithms x %zu checkpoints, %d reps, %d in flight\n",
               spec_path.c_str(), keep.c_str(), static_cast<long long>(e.trials()), algorithms,
-              e.checkpoints().size(), reps);
+              e.checkpoints().size(), reps, in_flight);
 
   std::string tmpl = (fs::path(dir) / "storage_cost_bench.XXXXXX").string();
   if (mkdtemp(tmpl.data()) == nullptr) return Fail("mkdtemp");
@@ -137,14 +141,25 @@ int main(int argc, char** argv) {
     std::vector<std::future<absl::Status>> pending;
     const int64_t p0 = ProcessCpuNs();
     const int64_t c0 = ThreadCpuNs();
-    for (const std::vector<TrialResult>& block : blocks) {
+    for (size_t i = 0; i < blocks.size(); ++i) {
+      // At most `in_flight` blocks queued, as trial threads that each wait for nothing but
+      // produce a block every few milliseconds keep it (a burst of every block at once would
+      // be a job computed in no time, all of its blobs in fresh memory).
+      if (in_flight > 0 && i >= static_cast<size_t>(in_flight)) {
+        AB_RETURN_IF_ERROR(pending[i - in_flight].get());
+      }
       auto done = std::make_shared<std::promise<absl::Status>>();
       pending.push_back(done->get_future());
       store->PutResultsAsync(
-          created.id, block, [done](absl::Status s) { done->set_value(std::move(s)); }, check);
+          created.id, blocks[i], [done](absl::Status s) { done->set_value(std::move(s)); }, check);
+    }
+    const size_t waited = in_flight > 0 && pending.size() >= static_cast<size_t>(in_flight)
+                              ? pending.size() - in_flight
+                              : 0;
+    for (size_t i = waited; i < pending.size(); ++i) {
+      AB_RETURN_IF_ERROR(pending[i].get());
     }
     const int64_t caller_ns = ThreadCpuNs() - c0;
-    for (auto& f : pending) AB_RETURN_IF_ERROR(f.get());
     AB_RETURN_IF_ERROR(store->Flush());
     const int64_t process_ns = ProcessCpuNs() - p0;
     w->caller_ms.push_back(1e-6 * static_cast<double>(caller_ns));

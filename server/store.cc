@@ -811,8 +811,9 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
     const TrialResult& r = results[i];
     const std::string field = absl::StrCat("results[", i, "]");
     absl::Status bad;
-    absl::StatusOr<std::string> blob;
-    std::string comparator;
+    std::string blob = writer_->TakeBuffer(StoreWriter::Buffer::kTrialBlob);
+    std::string comparator = writer_->TakeBuffer(StoreWriter::Buffer::kComparatorBlob);
+    absl::Status encoded;
     if (r.algorithm < 0) {
       bad = Invalid(absl::StrCat(field, ".algorithm"), absl::StrCat(r.algorithm, " is negative"));
     } else if (r.trial < 0) {
@@ -821,10 +822,10 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
       bad = Invalid(absl::StrCat(field, ".digest"),
                     absl::StrCat("does not match the series (algorithm ", r.algorithm, ", trial ",
                                  r.trial, ")"));
-    } else if (blob = EncodeTrialSeries(r, &comparator); !blob.ok()) {
+    } else if (encoded = EncodeTrialSeriesInto(r, &blob, &comparator); !encoded.ok()) {
       // The codec names the series ("cum_cost"); the result's index goes in front.
-      const std::optional<FieldErrorInfo> f = GetFieldError(blob.status());
-      bad = f ? Invalid(absl::StrCat(field, ".", f->path), f->description) : blob.status();
+      const std::optional<FieldErrorInfo> f = GetFieldError(encoded);
+      bad = f ? Invalid(absl::StrCat(field, ".", f->path), f->description) : encoded;
     }
     if (!bad.ok()) {  // the whole call is rejected: nothing of it is stored
       writer_->Complete(std::move(op.done), std::move(bad), op.deferred);
@@ -841,7 +842,7 @@ void Store::Impl::Submit(const std::string& job_id, const std::vector<TrialResul
     e.final_comparator_cost = r.cum_comparator_cost.empty() ? nan : r.cum_comparator_cost.back();
     e.final_x_norm2 = r.x_norm2.empty() ? nan : r.x_norm2.back();
     e.digest = r.digest;
-    e.blob = *std::move(blob);
+    e.blob = std::move(blob);
     e.comparator_key = ComparatorKey(comparator);
     e.comparator = std::move(comparator);
     op.bytes += static_cast<int64_t>(e.blob.size() + e.comparator.size());

@@ -198,6 +198,34 @@ void StoreWriter::WriterLoop() {
     }
     space_cv_.notify_all();
     RunBatch(batch);
+    Recycle(batch);
+  }
+}
+
+std::string StoreWriter::TakeBuffer(Buffer kind) {
+  std::lock_guard lk(pool_mu_);
+  std::vector<std::string>& pool = pool_[static_cast<int>(kind)];
+  if (pool.empty()) return std::string();
+  std::string b = std::move(pool.back());
+  pool.pop_back();
+  pool_bytes_ -= static_cast<int64_t>(b.capacity());
+  return b;
+}
+
+void StoreWriter::Recycle(std::vector<WriteOp>& batch) {
+  std::lock_guard lk(pool_mu_);
+  for (WriteOp& op : batch) {
+    for (EncodedResult& e : op.results) {
+      for (Buffer kind : {Buffer::kTrialBlob, Buffer::kComparatorBlob}) {
+        std::string& b = kind == Buffer::kTrialBlob ? e.blob : e.comparator;
+        const int64_t capacity = static_cast<int64_t>(b.capacity());
+        // Short strings live inside the object: nothing to keep.
+        if (capacity <= static_cast<int64_t>(std::string().capacity())) continue;
+        if (pool_bytes_ + capacity > kMaxPooledBytes) return;
+        pool_bytes_ += capacity;
+        pool_[static_cast<int>(kind)].push_back(std::move(b));
+      }
+    }
   }
 }
 

@@ -88,10 +88,23 @@ class StoreWriter {
   void Complete(std::function<void(absl::Status)> done, absl::Status s, bool deferred);
   // Writer thread only (inside a WriteOp's fn): forgets the cached seq of a deleted job.
   void ForgetJob(const std::string& job_id) { job_seq_cache_.erase(job_id); }
+  // What a pooled buffer held: trial blobs and comparator blobs differ in size by 4x or more,
+  // so each kind is reused for its own.
+  enum class Buffer { kTrialBlob = 0, kComparatorBlob = 1 };
+  // A buffer for an encoded blob: one the writer has stored and given back (its capacity, and
+  // so its already faulted-in pages, reused), or a new one. Any thread.
+  std::string TakeBuffer(Buffer kind);
+
+  // The pool keeps at most this many bytes of buffer capacity: what a few batches of 16
+  // trials of 100 000 checkpoints in flight need, and little beside the 256 MiB the queue
+  // may hold (docs/storage.md, Storage cost).
+  static constexpr int64_t kMaxPooledBytes = int64_t{64} << 20;
 
  private:
   void WriterLoop();
   void RunBatch(std::vector<WriteOp>& batch);
+  // Gives the blob buffers of a finished batch back to the pool (up to kMaxPooledBytes).
+  void Recycle(std::vector<WriteOp>& batch);
   absl::Status ApplyResults(sqlite::Conn& c, const WriteOp& op);
   absl::StatusOr<int64_t> WriterJobSeq(sqlite::Conn& c, const std::string& job_id);
   void CompletionLoop();
@@ -132,6 +145,12 @@ class StoreWriter {
   int64_t ck_started_ ABSL_GUARDED_BY(ck_mu_) = 0;  // passes started
   int64_t ck_passes_ ABSL_GUARDED_BY(ck_mu_) = 0;   // passes finished
   std::thread checkpointer_;
+
+  // Blob buffers given back by the writer (TakeBuffer): encoding into fresh memory costs more
+  // in page faults than the encoding itself on the build machine (docs/storage.md).
+  std::mutex pool_mu_;
+  std::vector<std::string> pool_[2] ABSL_GUARDED_BY(pool_mu_);  // by Buffer
+  int64_t pool_bytes_ ABSL_GUARDED_BY(pool_mu_) = 0;
 
   // Writer thread only.
   std::unordered_map<std::string, int64_t> job_seq_cache_;

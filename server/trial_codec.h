@@ -42,9 +42,9 @@ inline constexpr uint8_t kTrialCodecVersion = 3;
 // *comparator is cleared and the blob holds every series itself.
 absl::StatusOr<std::string> EncodeTrialSeries(const TrialResult& r,
                                               std::string* comparator = nullptr);
-// The same into *blob, whose capacity is reused (a caller that recycles its buffers writes into
-// memory the process has already touched, which saves the page faults of fresh memory). On an
-// error *blob is unspecified.
+// The same into *blob, whose capacity is reused (the store recycles its buffers: writing into
+// memory the process has already touched saves the page faults of fresh memory). On an error
+// *blob is unspecified.
 absl::Status EncodeTrialSeriesInto(const TrialResult& r, std::string* blob,
                                    std::string* comparator);
 
