@@ -842,7 +842,10 @@ bool JobManager::TaskResults(const std::shared_ptr<Active>& a, const Task& task,
         }
         TaskFinished(*a, 1);
         Touch();
-      });
+      },
+      // Each digest is computed once already: by RunBlock in process, and for a remote task by
+      // the Workers service when its results arrived (VerifyRemoteResults), never the worker's.
+      DigestCheck::kTrusted);
   return count;
 }
 

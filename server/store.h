@@ -146,6 +146,14 @@ struct ResultsCheck {
 // file damaged throughout must still give an answer that fits one RPC and one terminal.
 inline constexpr int64_t kMaxReportedDamage = 10000;
 
+// Whether PutResults recomputes each result's digest (StoreOptions::verify_digests).
+enum class DigestCheck {
+  kVerify,  // results from anywhere (a remote worker, a file): recomputed and compared
+  // Results whose digest this process computed from the very structs passed (RunBlock's, in
+  // JobManager::RunTask): recomputing it would repeat the same arithmetic on the same bits.
+  kTrusted,
+};
+
 struct StoreOptions {
   // Read-only connections for queries (each query holds one for its duration).
   int read_connections = 4;
@@ -162,6 +170,7 @@ struct StoreOptions {
   bool sync_results = false;
   // Check each TrialResult's digest against ComputeDigest() in PutResults (InvalidArgument
   // "results[i].digest: ..." when it differs), so a corrupted series is never stored as valid.
+  // Calls with DigestCheck::kTrusted skip it.
   bool verify_digests = true;
   // PutResults blocks its caller while more than this many encoded bytes wait for the writer
   // (backpressure: producers cannot outrun the disk without bound). One call is always admitted
@@ -269,7 +278,10 @@ class Store {
   // atomic: all of its results are stored or none. Rows are keyed (job, algorithm, trial) and
   // written idempotently: a result already present is skipped; if its digest differs from the
   // stored one, the stored row is kept, the job is marked nondeterministic and the conflict is
-  // recorded (the future is still OK).
+  // recorded (the future is still OK). Each arm's comparator series is stored once per
+  // (job, trial) and distinct comparator (docs/storage.md, Comparators): a comparators row the
+  // trial already has with the same key but other bytes (damage in the store) fails the call
+  // with DataLoss naming the trial, and nothing of it is stored.
   std::future<absl::Status> PutResults(const std::string& job_id,
                                        std::vector<TrialResult> results);
   // Same, calling `done` instead of fulfilling a future. `done` always runs on the store's
@@ -278,8 +290,10 @@ class Store {
   // waits for that thread). A slow callback delays later callbacks, not commits. `results` are
   // only read, and only during the call (they are encoded before it returns): the caller keeps
   // them.
+  // `check`: kTrusted skips the digest check (DigestCheck); PutResults always verifies.
   void PutResultsAsync(const std::string& job_id, const std::vector<TrialResult>& results,
-                       std::function<void(absl::Status)> done);
+                       std::function<void(absl::Status)> done,
+                       DigestCheck check = DigestCheck::kVerify);
   // Waits until everything queued before this call is committed (or failed) and every
   // PutResultsAsync callback for it has returned.
   absl::Status Flush();
@@ -342,7 +356,8 @@ class Store {
   //
   // A compacted job keeps its jobs row, every results row's columns (ListTrials' summaries and
   // the digests) and what `JobCompaction` holds; its series blobs are emptied (zero bytes).
-  // LoadResults and GetTrial of a compacted job are FailedPrecondition (it says the job is
+  // Its comparators rows go with the series. LoadResults and GetTrial of a compacted job are
+  // FailedPrecondition (it says the job is
   // compacted); ListTrials lists its rows without verifying a blob (there is none), and
   // VerifyResults leaves its rows out (their compacted blobs carry checksums of their own,
   // checked on every decode).
@@ -368,7 +383,8 @@ class Store {
     int64_t bytes_after = 0;   // and just after it
   };
   // The bytes a job's rows hold: each results row's series blob plus kResultRowBytes for its
-  // other columns, and the blobs of its compaction. NotFound for an unknown job.
+  // other columns, its comparators' blobs, and the blobs of its compaction. NotFound for an
+  // unknown job.
   absl::StatusOr<int64_t> JobBytes(const std::string& job_id);
   // How the job was compacted, or nullopt when it is whole. NotFound for an unknown job.
   absl::StatusOr<std::optional<CompactionInfo>> GetCompaction(const std::string& job_id);
