@@ -134,9 +134,15 @@ add_dependencies(cli_test alicebench)
 # The systemd units of deploy/systemd/, rendered as an install renders them, with the build's
 # binaries (tests/deploy/systemd_units_test.sh); the Kubernetes CronJob of the same schedule.
 add_test(NAME systemd_units COMMAND bash ${PROJECT_SOURCE_DIR}/tests/deploy/systemd_units_test.sh
-         ${PROJECT_SOURCE_DIR} $<TARGET_FILE:alicebench-server> $<TARGET_FILE:alicebench>)
+         ${PROJECT_SOURCE_DIR} $<TARGET_FILE:alicebench-server> $<TARGET_FILE:alicebench>
+         $<TARGET_FILE:alicebench-worker>)
 add_test(NAME k8s_regress_cronjob COMMAND ${ALICEBENCH_PYTHON}
          ${PROJECT_SOURCE_DIR}/tests/deploy/k8s_cronjob_test.py ${PROJECT_SOURCE_DIR})
+# The kustomize bases of deploy/k8s/ (server, workers, sweep), rendered and checked against the
+# built binaries' flags (tests/deploy/k8s_manifests_test.py).
+add_test(NAME k8s_manifests COMMAND ${ALICEBENCH_PYTHON}
+         ${PROJECT_SOURCE_DIR}/tests/deploy/k8s_manifests_test.py ${PROJECT_SOURCE_DIR}
+         $<TARGET_FILE:alicebench-server> $<TARGET_FILE:alicebench-worker>)
 # Fuzzing the spec parser and validator (tests/fuzz/spec_fuzz.cc). The corpus driver runs the
 # fuzz entry point over the seed corpus and the bad-input corpus in every build; the libFuzzer
 # binary needs clang and a tree configured for it (docs/cli.md, "Fuzzing"):

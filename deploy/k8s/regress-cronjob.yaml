@@ -46,6 +46,14 @@ spec:
               env:
                 - name: ALICEBENCH_SERVER
                   value: "alicebench-server:7340"  # the server's Service, HOST:PORT
+                # TLS to the server and a `submit` token, read from files (docs/security.md).
+                - name: ALICEBENCH_CA
+                  value: /etc/alicebench/ca/ca.crt
+                - name: ALICEBENCH_TOKEN_FILE
+                  value: /etc/alicebench/token/token
+              volumeMounts:
+                - {name: ca, mountPath: /etc/alicebench/ca, readOnly: true}
+                - {name: token, mountPath: /etc/alicebench/token, readOnly: true}
               resources:
                 requests: {cpu: 100m, memory: 64Mi}
                 limits: {memory: 256Mi}
@@ -53,3 +61,8 @@ spec:
                 allowPrivilegeEscalation: false
                 readOnlyRootFilesystem: true
                 capabilities: {drop: ["ALL"]}
+          volumes:
+            - name: ca
+              configMap: {name: alicebench-ca}
+            - name: token
+              secret: {secretName: alicebench-submit-token, defaultMode: 0400}
