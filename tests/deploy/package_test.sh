@@ -82,7 +82,9 @@ server_version=$(/usr/bin/alicebench-server --version) || fail "alicebench-serve
 [[ $server_version == "$version"* ]] || fail "alicebench-server --version says '$server_version', the package is $version"
 /usr/bin/alicebench --help >"$build/package_test.help.txt" || fail "alicebench --help failed"
 grep -q '^Usage:' "$build/package_test.help.txt" || fail "alicebench --help printed no usage"
-say "installed: alicebench-server --version = $server_version; alicebench --help ok"
+worker_version=$(/usr/bin/alicebench-worker --version) || fail "alicebench-worker --version failed"
+[ "$worker_version" = "$server_version" ] || fail "alicebench-worker --version says '$worker_version', the server '$server_version'"
+say "installed: alicebench-server --version = $server_version; alicebench --help ok; alicebench-worker --version ok"
 
 # 4. The installed units: verified, naming the installed paths, and not enabled.
 bash tests/deploy/systemd_units_test.sh --installed /usr/lib/systemd/system /usr/bin ||

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The systemd units of deploy/systemd/, checked with systemd's own tools:
-#   - `systemd-analyze verify` of the server unit and of an instance of the regression timer and
-#     service (alicebench-regress@paper.*), failing on any diagnostic that names our units, not
+#   - `systemd-analyze verify` of the server unit, of an instance of the regression timer and
+#     service (alicebench-regress@paper.*) and of a worker (alicebench-worker@1.service), failing on any diagnostic that names our units, not
 #     only on its exit code (verify reports a bad value and ignores it with exit 0);
 #   - the same with a bindir that does not exist must fail (so the check can fail);
 #   - `systemd-analyze calendar` of the timer's OnCalendar=, with the host in another zone
@@ -9,9 +9,9 @@
 #     RandomizedDelaySec= keeps a delayed run inside the UTC day of its trigger, the @daily slot.
 #   - the service runs exactly `alicebench regress run --suite %i --slot @daily`.
 #
-#   systemd_units_test.sh SOURCE_DIR SERVER_BIN CLI_BIN
+#   systemd_units_test.sh SOURCE_DIR SERVER_BIN CLI_BIN WORKER_BIN
 #     renders the templates with deploy/packaging/render_units.cmake (what an install runs) into
-#     a temporary directory, with a bindir that links the build's two binaries;
+#     a temporary directory, with a bindir that links the build's three binaries;
 #   systemd_units_test.sh --installed UNIT_DIR BINDIR
 #     checks units already installed in UNIT_DIR (tests/deploy/package_test.sh).
 set -euo pipefail
@@ -30,7 +30,8 @@ trap 'rm -rf "$tmp"' EXIT
 verify_units() {
   local dir=$1 out rc=0
   out=$(systemd-analyze verify "$dir/alicebench-server.service" \
-    "$dir/alicebench-regress@paper.timer" "$dir/alicebench-regress@paper.service" 2>&1) || rc=$?
+    "$dir/alicebench-regress@paper.timer" "$dir/alicebench-regress@paper.service" \
+    "$dir/alicebench-worker@1.service" 2>&1) || rc=$?
   [ -n "$out" ] && printf '%s\n' "$out" | sed 's/^/  verify: /' >&2
   [ "$rc" -eq 0 ] || return 1
   if printf '%s\n' "$out" | grep -q alicebench; then return 1; fi
@@ -43,15 +44,17 @@ if [ "${1:-}" = --installed ]; then
   bindir=$3
   source_dir=""
 else
-  [ $# -eq 3 ] || fail "usage: $0 SOURCE_DIR SERVER_BIN CLI_BIN"
+  [ $# -eq 4 ] || fail "usage: $0 SOURCE_DIR SERVER_BIN CLI_BIN WORKER_BIN"
   source_dir=$1
   [ -x "$2" ] || fail "server binary $2 is not executable"
   [ -x "$3" ] || fail "CLI binary $3 is not executable"
+  [ -x "$4" ] || fail "worker binary $4 is not executable"
   bindir=$tmp/bin
   units=$tmp/units
   mkdir -p "$bindir"
   ln -s "$(realpath "$2")" "$bindir/alicebench-server"
   ln -s "$(realpath "$3")" "$bindir/alicebench"
+  ln -s "$(realpath "$4")" "$bindir/alicebench-worker"
   render() {  # render OUT_DIR BINDIR
     cmake -DAB_SOURCE_DIR="$source_dir" -DAB_UNIT_OUT_DIR="$1" -DALICEBENCH_UNIT_BINDIR="$2" \
       -DALICEBENCH_UNIT_SYSCONFDIR="$tmp/etc" -DALICEBENCH_UNIT_DOCDIR="$source_dir/docs" \
@@ -59,12 +62,13 @@ else
   }
   render "$units" "$bindir"
 fi
-for f in alicebench-server.service alicebench-regress@.timer alicebench-regress@.service; do
+for f in alicebench-server.service alicebench-regress@.timer alicebench-regress@.service \
+  alicebench-worker@.service; do
   [ -f "$units/$f" ] || fail "$units/$f is missing"
 done
 
 verify_units "$units" || fail "systemd-analyze verify rejected the units in $units"
-echo "systemd_units_test: verify: alicebench-server.service, alicebench-regress@paper.{timer,service} clean"
+echo "systemd_units_test: verify: alicebench-server.service, alicebench-regress@paper.{timer,service}, alicebench-worker@1.service clean"
 
 if [ -n "$source_dir" ]; then
   render "$tmp/broken" /nonexistent/bin
@@ -73,6 +77,12 @@ if [ -n "$source_dir" ]; then
   fi
   echo "systemd_units_test: verify: refuses the same units with a missing bindir (the check can fail)"
 fi
+
+# The worker's command line: the server, CA and token come from its environment (the token
+# never on a command line), the instance names it.
+worker_line=$(sed -n 's/^ExecStart=//p' "$units/alicebench-worker@.service")
+[ "$worker_line" = "$bindir/alicebench-worker --threads \${ALICEBENCH_WORKER_THREADS} --worker-id %H-%i" ] ||
+  fail "alicebench-worker@.service runs '$worker_line'"
 
 # The service's command line, word for word (the slot logic is the client's: --slot @daily).
 exec_line=$(sed -n 's/^ExecStart=//p' "$units/alicebench-regress@.service")
