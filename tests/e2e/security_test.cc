@@ -274,7 +274,9 @@ TEST(SecurityConfigTest, TheExampleConfigReadsAndStartsOnLoopbackWithoutTls) {
   EXPECT_FALSE(c->insecure_allow_remote);
 }
 
-TEST(ListenPolicyTest, StartRefusesAnExposedPlaintextServerAndTheOverrideStartsIt) {
+// The override itself is CheckListenPolicy's (above): no test binds beyond loopback, not even
+// briefly, so Start is checked on the refusal only.
+TEST(ListenPolicyTest, StartRefusesAnExposedPlaintextServerBeforeOpeningTheStore) {
   TempDir dir;
   ServerConfig c;
   c.listen = "0.0.0.0:0";
@@ -285,12 +287,6 @@ TEST(ListenPolicyTest, StartRefusesAnExposedPlaintextServerAndTheOverrideStartsI
   EXPECT_EQ(s.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_TRUE(absl::StrContains(s.status().message(), "--insecure-allow-remote")) << s.status();
   EXPECT_FALSE(std::filesystem::exists(c.db)) << "refused before the store was opened";
-  // The override: bound for as long as one health check takes, then shut down.
-  c.insecure_allow_remote = true;
-  s = ServiceServer::Start(c);
-  ASSERT_TRUE(s.ok()) << s.status();
-  EXPECT_EQ(testing::HealthStatus(absl::StrCat("127.0.0.1:", (*s)->port())), 1);
-  (*s)->Shutdown(absl::ZeroDuration());
 }
 
 #ifdef ALICEBENCH_SERVER_BIN
