@@ -39,6 +39,7 @@ spec:
             runAsNonRoot: true
             runAsUser: 10001  # the alicebench user of deploy/Containerfile
             runAsGroup: 10001
+            fsGroup: 10001  # the group of the mounted Secrets (mode 0440)
           containers:
             - name: regress
               image: alicebench:0.1.0
@@ -65,4 +66,4 @@ spec:
             - name: ca
               configMap: {name: alicebench-ca}
             - name: token
-              secret: {secretName: alicebench-submit-token, defaultMode: 0400}
+              secret: {secretName: alicebench-submit-token, defaultMode: 0440}  # group-readable for fsGroup; never others (docs/security.md)

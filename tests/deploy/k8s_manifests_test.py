@@ -13,7 +13,9 @@ rewritten). When kubectl is missing, the test says so and checks the resource fi
     port, the CA and the token file are mounted, --threads is at most the CPU request, the
     sweep's pods end by themselves (--exit-when-idle) and completions equal parallelism;
   - the regression CronJob has the CA and a token file mounted too;
-  - every pod runs as the image's non-root user 10001 without privilege escalation;
+  - every pod runs as the image's non-root user 10001 without privilege escalation, and reads its
+    Secrets through fsGroup 10001 with mode 0440 (the key and token files may not be readable by
+    others, which the binaries refuse);
   - every flag the manifests pass is one the built binaries accept (their --help), so a renamed
     flag fails here, not in a cluster.
 
@@ -109,6 +111,15 @@ def check_security(kind, pod):
     sc = pod.get("securityContext", {})
     if not (sc.get("runAsNonRoot") and sc.get("runAsUser") == IMAGE_UID):
         fail(f"{kind}: pods must run as non-root user {IMAGE_UID}, got {sc}")
+    # Secret files are root's; the user reads them through fsGroup, and the server and the CLI
+    # refuse a key or token file that others may read (docs/security.md): mode 0440 at most.
+    for v in pod.get("volumes", []):
+        if "secret" in v:
+            mode = v["secret"].get("defaultMode", 0o644)
+            if mode & 0o007 or not mode & 0o040 or sc.get("fsGroup") != IMAGE_UID:
+                fail(f"{kind}: Secret volume {v['name']} has mode {mode:o} with fsGroup "
+                     f"{sc.get('fsGroup')}: it must be group-readable (0440) by fsGroup "
+                     f"{IMAGE_UID} and not readable by others")
     for c in pod["containers"]:
         if c.get("securityContext", {}).get("allowPrivilegeEscalation") is not False:
             fail(f"{kind}: container {c['name']} must set allowPrivilegeEscalation: false")
@@ -203,6 +214,7 @@ def main():
 
     # The regression CronJob talks to the same server: TLS and a token file, both mounted.
     cron_pod = one(docs, "CronJob")["spec"]["jobTemplate"]["spec"]["template"]["spec"]
+    check_security("CronJob", cron_pod)
     cron_env = {e["name"]: e.get("value") for e in cron_pod["containers"][0].get("env", [])}
     for var in ("ALICEBENCH_CA", "ALICEBENCH_TOKEN_FILE"):
         if var not in cron_env:

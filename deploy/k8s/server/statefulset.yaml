@@ -65,9 +65,9 @@ spec:
         - name: config
           configMap: {name: alicebench-server-config}
         - name: tls
-          secret: {secretName: alicebench-tls}
+          secret: {secretName: alicebench-tls, defaultMode: 0440}  # the key: never others (docs/security.md)
         - name: tokens
-          secret: {secretName: alicebench-tokens, defaultMode: 0400}
+          secret: {secretName: alicebench-tokens, defaultMode: 0440}  # group-readable for fsGroup; never others (docs/security.md)
   volumeClaimTemplates:
     - metadata:
         name: data

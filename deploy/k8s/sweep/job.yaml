@@ -23,6 +23,7 @@ spec:
         runAsNonRoot: true
         runAsUser: 10001
         runAsGroup: 10001
+        fsGroup: 10001  # the group of the mounted Secrets (mode 0440)
       containers:
         - name: worker
           image: alicebench:0.1.0
@@ -49,4 +50,4 @@ spec:
         - name: ca
           configMap: {name: alicebench-ca}  # kubectl create configmap alicebench-ca --from-file=ca.crt
         - name: token
-          secret: {secretName: alicebench-worker-token, defaultMode: 0400}
+          secret: {secretName: alicebench-worker-token, defaultMode: 0440}  # group-readable for fsGroup; never others (docs/security.md)
