@@ -26,9 +26,9 @@ int main(int argc, char** argv) {
   alicebench::LimitBlasToOneThread();  // before any thread starts (worker/solvers/sdp.h)
   CLI::App app{"alicebench-worker: runs the tasks an alicebench server leases to it"};
   alicebench::WorkerOptions o;
-  app.add_option("--server", o.server, "host:port of the alicebench server")
-      ->envname("ALICEBENCH_SERVER")
-      ->required();
+  // Not CLI11-required: --version must work without it.
+  app.add_option("--server", o.server, "host:port of the alicebench server (required)")
+      ->envname("ALICEBENCH_SERVER");
   alicebench::AddChannelFlags(&app, &o.channel);  // --ca, --token-file, --client-cert/-key
   app.add_option("--threads", o.threads, "tasks run at once (a TBB arena of this many threads)")
       ->check(CLI::Range(1, 1024));
@@ -44,6 +44,10 @@ int main(int argc, char** argv) {
   if (version) {
     std::printf("%s\n", alicebench::CodeVersion());
     return 0;
+  }
+  if (o.server.empty()) {
+    std::fprintf(stderr, "alicebench-worker: --server HOST:PORT (or ALICEBENCH_SERVER) is required\n");
+    return 1;
   }
   std::signal(SIGTERM, OnSignal);
   std::signal(SIGINT, OnSignal);
