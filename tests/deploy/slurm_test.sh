@@ -4,8 +4,8 @@
 #      slurm.conf written here (state and spool under a temporary directory, SlurmUser=root,
 #      one node with this machine's CPUs, ProctrackType=proctrack/linuxproc, TaskPlugin=task/none
 #      so no cgroups are needed), all inside a private network namespace that has only loopback
-#      (slurmctld binds every address of its port, which Slurm 22.05 offers no setting against;
-#      in the namespace "every address" is 127.0.0.1);
+#      (both daemons bind every address of their ports, and Slurm 22.05 has no setting that keeps
+#      slurmctld off the others; in the namespace there are no others);
 #   2. an alicebench-server that only leases (--threads 0) on 127.0.0.1, a job submitted to it,
 #      and deploy/slurm/alicebench-workers.sbatch run as `sbatch --array=0-1 --wait`: two
 #      alicebench-workers that run the job's tasks and exit once idle;
