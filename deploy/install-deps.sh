@@ -26,8 +26,9 @@ packages=(
   dpkg-dev systemd python3-yaml libopenblas0
   # the certificates of tests/e2e/security_test.cc, made at test time
   openssl
-  # a single-node Slurm for tests/deploy/slurm_test.sh (remote workers placed by sbatch)
-  slurm-wlm munge
+  # a single-node Slurm for tests/deploy/slurm_test.sh (remote workers placed by sbatch); ip
+  # (iproute2) brings up loopback in its private network namespace
+  slurm-wlm munge iproute2
   # independent references used by tests (Debian's python3, not any other on PATH)
   python3 python3-scipy python3-numpy python3-cvxopt python3-grpcio python3-protobuf
   python3-grpc-tools
