@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.h"
 #include "worker/analysis/curves.h"
 #include "worker/experiment/experiment.h"
 #include "worker/runner/runner.h"
@@ -26,11 +27,7 @@ namespace {
 
 using alicebench::Experiment;
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t k = v.size() / 2;
-  return v.size() % 2 ? v[k] : 0.5 * (v[k - 1] + v[k]);
-}
+using alicebench::bench::Median;
 
 struct Timing {
   double wall = 0.0;  // median wall seconds

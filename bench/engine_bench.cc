@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.h"
 #include "worker/experiment/experiment.h"
 #include "worker/runner/runner.h"
 #include "worker/solvers/sdp.h"
@@ -28,11 +29,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using alicebench::bench::Median;
 
 double TimeRun(const alicebench::Experiment& e, int threads) {
   alicebench::RunOptions o;

@@ -9,21 +9,18 @@
 // ratios. The build machine is shared, so only same-run ratios mean anything.
 //
 //   regress_overhead_bench [--suite FILE] [--reps N] [--threads N]
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <string>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "bench/bench_util.h"
+#include "bench/suite_server.h"
 #include "client/service_client.h"
-#include "client/suite_file.h"
-#include "server/server.h"
-#include "worker/model/spec_io.h"
 #include "worker/solvers/sdp.h"
 
 namespace {
@@ -35,27 +32,7 @@ int Fail(const std::string& what) {
   return 1;
 }
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-// Waits until every job has ended; an error unless all SUCCEEDED.
-absl::Status WaitAll(alicebench::ServiceClient& client, const std::vector<std::string>& jobs) {
-  for (const std::string& id : jobs) {
-    for (;;) {
-      absl::StatusOr<alicebench::v1::Job> job = client.WaitJob(id, absl::Minutes(1));
-      if (!job.ok()) return job.status();
-      if (job->state() == alicebench::v1::Job::SUCCEEDED) break;
-      if (job->state() == alicebench::v1::Job::FAILED ||
-          job->state() == alicebench::v1::Job::CANCELLED) {
-        return absl::InternalError(absl::StrCat(id, " did not succeed"));
-      }
-    }
-  }
-  return absl::OkStatus();
-}
+using alicebench::bench::Median;
 
 }  // namespace
 
@@ -75,48 +52,34 @@ int main(int argc, char** argv) {
     else
       return Fail("unknown flag " + a);
   }
-  absl::StatusOr<v1::Suite> suite = ParseSuiteFile(suite_path, ParseSpecFile);
-  if (!suite.ok()) return Fail(std::string(suite.status().message()));
-
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    absl::StrCat("alicebench-regress-overhead-", getpid());
-  std::filesystem::create_directories(dir);
-  ServerConfig c;
-  c.listen = "127.0.0.1:0";
-  c.db = (dir / "bench.db").string();
-  c.threads = threads;
-  absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
-  if (!server.ok()) return Fail(std::string(server.status().message()));
-  std::unique_ptr<ServiceClient> client =
-      ServiceClient::Connect((*server)->address(), absl::Hours(1));
-  v1::CreateSuiteRequest create;
-  *create.mutable_suite() = *suite;
-  if (absl::Status s = client->CreateSuite(create).status(); !s.ok()) {
-    return Fail(std::string(s.message()));
-  }
+  absl::StatusOr<std::unique_ptr<bench::SuiteServer>> env =
+      bench::SuiteServer::Start(suite_path, threads, "regress-overhead");
+  if (!env.ok()) return Fail(std::string(env.status().message()));
+  const v1::Suite& suite = (*env)->suite();
+  ServiceClient& client = (*env)->client();
   std::printf("%s: %d specs, %d trial threads, %d interleaved repetitions\n", suite_path.c_str(),
-              suite->specs_size(), threads, reps);
+              suite.specs_size(), threads, reps);
 
   auto regress = [&](int rep) -> absl::Status {
     v1::StartRunRequest req;
-    req.set_suite(suite->name());
+    req.set_suite(suite.name());
     req.set_slot(absl::StrCat("bench-", rep));
-    absl::StatusOr<v1::Run> run = client->StartRun(req);
+    absl::StatusOr<v1::Run> run = client.StartRun(req);
     if (!run.ok()) return run.status();
     std::vector<std::string> jobs;
     for (const v1::RunJob& j : run->jobs()) jobs.push_back(j.job());
-    return WaitAll(*client, jobs);
+    return bench::WaitAll(client, jobs);
   };
   auto alone = [&]() -> absl::Status {
     std::vector<std::string> jobs;
-    for (const v1::SuiteSpec& s : suite->specs()) {
+    for (const v1::SuiteSpec& s : suite.specs()) {
       v1::CreateJobRequest req;
       *req.mutable_spec() = s.spec();
-      absl::StatusOr<v1::Job> job = client->CreateJob(req);
+      absl::StatusOr<v1::Job> job = client.CreateJob(req);
       if (!job.ok()) return job.status();
       jobs.push_back(job->name());
     }
-    return WaitAll(*client, jobs);
+    return bench::WaitAll(client, jobs);
   };
   std::vector<double> regress_s, alone_s, ratios;
   for (int rep = 0; rep < reps; ++rep) {
@@ -139,10 +102,5 @@ int main(int argc, char** argv) {
   std::printf(
       "regress run over the jobs alone: medians %.2f s / %.2f s = %.3f; median ratio %.3f\n",
       Median(regress_s), Median(alone_s), Median(regress_s) / Median(alone_s), Median(ratios));
-  client.reset();
-  (*server)->Shutdown(absl::Seconds(5));
-  server->reset();
-  std::error_code ec;
-  std::filesystem::remove_all(dir, ec);
   return 0;
 }

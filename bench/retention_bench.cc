@@ -9,19 +9,16 @@
 // A second Compact shows the no-op's cost.
 //
 //   retention_bench [--suite FILE] [--runs N] [--threads N]
-#include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "bench/suite_server.h"
 #include "client/service_client.h"
-#include "client/suite_file.h"
-#include "server/server.h"
-#include "worker/model/spec_io.h"
 #include "worker/solvers/sdp.h"
 
 namespace {
@@ -54,41 +51,22 @@ int main(int argc, char** argv) {
       return Fail("unknown flag " + a);
   }
   if (runs < 2) return Fail("--runs: at least 2 (the newest run is kept)");
-  absl::StatusOr<v1::Suite> suite = ParseSuiteFile(suite_path, ParseSpecFile);
-  if (!suite.ok()) return Fail(std::string(suite.status().message()));
-
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    absl::StrCat("alicebench-retention-bench-", getpid());
-  std::filesystem::create_directories(dir);
-  ServerConfig c;
-  c.listen = "127.0.0.1:0";
-  c.db = (dir / "bench.db").string();
-  c.threads = threads;
-  absl::StatusOr<std::unique_ptr<ServiceServer>> server = ServiceServer::Start(c);
-  if (!server.ok()) return Fail(std::string(server.status().message()));
-  std::unique_ptr<ServiceClient> client =
-      ServiceClient::Connect((*server)->address(), absl::Hours(1));
-  v1::CreateSuiteRequest create;
-  *create.mutable_suite() = *suite;
-  if (absl::Status s = client->CreateSuite(create).status(); !s.ok()) {
-    return Fail(std::string(s.message()));
-  }
+  absl::StatusOr<std::unique_ptr<bench::SuiteServer>> env =
+      bench::SuiteServer::Start(suite_path, threads, "retention-bench");
+  if (!env.ok()) return Fail(std::string(env.status().message()));
+  const v1::Suite& suite = (*env)->suite();
+  ServiceClient& client = (*env)->client();
   for (int r = 0; r < runs; ++r) {
     v1::StartRunRequest req;
-    req.set_suite(suite->name());
+    req.set_suite(suite.name());
     req.set_slot(absl::StrCat("night-", r));
     const auto start = Clock::now();
-    absl::StatusOr<v1::Run> run = client->StartRun(req);
+    absl::StatusOr<v1::Run> run = client.StartRun(req);
     if (!run.ok()) return Fail(std::string(run.status().message()));
-    for (const v1::RunJob& j : run->jobs()) {
-      for (;;) {
-        absl::StatusOr<v1::Job> job = client->WaitJob(j.job(), absl::Minutes(1));
-        if (!job.ok()) return Fail(std::string(job.status().message()));
-        if (job->state() == v1::Job::SUCCEEDED) break;
-        if (job->state() == v1::Job::FAILED || job->state() == v1::Job::CANCELLED) {
-          return Fail(absl::StrCat(j.job(), " did not succeed"));
-        }
-      }
+    std::vector<std::string> jobs;
+    for (const v1::RunJob& j : run->jobs()) jobs.push_back(j.job());
+    if (absl::Status s = bench::WaitAll(client, jobs); !s.ok()) {
+      return Fail(std::string(s.message()));
     }
     std::printf("run %s (%d jobs) in %.1f s\n", run->name().c_str(), run->jobs_size(),
                 std::chrono::duration<double>(Clock::now() - start).count());
@@ -98,15 +76,14 @@ int main(int argc, char** argv) {
     v1::CompactRequest req;
     req.set_keep_runs(1);
     int compacted = 0;
-    absl::StatusOr<v1::CompactProgress> done =
-        client->Compact(req, [&](const v1::RunCompaction& r) {
-          if (r.jobs_compacted() > 0) ++compacted;
-          std::printf("  %s %-17s %8.2f MB -> %6.3f MB (%.0fx)\n", r.run().c_str(),
-                      r.action().c_str(), Mb(r.bytes_before()), Mb(r.bytes_after()),
-                      r.bytes_after() > 0 ? static_cast<double>(r.bytes_before()) /
-                                                static_cast<double>(r.bytes_after())
-                                          : 0.0);
-        });
+    absl::StatusOr<v1::CompactProgress> done = client.Compact(req, [&](const v1::RunCompaction& r) {
+      if (r.jobs_compacted() > 0) ++compacted;
+      std::printf("  %s %-17s %8.2f MB -> %6.3f MB (%.0fx)\n", r.run().c_str(), r.action().c_str(),
+                  Mb(r.bytes_before()), Mb(r.bytes_after()),
+                  r.bytes_after() > 0
+                      ? static_cast<double>(r.bytes_before()) / static_cast<double>(r.bytes_after())
+                      : 0.0);
+    });
     if (!done.ok()) return Fail(std::string(done.status().message()));
     std::printf(
         "%s: runs %.2f MB -> %.2f MB; database %.2f MB -> %.2f MB (%.2f MB given back, "
@@ -118,10 +95,5 @@ int main(int argc, char** argv) {
     if (compacted > 0) std::printf(", %.2f s per run", done->seconds() / compacted);
     std::printf("\n");
   }
-  client.reset();
-  (*server)->Shutdown(absl::Seconds(5));
-  server->reset();
-  std::error_code ec;
-  std::filesystem::remove_all(dir, ec);
   return 0;
 }

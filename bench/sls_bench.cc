@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_util.h"
 #include "worker/analysis/curves.h"
 #include "worker/experiment/experiment.h"
 #include "worker/solvers/riccati.h"
@@ -37,11 +38,7 @@ namespace {
 
 using alicebench::Mat;
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t k = v.size() / 2;
-  return v.size() % 2 ? v[k] : 0.5 * (v[k - 1] + v[k]);
-}
+using alicebench::bench::Median;
 
 struct Timing {
   double wall = 0.0;  // median seconds

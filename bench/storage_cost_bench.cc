@@ -31,6 +31,7 @@
 #include <utility>
 #include <vector>
 
+#include "bench/bench_util.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "server/store.h"
@@ -52,11 +53,7 @@ int64_t ProcessCpuNs() {
   return int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
 }
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using alicebench::bench::Median;
 
 int Fail(const std::string& what) {
   std::fprintf(stderr, "storage_cost_bench: %s\n", what.c_str());

@@ -21,6 +21,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench/bench_util.h"
 #include "absl/strings/str_cat.h"
 #include "client/service_client.h"
 #include "server/server.h"
@@ -39,11 +40,7 @@ constexpr double kTargetRatio = 1.10;
 // Time for the worker processes to start and ask for their first lease before the window.
 constexpr auto kWorkerStartup = std::chrono::milliseconds(500);
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
+using alicebench::bench::Median;
 
 // One run: a fresh server (`threads` trial threads; 0 with `workers` worker processes), the
 // job to its end. Returns the wall time of the window and fills the digests.
